@@ -1,0 +1,60 @@
+"""laksa-ocp: dynamics, trim, stability and optimal control of tethered flying vehicles.
+
+Typical use::
+
+    import laksa_ocp as lk
+    prob = lk.load_problem("kite_surf/pull_up")
+    eq = prob.equilibrium()
+    traj = prob.simulate()
+"""
+
+from .control_laws import ConstantControls, OpenLoop, RatePID, Sinusoid, TanhRamp
+from .dynamics import MODELS, build_model
+from .exceptions import (
+    ConvergenceError,
+    LaksaError,
+    ModelError,
+    ParameterError,
+    ProblemError,
+    SimulationError,
+)
+from .model import Model, Variable
+from .parameters import ParameterSet, ParameterSpec, load_parameters
+from .problems import Problem, load_problem
+from .results import Equilibrium, Trajectory
+from .simulate import SimulationOptions, simulate
+from .system import System
+from .trim import TrimOptions, equilibrium, trim
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConstantControls",
+    "ConvergenceError",
+    "Equilibrium",
+    "LaksaError",
+    "MODELS",
+    "Model",
+    "ModelError",
+    "OpenLoop",
+    "ParameterError",
+    "ParameterSet",
+    "ParameterSpec",
+    "Problem",
+    "ProblemError",
+    "RatePID",
+    "SimulationError",
+    "SimulationOptions",
+    "Sinusoid",
+    "System",
+    "TanhRamp",
+    "Trajectory",
+    "TrimOptions",
+    "Variable",
+    "build_model",
+    "equilibrium",
+    "load_parameters",
+    "load_problem",
+    "simulate",
+    "trim",
+]

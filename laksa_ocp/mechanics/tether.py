@@ -1,0 +1,39 @@
+"""Elastic lines: spring-damper tension with LAKSA's slack rule.
+
+The dimensionless tension of a line of relative elongation ``eps`` is
+
+    T = kappa (eps + ft eps_dot)   if eps > 0,   0 otherwise  (slack).
+
+LAKSA does not clip a negative ``T`` when ``eps > 0`` (the damper may push);
+``rule="no_compression"`` clips it at zero and ``rule="smooth"`` replaces the switch
+by a softplus of width ``smoothing`` for gradient-based optimisation.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+SLACK_RULES = ("laksa", "no_compression", "smooth")
+
+
+def spring_damper_tension(
+    eps: ca.SX,
+    eps_dot: ca.SX,
+    kappa: ca.SX,
+    damping_time: ca.SX,
+    *,
+    rule: str = "laksa",
+    smoothing: float = 1e-4,
+) -> ca.SX:
+    """Tension of an elastic line (dimensionless, positive when pulling)."""
+    law = kappa * (eps + damping_time * eps_dot)
+    if rule == "laksa":
+        return ca.if_else(eps > 0, law, 0.0)
+    if rule == "no_compression":
+        return ca.if_else(eps > 0, ca.fmax(law, 0.0), 0.0)
+    if rule == "smooth":
+        w = smoothing
+        eps_pos = w * ca.log1p(ca.exp(eps / w))
+        gate = 1 / (1 + ca.exp(-eps / w))
+        return kappa * (eps_pos + gate * damping_time * eps_dot)
+    raise ValueError(f"unknown slack rule '{rule}'; allowed: {', '.join(SLACK_RULES)}")

@@ -1,0 +1,303 @@
+"""Declarative problems (``problems/*.toml``): model, parameters, law, initial state,
+integration span; loaded by name or path into a :class:`Problem`.
+
+Format (every key is checked; unknown keys are errors)::
+
+    [about]                       free text: title, source
+    [model]
+    name = "kite_surf"            registered model
+    parameters = "default"        models/<name>/<file>.toml, or a path relative to this file
+    options = { wind = "uniform" } build options of the model
+    [model.set]                   parameter overrides, same format as parameter files
+    "environment.wind_speed" = { value = 8.0, unit = "m/s" }
+    [control]
+    law = "constant" | "open_loop" | "rate_pid"
+    ...                           see the law readers below
+    [equilibrium]
+    laksa_quirk = false           true: keep the law's control rates at tau = 0 (LAKSA)
+    [initial_state]
+    from = "equilibrium" | "laksa_state"
+    laksa_state = [...]           LAKSA's dimensionless state vector (closed-loop order)
+    [simulation]
+    end = { value = 15.0, unit = "tau" }   or unit = "s"
+    step = { value = 0.001, unit = "tau" }
+    method = "cvodes"; rtol = 1e-8; atol = 1e-10
+    [expected]                    reference numbers for the regression tests
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .control_laws import ConstantControls, ControlLaw
+from .dynamics import MODELS, build_model
+from .exceptions import ProblemError
+from .law_readers import read_law
+from .model import Model
+from .parameters import ParameterSet, load_parameters, parse_quantity, read_toml
+from .resources import data_dir, model_file
+from .results import Equilibrium, Trajectory
+from .simulate import SimulationOptions, simulate
+from .system import System
+from .toml_reader import TIME_UNITS, Reader
+from .trim import TrimOptions, equilibrium
+
+SECTIONS = ("about", "model", "control", "equilibrium", "initial_state", "simulation", "expected")
+
+
+@dataclass
+class Problem:
+    """A loaded problem: model, parameters, control law and run settings.
+
+    Use :func:`load_problem` to make one.
+    """
+
+    name: str
+    model: Model
+    parameters: ParameterSet
+    law: ControlLaw
+    file: str | None = None
+    about: dict[str, Any] = field(default_factory=dict)
+    laksa_quirk: bool = False
+    initial: dict[str, Any] = field(default_factory=lambda: {"from": "equilibrium"})
+    tau_end: float = 10.0
+    tau_step: float = 0.01
+    sim_options: SimulationOptions = field(default_factory=SimulationOptions)
+    trim_options: TrimOptions = field(default_factory=TrimOptions)
+    expected: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def p(self) -> np.ndarray:
+        """Parameter vector (SI, model order)."""
+        return self.parameters.vector()
+
+    @cached_property
+    def system(self) -> System:
+        """The model closed by the problem's law."""
+        return System(self.model, self.law)
+
+    @property
+    def time_scale(self) -> float:
+        """Seconds per unit of tau."""
+        return self.model.reference_scales(self.p)[1]
+
+    def rhs(self, tau: float, y: np.ndarray) -> np.ndarray:
+        """``dy/dtau`` with the problem's law applied at ``tau`` (LAKSA order, numpy)."""
+        y = np.asarray(y, dtype=float).ravel()
+        if y.size != self.system.n_states:
+            raise ValueError(
+                f"y has {y.size} entries; problem '{self.name}' has {self.system.n_states} states "
+                f"({', '.join(self.system.state_names)})"
+            )
+        return self.system.evaluate_rhs(float(tau), y, self.p)
+
+    def equilibrium_controls(self, *, laksa_quirk: bool | None = None, tau0: float = 0.0) -> np.ndarray:
+        """Dimensionless controls used for the equilibrium.
+
+        The law's controls frozen at ``tau0`` with zero rates; with ``laksa_quirk`` the
+        law's rates at ``tau0`` are kept as LAKSA's equilibrium finder does (only for laws
+        without states).
+        """
+        quirk = self.laksa_quirk if laksa_quirk is None else laksa_quirk
+        if quirk and not self.law.state_names:
+            x = np.zeros(self.system.n_states)
+            return np.asarray(self.system.controls(tau0, x, self.p)).ravel()
+        return self.model.control_vector(self.law.frozen_controls(self.model), self.p)
+
+    def equilibrium(
+        self,
+        *,
+        laksa_quirk: bool | None = None,
+        guess: np.ndarray | None = None,
+        controls: Mapping[str, float] | None = None,
+        tau0: float = 0.0,
+    ) -> Equilibrium:
+        """Equilibrium of the model and its linear stability.
+
+        Parameters
+        ----------
+        laksa_quirk
+            Override the problem's ``[equilibrium] laksa_quirk`` (see
+            :meth:`equilibrium_controls`).
+        guess
+            Initial state (LAKSA order); default the model's trim guess.
+        controls
+            Constant controls in SI (overrides the law), e.g. ``{"bar_angle": 0.0436}``.
+        tau0
+            Time at which the law is frozen and the wind evaluated.
+        """
+        if controls is not None:
+            u = self.model.control_vector({**self.law.frozen_controls(self.model), **controls}, self.p)
+        else:
+            u = self.equilibrium_controls(laksa_quirk=laksa_quirk, tau0=tau0)
+        return equilibrium(self.model, self.p, u, guess, tau0=tau0, options=self.trim_options)
+
+    def initial_state(self) -> np.ndarray:
+        """Closed-loop initial state (LAKSA order and scaling)."""
+        if self.initial["from"] == "laksa_state":
+            return np.asarray(self.initial["laksa_state"], dtype=float)
+        eq = self.equilibrium()
+        return np.concatenate([eq.y, self.law.initial_states()])
+
+    def tau_grid(self, end: float | None = None, step: float | None = None) -> np.ndarray:
+        """Output grid ``0:step:end`` (dimensionless)."""
+        end = self.tau_end if end is None else end
+        step = self.tau_step if step is None else step
+        n = int(round(end / step))
+        return np.linspace(0.0, n * step, n + 1)
+
+    def simulate(
+        self,
+        *,
+        end: float | None = None,
+        step: float | None = None,
+        x0: np.ndarray | None = None,
+        options: SimulationOptions | None = None,
+        progress=None,
+    ) -> Trajectory:
+        """Integrate the problem (dimensionless ``end``/``step`` override the file)."""
+        x0 = self.initial_state() if x0 is None else np.asarray(x0, float)
+        return simulate(
+            self.system,
+            self.p,
+            x0,
+            self.tau_grid(end, step),
+            options or self.sim_options,
+            progress=progress,
+            meta={"problem": self.name},
+        )
+
+
+def _default_problem(model_name: str) -> Problem:
+    model = build_model(model_name)
+    params = load_parameters(model_file(model_name), model.parameters)
+    return Problem(name=model_name, model=model, parameters=params, law=ConstantControls())
+
+
+def _resolve(name_or_path: str | Path) -> Path | None:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    candidate = data_dir("problems") / f"{name_or_path}.toml"
+    return candidate if candidate.exists() else None
+
+
+def load_problem(name_or_path: str | Path) -> Problem:
+    """Load a bundled problem by name (``"kite_surf/pull_up"``), a model name
+    (``"kite_surf"``: default parameters, nominal constant controls) or a TOML path.
+
+    Raises
+    ------
+    ProblemError
+        For an unknown name or an invalid file (the message names file and key).
+    """
+    name = str(name_or_path)
+    path = _resolve(name_or_path)
+    if path is None:
+        if name in MODELS:
+            return _default_problem(name)
+        from .resources import bundled_problems
+
+        raise ProblemError(
+            f"no problem or model called '{name}'; bundled problems: "
+            f"{', '.join(bundled_problems())}; models: {', '.join(sorted(MODELS))}"
+        )
+    file = str(path)
+    data = read_toml(path)
+    for k in data:
+        if k not in SECTIONS:
+            raise ProblemError(f"unknown section; allowed: {', '.join(SECTIONS)}", file=file, key=k)
+    root = Reader(data, file, "")
+    about = root.get("about", dict, {})
+    mr = root.sub("model")
+    model_name = mr.get("name", str, choices=tuple(sorted(MODELS)))
+    opts = dict(mr.get("options", dict, {}))
+    try:
+        model = build_model(model_name, **opts)
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(f"invalid model options: {exc}", file=file, key="model.options") from None
+    pfile = mr.get("parameters", str, "default")
+    bundled = "/" not in pfile and not pfile.endswith(".toml")
+    ppath = model_file(model_name, pfile) if bundled else path.parent / pfile
+    params = load_parameters(ppath, model.parameters)
+    overrides = mr.get("set", dict, {})
+    if overrides:
+        specs = {s.name: s for s in model.parameters}
+        given = {n: params[n] for n in specs}
+        for dotted, entry in overrides.items():
+            if dotted not in specs:
+                raise ProblemError(
+                    f"unknown parameter; allowed: {', '.join(specs)}",
+                    file=file,
+                    key=f"model.set.{dotted}",
+                )
+            given[dotted] = parse_quantity(entry, specs[dotted], file=file)
+        params = ParameterSet(model.parameters, given, source=file, sources=params.sources)
+    mr.finish()
+
+    law: ControlLaw = ConstantControls()
+    if "control" in data:
+        law = read_law(root.sub("control"), model)
+
+    eqr = root.sub("equilibrium", {})
+    quirk = eqr.get("laksa_quirk", bool, False)
+    eqr.finish()
+
+    ir = root.sub("initial_state", {})
+    initial: dict[str, Any] = {
+        "from": ir.get("from", str, "equilibrium", choices=("equilibrium", "laksa_state"))
+    }
+    if initial["from"] == "laksa_state":
+        vec = ir.get("laksa_state", list)
+        n = model.n_states + len(law.state_names)
+        if len(vec) != n or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vec):
+            raise ProblemError(f"expected a list of {n} numbers", file=file, key="initial_state.laksa_state")
+        initial["laksa_state"] = [float(v) for v in vec]
+    ir.finish()
+
+    T = model.reference_scales(params.vector())[1]
+    sr = root.sub("simulation", {})
+
+    def tau_value(k: str, default: float) -> float:
+        if k not in sr.data:
+            sr.used.add(k)
+            return default
+        sub = sr.sub(k)
+        val = sub.number("value", positive=True, minimum=0.0)
+        unit = sub.get("unit", str, choices=TIME_UNITS)
+        sub.finish()
+        return val if unit == "tau" else val / T
+
+    tau_end = tau_value("end", 10.0)
+    tau_step = tau_value("step", 0.01)
+    try:
+        sim_opts = SimulationOptions(
+            method=sr.get("method", str, "cvodes", choices=("cvodes", "idas")),
+            rtol=sr.number("rtol", 1e-8, positive=True, minimum=0.0),
+            atol=sr.number("atol", 1e-10, positive=True, minimum=0.0),
+        )
+    except ValueError as exc:
+        raise ProblemError(str(exc), file=file, key="simulation") from None
+    sr.finish()
+    expected = root.get("expected", dict, {})
+    problem_name = name if _resolve(name) and not Path(name).suffix else path.stem
+    return Problem(
+        name=problem_name,
+        model=model,
+        parameters=params,
+        law=law,
+        file=file,
+        about=dict(about),
+        laksa_quirk=quirk,
+        initial=initial,
+        tau_end=tau_end,
+        tau_step=tau_step,
+        sim_options=sim_opts,
+        expected=dict(expected),
+    )

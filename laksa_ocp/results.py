@@ -1,0 +1,284 @@
+"""Result objects: named access, SI units, interpolation, open-format save/load.
+
+Files are ``.npz`` archives of plain arrays plus one JSON metadata entry (names, units,
+descriptions); they load with ``allow_pickle=False`` in any NumPy-capable tool.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT_VERSION = 1
+
+
+@dataclass
+class Trajectory:
+    """A simulated trajectory.
+
+    Attributes
+    ----------
+    tau
+        Dimensionless time, shape ``(nt,)``.
+    y
+        Closed-loop state in LAKSA's order and scaling, shape ``(nt, nx)``.
+    state_names
+        Names of the columns of ``y``.
+    time_scale
+        Seconds per unit of ``tau``.
+    signals
+        Named SI series: states, controls and model outputs, each ``(nt,)`` or
+        ``(nt, k)``.
+    units, descriptions
+        Per signal.
+    status
+        ``"completed"``, ``"ground_contact"``, ``"non_finite"`` or ``"integrator_failure"``.
+    message
+        Human-readable report of how the integration ended.
+    meta
+        Free metadata (problem name, integrator settings, timings...).
+    """
+
+    tau: np.ndarray
+    y: np.ndarray
+    state_names: list[str]
+    time_scale: float
+    signals: dict[str, np.ndarray]
+    units: dict[str, str]
+    descriptions: dict[str, str] = field(default_factory=dict)
+    status: str = "completed"
+    message: str = ""
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def t(self) -> np.ndarray:
+        """Physical time [s]."""
+        return self.tau * self.time_scale
+
+    @property
+    def completed(self) -> bool:
+        return self.status == "completed"
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.signals)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"no signal '{name}'; available: {', '.join(self.signals)}") from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.signals
+
+    def __len__(self) -> int:
+        return len(self.tau)
+
+    def at(self, t: float | np.ndarray) -> dict[str, np.ndarray]:
+        """All signals linearly interpolated at physical time(s) ``t`` [s]."""
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        out = {}
+        for k, v in self.signals.items():
+            if v.ndim == 1:
+                out[k] = np.interp(tt, self.t, v)
+            else:
+                out[k] = np.stack([np.interp(tt, self.t, v[:, j]) for j in range(v.shape[1])], axis=1)
+            if np.ndim(t) == 0:
+                out[k] = out[k][0]
+        return out
+
+    def to_dataframe(self):
+        """A :class:`pandas.DataFrame` (vector signals split into ``name[i]`` columns)."""
+        import pandas as pd  # optional dependency
+
+        cols: dict[str, np.ndarray] = {"t": self.t}
+        for k, v in self.signals.items():
+            if v.ndim == 1:
+                cols[k] = v
+            else:
+                for j in range(v.shape[1]):
+                    cols[f"{k}[{j}]"] = v[:, j]
+        return pd.DataFrame(cols)
+
+    # -- persistence -----------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write an ``.npz`` file (arrays + JSON metadata, no pickle)."""
+        path = Path(path)
+        meta = {
+            "format": "laksa-ocp trajectory",
+            "version": FORMAT_VERSION,
+            "state_names": self.state_names,
+            "time_scale": self.time_scale,
+            "units": self.units,
+            "descriptions": self.descriptions,
+            "status": self.status,
+            "message": self.message,
+            "signal_names": list(self.signals),
+            "meta": self.meta,
+        }
+        arrays = {f"signal/{k}": np.asarray(v) for k, v in self.signals.items()}
+        np.savez_compressed(
+            path,
+            tau=self.tau,
+            y=self.y,
+            metadata=np.frombuffer(json.dumps(meta, default=_json_default).encode(), dtype=np.uint8),
+            **arrays,
+        )
+        return path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        """Read a file written by :meth:`save`."""
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(bytes(data["metadata"]).decode())
+            signals = {k: data[f"signal/{k}"] for k in meta["signal_names"]}
+            return cls(
+                tau=data["tau"],
+                y=data["y"],
+                state_names=meta["state_names"],
+                time_scale=meta["time_scale"],
+                signals=signals,
+                units=meta["units"],
+                descriptions=meta["descriptions"],
+                status=meta["status"],
+                message=meta["message"],
+                meta=meta["meta"],
+            )
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    return str(obj)
+
+
+@dataclass
+class Mode:
+    """One eigen-mode of a linearisation."""
+
+    eigenvalue: complex  # dimensionless
+    eigenvalue_si: complex  # 1/s
+    frequency: float  # natural frequency |lambda| [rad/s]
+    damping: float  # -Re/|lambda|
+    time_constant: float  # -1/Re [s] (inf for Re = 0; negative if unstable)
+    dominant_states: list[tuple[str, float]]  # (name, relative weight)
+
+    @property
+    def stable(self) -> bool:
+        return self.eigenvalue.real < 0
+
+
+@dataclass
+class Equilibrium:
+    """An equilibrium (trim) state and its linear stability.
+
+    Attributes
+    ----------
+    y
+        State in LAKSA's order and scaling.
+    controls
+        Dimensionless control vector used.
+    state_names, control_names
+        Names.
+    residual
+        Infinity norm of ``dy/dtau`` at ``y``.
+    iterations
+        Newton iterations.
+    eigenvalues
+        Eigenvalues of the exact Jacobian (dimensionless, complex).
+    modes
+        Mode table (see :class:`Mode`).
+    outputs
+        Model outputs at the equilibrium, SI.
+    units
+        Units of ``outputs``.
+    jacobian
+        ``d(dy/dtau)/dy`` at the equilibrium (dimensionless).
+    statespace
+        ``control.StateSpace`` (dimensionless time) with named states and inputs.
+    time_scale
+        Seconds per unit of tau.
+    """
+
+    y: np.ndarray
+    controls: np.ndarray
+    state_names: list[str]
+    control_names: list[str]
+    residual: float
+    iterations: int
+    eigenvalues: np.ndarray
+    modes: list[Mode]
+    outputs: dict[str, Any]
+    units: dict[str, str]
+    jacobian: np.ndarray
+    statespace: Any
+    time_scale: float
+    history: list[float] = field(default_factory=list)
+
+    @property
+    def stable(self) -> bool:
+        """True if every eigenvalue has a negative real part."""
+        return bool(np.all(self.eigenvalues.real < 0))
+
+    def state(self) -> dict[str, float]:
+        """States by name (angles in rad, rates in rad/s)."""
+        n = len(self.y)
+        out = {}
+        for k, name in enumerate(self.state_names[:n]):
+            scale = 1.0 / self.time_scale if name.endswith("_dot") else 1.0
+            out[name] = float(self.y[k] * scale)
+        return out
+
+    def modes_table(self) -> str:
+        """The modes as a plain-text table."""
+        return format_modes(self.modes)
+
+    def summary(self) -> str:
+        """Equilibrium in physical units and the modes table."""
+        lines = ["Equilibrium state:"]
+        for name, v in self.state().items():
+            unit = "deg/s" if name.endswith("_dot") else "deg"
+            lines.append(f"  {name:<14s} {np.degrees(v):14.8f} {unit}")
+        lines.append(f"  residual |dy/dtau|_inf = {self.residual:.2e} ({self.iterations} Newton steps)")
+        lines.append("Outputs:")
+        for k, v in self.outputs.items():
+            unit = self.units.get(k, "")
+            if np.ndim(v) == 0:
+                if unit == "rad":
+                    lines.append(f"  {k:<22s} {np.degrees(float(v)):14.6f} deg")
+                else:
+                    lines.append(f"  {k:<22s} {float(v):14.6f} {unit}")
+        verdict = "STABLE" if self.stable else "UNSTABLE"
+        lines.append(f"Linear stability: {verdict}")
+        lines.append(self.modes_table())
+        return "\n".join(lines)
+
+
+def format_modes(modes: list[Mode]) -> str:
+    """Plain-text modes table."""
+    head = (
+        f"{'#':>3} {'eigenvalue (dimensionless)':>30} {'eigenvalue [1/s]':>28} {'freq [rad/s]':>12} "
+        f"{'damping':>8} {'T [s]':>10}  dominant states"
+    )
+    rows = [head, "-" * len(head)]
+    for i, m in enumerate(modes, start=1):
+        lam, ls = m.eigenvalue, m.eigenvalue_si
+        dom = ", ".join(f"{n} {w:.2f}" for n, w in m.dominant_states)
+        rows.append(
+            f"{i:>3} {lam.real:>14.7g} {lam.imag:>+14.7g}j {ls.real:>13.6g} {ls.imag:>+13.6g}j "
+            f"{m.frequency:>12.5g} {m.damping:>8.4f} {m.time_constant:>10.4g}  {dom}"
+        )
+    return "\n".join(rows)
+
+
+def as_plain(obj: Mapping[str, Any]) -> dict[str, Any]:
+    """JSON-friendly copy of a mapping of numbers/arrays."""
+    return {k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in obj.items()}

@@ -1,0 +1,237 @@
+"""Time integration of a closed-loop system with CasADi's SUNDIALS integrators.
+
+The integration advances in chunks of output points; between chunks the state is
+checked, so the run stops with a clear status on a non-finite state, on ground contact
+(model output ``altitude`` <= 0) or on an integrator failure, and the trajectory computed
+so far is kept.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .quantities import quantity
+from .results import Trajectory
+from .system import System
+
+INTEGRATORS = ("cvodes", "idas")
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """Integrator settings.
+
+    Attributes
+    ----------
+    method
+        ``"cvodes"`` (BDF, default) or ``"idas"``.
+    rtol, atol
+        Relative and absolute tolerances.
+    max_steps
+        Maximum internal steps per output chunk.
+    chunk
+        Output points per integrator call (events are checked between calls).
+    stop_on_ground
+        Stop when the output ``altitude`` (if the model has it) becomes <= 0.
+    linear_multistep
+        ``"bdf"`` (stiff) or ``"adams"`` (CVODES only).
+    """
+
+    method: str = "cvodes"
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    max_steps: int = 200_000
+    chunk: int = 100
+    stop_on_ground: bool = True
+    linear_multistep: str = "bdf"
+
+    def __post_init__(self) -> None:
+        if self.method not in INTEGRATORS:
+            raise ValueError(f"method must be one of {INTEGRATORS}, got {self.method!r}")
+        if not (0 < self.rtol < 1 and 0 < self.atol < 1):
+            raise ValueError("rtol and atol must be in (0, 1)")
+        if self.chunk < 1:
+            raise ValueError("chunk must be >= 1")
+
+
+class _ChunkIntegrators:
+    """Integrators over relative output grids, cached by grid shape."""
+
+    def __init__(self, system: System, options: SimulationOptions):
+        self.options = options
+        n_p = system.model.n_parameters
+        x = ca.SX.sym("x", system.n_states)
+        pp = ca.SX.sym("pp", n_p + 1)
+        tl = ca.SX.sym("t")
+        f = system.rhs(pp[n_p] + tl, x, pp[:n_p])
+        self.dae = {"x": x, "p": pp, "t": tl, "ode": f}
+        self.cache: dict[tuple, ca.Function] = {}
+
+    def get(self, rel_grid: np.ndarray) -> ca.Function:
+        key = tuple(np.round(rel_grid, 12))
+        if key not in self.cache:
+            o = self.options
+            opts = {
+                "abstol": o.atol,
+                "reltol": o.rtol,
+                "max_num_steps": o.max_steps,
+                "print_stats": False,
+            }
+            if o.method == "cvodes":
+                opts["linear_multistep_method"] = o.linear_multistep
+            self.cache[key] = ca.integrator("sim", o.method, self.dae, 0.0, list(rel_grid), opts)
+        return self.cache[key]
+
+
+def simulate(
+    system: System,
+    p: np.ndarray,
+    x0: np.ndarray,
+    tau: np.ndarray,
+    options: SimulationOptions | None = None,
+    *,
+    progress: Callable[[float], None] | None = None,
+    meta: dict | None = None,
+) -> Trajectory:
+    """Integrate ``system`` from ``x0`` over the dimensionless output grid ``tau``.
+
+    Parameters
+    ----------
+    system
+        Closed-loop system.
+    p
+        Parameter vector (SI, model order).
+    x0
+        Initial closed-loop state (LAKSA order and scaling) at ``tau[0]``.
+    tau
+        Increasing output times (dimensionless), ``tau[0]`` is the initial time.
+    options
+        Integrator settings.
+    progress
+        Called with the fraction done after each chunk.
+    meta
+        Extra metadata stored in the trajectory.
+
+    Returns
+    -------
+    Trajectory
+        With ``status`` ``"completed"`` or the reason it stopped early; the signals
+        cover the part computed.
+    """
+    options = options or SimulationOptions()
+    tau = np.asarray(tau, dtype=float)
+    x0 = np.asarray(x0, dtype=float).ravel()
+    p = np.asarray(p, dtype=float).ravel()
+    if tau.ndim != 1 or len(tau) < 2 or np.any(np.diff(tau) <= 0):
+        raise ValueError("tau must be an increasing 1-D grid with at least two points")
+    if x0.size != system.n_states:
+        raise ValueError(f"x0 has {x0.size} entries, system has {system.n_states} states")
+    if not np.all(np.isfinite(x0)):
+        raise ValueError("x0 is not finite")
+    chunks = _ChunkIntegrators(system, options)
+    has_altitude = options.stop_on_ground and "altitude" in system.model.output_names
+    alt_index = system.model.output_names.index("altitude") if has_altitude else -1
+
+    X = [x0]
+    status, message = "completed", f"integrated to tau = {tau[-1]:g}"
+    k = 0
+    t_start = _time.perf_counter()
+    while k < len(tau) - 1:
+        end = min(k + options.chunk, len(tau) - 1)
+        rel = tau[k + 1 : end + 1] - tau[k]
+        F = chunks.get(rel)
+        try:
+            res = F(x0=X[-1], p=np.append(p, tau[k]))
+        except RuntimeError as exc:
+            status = "integrator_failure"
+            last = str(exc).strip().splitlines()[-1] if str(exc).strip() else "unknown error"
+            message = f"{options.method} failed after tau = {tau[k]:g}: {last}"
+            break
+        xs = np.asarray(res["xf"]).T  # (m, nx)
+        bad = ~np.all(np.isfinite(xs), axis=1)
+        stop_at = None
+        if bad.any():
+            stop_at = int(np.argmax(bad))
+            status, message = "non_finite", f"state became non-finite at tau = {tau[k + 1 + stop_at]:g}"
+        if has_altitude:
+            m = xs.shape[0] if stop_at is None else stop_at
+            if m > 0:
+                alt = np.asarray(
+                    system.outputs.map(m)(tau[k + 1 : k + 1 + m], xs[:m].T, np.tile(p, (m, 1)).T)[alt_index]
+                ).ravel()
+                low = np.nonzero(alt <= 0)[0]
+                if low.size:
+                    stop_at = int(low[0]) + 1  # keep the first point at or below ground
+                    status = "ground_contact"
+                    message = f"ground contact (altitude <= 0) at tau = {tau[k + stop_at]:g}"
+        if stop_at is not None:
+            X.extend(xs[:stop_at])
+            break
+        X.extend(xs)
+        k = end
+        if progress is not None:
+            progress((tau[k] - tau[0]) / (tau[-1] - tau[0]))
+    wall = _time.perf_counter() - t_start
+    Y = np.vstack(X)
+    taus = tau[: len(Y)]
+    info = {"integrator": options.method, "rtol": options.rtol, "atol": options.atol, "wall_time_s": wall}
+    info.update(meta or {})
+    return trajectory_from_states(system, p, taus, Y, status=status, message=message, meta=info)
+
+
+def trajectory_from_states(
+    system: System,
+    p: np.ndarray,
+    tau: np.ndarray,
+    Y: np.ndarray,
+    *,
+    status: str = "completed",
+    message: str = "",
+    meta: dict | None = None,
+) -> Trajectory:
+    """Build a :class:`Trajectory` with SI signals from closed-loop states."""
+    model = system.model
+    nt = len(tau)
+    P = np.tile(p, (nt, 1)).T
+    U = np.asarray(system.controls.map(nt)(tau, Y.T, P)).T.reshape(nt, -1)
+    outs = system.outputs.map(nt)(tau, Y.T, P)
+    outs = outs if isinstance(outs, (list, tuple)) else [outs]
+    signals: dict[str, np.ndarray] = {}
+    units: dict[str, str] = {}
+    desc: dict[str, str] = {}
+    T = model.reference_scales(p)[1]
+    for j, v in enumerate(model.states):
+        signals[v.name] = Y[:, j] * model.si_factor(v.quantity, p)
+        units[v.name], desc[v.name] = v.unit, v.description
+    law_quantities = system.law.state_quantities(model)
+    for j, name in enumerate(system.law.state_names):
+        q = quantity(law_quantities[j])
+        signals[name] = Y[:, model.n_states + j] * model.si_factor(q.name, p)
+        units[name], desc[name] = q.unit, "control-law state"
+    outputs_named = set(model.output_names)
+    for j, v in enumerate(model.controls):
+        if v.name in outputs_named:
+            continue  # the output of the same name carries it
+        signals[v.name] = U[:, j] * model.si_factor(v.quantity, p)
+        units[v.name], desc[v.name] = v.unit, v.description
+    for v, arr in zip(model.outputs, outs, strict=True):
+        a = np.asarray(arr).T.reshape(nt, v.size) * model.si_factor(v.quantity, p)
+        signals[v.name] = a[:, 0] if v.size == 1 else a
+        units[v.name], desc[v.name] = v.unit, v.description
+    return Trajectory(
+        tau=np.asarray(tau),
+        y=Y,
+        state_names=system.state_names,
+        time_scale=T,
+        signals=signals,
+        units=units,
+        descriptions=desc,
+        status=status,
+        message=message,
+        meta=meta or {},
+    )

@@ -1,0 +1,72 @@
+"""Linear stability from the exact AD Jacobian: state space, eigenvalues, modes."""
+
+from __future__ import annotations
+
+import casadi as ca
+import control
+import numpy as np
+
+from .model import Model
+from .results import Mode
+
+
+def jacobians(
+    model: Model, tau: float, y: np.ndarray, u: np.ndarray, p: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``A = dg/dy`` and ``B = dg/du`` at a point (dimensionless, exact)."""
+    ys = ca.SX.sym("y", model.n_states)
+    us = ca.SX.sym("u", model.n_controls)
+    g = model.ode(tau, ys, us, p)
+    f = ca.Function("AB", [ys, us], [ca.jacobian(g, ys), ca.jacobian(g, us)])
+    A, B = f(y, u)
+    return np.asarray(A), np.asarray(B)
+
+
+def state_space(model: Model, A: np.ndarray, B: np.ndarray) -> control.StateSpace:
+    """Named ``control.StateSpace`` (dimensionless time; outputs = states)."""
+    n = model.n_states
+    return control.ss(
+        A,
+        B,
+        np.eye(n),
+        np.zeros((n, B.shape[1])),
+        states=model.state_names,
+        inputs=model.control_names,
+        outputs=model.state_names,
+        name=model.name,
+    )
+
+
+def modes(
+    A: np.ndarray, state_names: list[str], time_scale: float, n_dominant: int = 3
+) -> tuple[np.ndarray, list[Mode]]:
+    """Eigenvalues (sorted by real part, descending) and the modes table.
+
+    The dominant states of a mode are those with the largest eigenvector components,
+    with coordinate and rate of the same variable merged (weights sum to 1).
+    """
+    lam, V = np.linalg.eig(A)
+    order = np.lexsort((-lam.imag, -lam.real))
+    lam, V = lam[order], V[:, order]
+    base = [n[:-4] if n.endswith("_dot") else n for n in state_names]
+    groups = list(dict.fromkeys(base))
+    out = []
+    for k in range(len(lam)):
+        w = np.abs(V[:, k]) ** 2
+        gw = np.array([w[[i for i, b in enumerate(base) if b == g]].sum() for g in groups])
+        gw = gw / gw.sum() if gw.sum() > 0 else gw
+        top = np.argsort(-gw)[:n_dominant]
+        dom = [(groups[i], float(gw[i])) for i in top if gw[i] > 0.05]
+        ls = lam[k] / time_scale
+        mag = abs(ls)
+        out.append(
+            Mode(
+                eigenvalue=complex(lam[k]),
+                eigenvalue_si=complex(ls),
+                frequency=float(mag),
+                damping=float(-ls.real / mag) if mag > 0 else 0.0,
+                time_constant=float(-1.0 / ls.real) if ls.real != 0 else float("inf"),
+                dominant_states=dom,
+            )
+        )
+    return lam, out

@@ -1,0 +1,209 @@
+"""Equilibrium (trim) states by exact Newton on the AD Jacobian.
+
+The residual is the full right-hand side ``dy/dtau = g(tau0, y, u, p)`` with constant
+controls, so every state is an unknown (the rates come out zero). The Jacobian is the
+exact CasADi one (sparse), the Newton step uses a backtracking line search on the
+residual norm when a full step does not decrease it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .exceptions import ConvergenceError
+from .model import Model
+from .results import Equilibrium
+
+
+@dataclass(frozen=True)
+class TrimOptions:
+    """Newton settings.
+
+    Attributes
+    ----------
+    tol
+        Converged when ``|g|_inf <= tol``. The KiteSurf mass matrix is ill-conditioned
+        (eigenvalues 1.6e-5 to 1.2), so round-off floors the residual near 1e-11.
+    max_iter
+        Maximum Newton steps.
+    line_search
+        Halve the step (down to ``min_step``) while the residual does not decrease.
+    stall_tol
+        If a step changes ``y`` by less than this (relative), stop; accepted as
+        converged when the residual is below ``stall_accept``.
+    """
+
+    tol: float = 1e-11
+    max_iter: int = 100
+    line_search: bool = True
+    min_step: float = 1e-4
+    stall_tol: float = 1e-14
+    stall_accept: float = 1e-8
+
+
+@dataclass
+class TrimResult:
+    """Raw Newton result."""
+
+    y: np.ndarray
+    residual: float
+    iterations: int
+    history: list[float]
+
+
+def residual_functions(model: Model, tau0: float = 0.0) -> tuple[ca.Function, ca.Function]:
+    """Residual ``g(y, u, p)`` and its sparse Jacobian ``dg/dy`` at time ``tau0``."""
+    y = ca.SX.sym("y", model.n_states)
+    u = ca.SX.sym("u", model.n_controls)
+    p = ca.SX.sym("p", model.n_parameters)
+    g = model.ode(tau0, y, u, p)
+    res = ca.Function("trim_residual", [y, u, p], [g])
+    jac = ca.Function("trim_jacobian", [y, u, p], [ca.jacobian(g, y)])
+    return res, jac
+
+
+def newton(
+    residual: ca.Function,
+    jacobian: ca.Function,
+    y0: np.ndarray,
+    args: tuple,
+    options: TrimOptions | None = None,
+) -> TrimResult:
+    """Exact Newton on ``residual(y, *args) = 0``.
+
+    Raises
+    ------
+    ConvergenceError
+        If the iteration does not converge; ``last_iterate`` holds the last ``y``.
+    """
+    o = options or TrimOptions()
+    y = np.asarray(y0, dtype=float).copy()
+
+    def F(v):
+        return np.asarray(residual(v, *args)).ravel()
+
+    f = F(y)
+    nrm = float(np.max(np.abs(f)))
+    history = [nrm]
+    for it in range(o.max_iter + 1):
+        if nrm <= o.tol:
+            return TrimResult(y, nrm, it, history)
+        if it == o.max_iter:
+            break
+        J = jacobian(y, *args)
+        Js = sp.csc_matrix(J.sparse()) if hasattr(J, "sparse") else sp.csc_matrix(np.asarray(J))
+        try:
+            step = spla.spsolve(Js, -f) if Js.shape[0] > 50 else np.linalg.solve(Js.toarray(), -f)
+        except (np.linalg.LinAlgError, RuntimeError) as exc:
+            raise ConvergenceError(
+                f"singular Jacobian at Newton step {it} (|g|_inf = {nrm:.3e}): {exc}",
+                last_iterate=y,
+                stats={"history": history},
+            ) from None
+        if not np.all(np.isfinite(step)):
+            raise ConvergenceError(
+                f"singular Jacobian at Newton step {it} (|g|_inf = {nrm:.3e})",
+                last_iterate=y,
+                stats={"history": history},
+            )
+        a = 1.0
+        while True:
+            y_new = y + a * step
+            f_new = F(y_new)
+            nrm_new = float(np.max(np.abs(f_new))) if np.all(np.isfinite(f_new)) else np.inf
+            if not o.line_search or nrm_new < nrm or a <= o.min_step:
+                break
+            a *= 0.5
+        small = np.max(np.abs(a * step)) <= o.stall_tol * (1 + np.max(np.abs(y)))
+        y, f, nrm = y_new, f_new, nrm_new
+        history.append(nrm)
+        if small:
+            if nrm <= o.stall_accept:
+                return TrimResult(y, nrm, it + 1, history)
+            break
+    raise ConvergenceError(
+        f"Newton did not converge: |g|_inf = {nrm:.3e} after {len(history) - 1} steps (tolerance {o.tol:g})",
+        last_iterate=y,
+        stats={"history": history},
+    )
+
+
+def trim(
+    model: Model,
+    p: np.ndarray,
+    u: np.ndarray,
+    guess: np.ndarray | None = None,
+    *,
+    tau0: float = 0.0,
+    options: TrimOptions | None = None,
+) -> TrimResult:
+    """Equilibrium of ``model`` for constant controls ``u``.
+
+    Parameters
+    ----------
+    model
+        The model.
+    p
+        Parameter vector (SI).
+    u
+        Control vector (dimensionless, model order), including its rates; an
+        equilibrium proper has zero rates.
+    guess
+        Initial state; default ``model.trim_guess``.
+    tau0
+        Time at which the right-hand side is evaluated (matters only for
+        time-dependent wind).
+    """
+    res, jac = residual_functions(model, tau0)
+    y0 = np.asarray(model.trim_guess if guess is None else guess, dtype=float)
+    if y0.size != model.n_states:
+        raise ValueError(f"guess has {y0.size} entries, model has {model.n_states} states")
+    return newton(res, jac, y0, (np.asarray(u, float), np.asarray(p, float)), options)
+
+
+def equilibrium(
+    model: Model,
+    p: np.ndarray,
+    u: np.ndarray,
+    guess: np.ndarray | None = None,
+    *,
+    tau0: float = 0.0,
+    options: TrimOptions | None = None,
+) -> Equilibrium:
+    """Equilibrium of ``model`` for controls ``u`` with its linear stability.
+
+    Returns
+    -------
+    Equilibrium
+        State, eigenvalues and modes of the exact Jacobian, named ``StateSpace``,
+        outputs in SI.
+    """
+    from .stability import jacobians, modes, state_space
+
+    p = np.asarray(p, float)
+    u = np.asarray(u, float)
+    r = trim(model, p, u, guess, tau0=tau0, options=options)
+    A, B = jacobians(model, tau0, r.y, u, p)
+    T = model.reference_scales(p)[1]
+    lam, mode_list = modes(A, model.state_names, T)
+    return Equilibrium(
+        y=r.y,
+        controls=u,
+        state_names=model.state_names,
+        control_names=model.control_names,
+        residual=r.residual,
+        iterations=r.iterations,
+        eigenvalues=lam,
+        modes=mode_list,
+        outputs=model.evaluate_outputs(tau0, r.y, u, p),
+        units={v.name: v.unit for v in model.outputs},
+        jacobian=A,
+        statespace=state_space(model, A, B),
+        time_scale=T,
+        history=r.history,
+    )
