@@ -15,6 +15,9 @@ Format (every key is checked; unknown keys are errors)::
     ...                           see the law readers below
     [equilibrium]
     laksa_quirk = false           true: keep the law's control rates at tau = 0 (LAKSA)
+    [equilibrium.laksa_solve]     optional: LAKSA's own unknowns/equations (subset trim,
+    free_states = [...]           see laksa_ocp.trim), used when laksa_quirk is true
+    residuals = [...]
     [initial_state]
     from = "equilibrium" | "laksa_state"
     laksa_state = [...]           LAKSA's dimensionless state vector (closed-loop order)
@@ -27,7 +30,7 @@ Format (every key is checked; unknown keys are errors)::
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -41,14 +44,24 @@ from .exceptions import ProblemError
 from .law_readers import read_law
 from .model import Model
 from .parameters import ParameterSet, load_parameters, parse_quantity, read_toml
+from .plotting import Panel
 from .resources import data_dir, model_file
 from .results import Equilibrium, Trajectory
 from .simulate import SimulationOptions, simulate
 from .system import System
 from .toml_reader import TIME_UNITS, Reader
-from .trim import TrimOptions, equilibrium
+from .trim import TrimOptions, equilibrium, subset_residual_functions
 
-SECTIONS = ("about", "model", "control", "equilibrium", "initial_state", "simulation", "expected")
+SECTIONS = (
+    "about",
+    "model",
+    "control",
+    "equilibrium",
+    "initial_state",
+    "simulation",
+    "plots",
+    "expected",
+)
 
 
 @dataclass
@@ -65,12 +78,14 @@ class Problem:
     file: str | None = None
     about: dict[str, Any] = field(default_factory=dict)
     laksa_quirk: bool = False
+    laksa_solve: dict[str, tuple[str, ...]] | None = None
     initial: dict[str, Any] = field(default_factory=lambda: {"from": "equilibrium"})
     tau_end: float = 10.0
     tau_step: float = 0.01
     sim_options: SimulationOptions = field(default_factory=SimulationOptions)
     trim_options: TrimOptions = field(default_factory=TrimOptions)
     expected: dict[str, Any] = field(default_factory=dict)
+    plots: list[Panel] = field(default_factory=list)
 
     @property
     def p(self) -> np.ndarray:
@@ -117,6 +132,8 @@ class Problem:
         guess: np.ndarray | None = None,
         controls: Mapping[str, float] | None = None,
         tau0: float = 0.0,
+        free_states: Sequence[str] | None = None,
+        residuals: Sequence[str] | None = None,
     ) -> Equilibrium:
         """Equilibrium of the model and its linear stability.
 
@@ -131,12 +148,30 @@ class Problem:
             Constant controls in SI (overrides the law), e.g. ``{"bar_angle": 0.0436}``.
         tau0
             Time at which the law is frozen and the wind evaluated.
+        free_states, residuals
+            Subset trim (see :func:`laksa_ocp.trim.trim`). By default every state and
+            the full right-hand side, except with the LAKSA quirk (and no ``controls``)
+            when the problem has an ``[equilibrium.laksa_solve]`` table: then LAKSA's
+            unknowns and equations from that table.
         """
+        quirk = self.laksa_quirk if laksa_quirk is None else laksa_quirk
         if controls is not None:
             u = self.model.control_vector({**self.law.frozen_controls(self.model), **controls}, self.p)
         else:
-            u = self.equilibrium_controls(laksa_quirk=laksa_quirk, tau0=tau0)
-        return equilibrium(self.model, self.p, u, guess, tau0=tau0, options=self.trim_options)
+            u = self.equilibrium_controls(laksa_quirk=quirk, tau0=tau0)
+            if quirk and self.laksa_solve and free_states is None and residuals is None:
+                free_states = self.laksa_solve["free_states"]
+                residuals = self.laksa_solve["residuals"]
+        return equilibrium(
+            self.model,
+            self.p,
+            u,
+            guess,
+            tau0=tau0,
+            options=self.trim_options,
+            free_states=free_states,
+            residuals=residuals,
+        )
 
     def initial_state(self) -> np.ndarray:
         """Closed-loop initial state (LAKSA order and scaling)."""
@@ -247,6 +282,20 @@ def load_problem(name_or_path: str | Path) -> Problem:
 
     eqr = root.sub("equilibrium", {})
     quirk = eqr.get("laksa_quirk", bool, False)
+    laksa_solve = None
+    if "laksa_solve" in eqr.data:
+        ls = eqr.sub("laksa_solve")
+        laksa_solve = {}
+        for k in ("free_states", "residuals"):
+            v = ls.get(k, list)
+            if not all(isinstance(e, str) for e in v):
+                raise ProblemError("expected a list of strings", file=file, key=ls.key(k))
+            laksa_solve[k] = tuple(v)
+        ls.finish()
+        try:
+            subset_residual_functions(model, laksa_solve["free_states"], laksa_solve["residuals"])
+        except (KeyError, ValueError) as exc:
+            raise ProblemError(str(exc).strip("\"'"), file=file, key=ls.key("residuals")) from None
     eqr.finish()
 
     ir = root.sub("initial_state", {})
@@ -285,6 +334,14 @@ def load_problem(name_or_path: str | Path) -> Problem:
     except ValueError as exc:
         raise ProblemError(str(exc), file=file, key="simulation") from None
     sr.finish()
+    plots = []
+    for k, entry in enumerate(root.get("plots", list, [])):
+        pr = Reader(entry, file, f"plots[{k}]")
+        names = pr.get("signals", list)
+        if not names or not all(isinstance(n, str) for n in names):
+            raise ProblemError("expected a non-empty list of signal names", file=file, key=pr.key("signals"))
+        plots.append(Panel(pr.get("name", str), tuple(names), pr.get("title", str, "")))
+        pr.finish()
     expected = root.get("expected", dict, {})
     problem_name = name if _resolve(name) and not Path(name).suffix else path.stem
     return Problem(
@@ -295,9 +352,11 @@ def load_problem(name_or_path: str | Path) -> Problem:
         file=file,
         about=dict(about),
         laksa_quirk=quirk,
+        laksa_solve=laksa_solve,
         initial=initial,
         tau_end=tau_end,
         tau_step=tau_step,
         sim_options=sim_opts,
         expected=dict(expected),
+        plots=plots,
     )

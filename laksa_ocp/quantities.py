@@ -41,6 +41,7 @@ _QUANTITIES = [
     Quantity("moment", "N m", length=1, force=1),
     Quantity("energy", "J", length=1, force=1),
     Quantity("power", "W", length=1, time=-1, force=1),
+    Quantity("angular_momentum", "N m s", length=1, time=1, force=1),
     Quantity("mass", "kg", length=-1, time=2, force=1),
     Quantity("inertia", "kg m^2", length=1, time=2, force=1),
 ]

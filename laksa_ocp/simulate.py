@@ -40,15 +40,21 @@ class SimulationOptions:
         Stop when the output ``altitude`` (if the model has it) becomes <= 0.
     linear_multistep
         ``"bdf"`` (stiff) or ``"adams"`` (CVODES only).
+    linear_solver
+        CasADi linear solver of the Newton iterations. ``"csparse"`` (sparse LU) keeps
+        exact zeros exact, so a symmetric motion stays exactly symmetric; CasADi's
+        default ``"qr"`` mixes round-off into them, which an unstable lateral mode then
+        amplifies.
     """
 
     method: str = "cvodes"
     rtol: float = 1e-8
     atol: float = 1e-10
     max_steps: int = 200_000
-    chunk: int = 100
+    chunk: int = 500
     stop_on_ground: bool = True
     linear_multistep: str = "bdf"
+    linear_solver: str = "csparse"
 
     def __post_init__(self) -> None:
         if self.method not in INTEGRATORS:
@@ -81,6 +87,7 @@ class _ChunkIntegrators:
                 "reltol": o.rtol,
                 "max_num_steps": o.max_steps,
                 "print_stats": False,
+                "linear_solver": o.linear_solver,
             }
             if o.method == "cvodes":
                 opts["linear_multistep_method"] = o.linear_multistep
@@ -140,31 +147,35 @@ def simulate(
     X = [x0]
     status, message = "completed", f"integrated to tau = {tau[-1]:g}"
     k = 0
+    step_by_step = False  # after a failed chunk, redo it one output interval at a time
     t_start = _time.perf_counter()
     while k < len(tau) - 1:
-        end = min(k + options.chunk, len(tau) - 1)
+        end = min(k + (1 if step_by_step else options.chunk), len(tau) - 1)
         rel = tau[k + 1 : end + 1] - tau[k]
         F = chunks.get(rel)
         try:
             res = F(x0=X[-1], p=np.append(p, tau[k]))
         except RuntimeError as exc:
+            if not step_by_step and end > k + 1:
+                step_by_step = True
+                continue
             status = "integrator_failure"
-            last = str(exc).strip().splitlines()[-1] if str(exc).strip() else "unknown error"
-            message = f"{options.method} failed after tau = {tau[k]:g}: {last}"
+            text = str(exc).strip()
+            last = text.splitlines()[-1] if text else "unknown error"
+            message = f"{options.method} failed between tau = {tau[k]:g} and {tau[end]:g}: {last}"
             break
         xs = np.asarray(res["xf"]).T  # (m, nx)
-        bad = ~np.all(np.isfinite(xs), axis=1)
         stop_at = None
+        bad = ~np.all(np.isfinite(xs), axis=1)
         if bad.any():
             stop_at = int(np.argmax(bad))
             status, message = "non_finite", f"state became non-finite at tau = {tau[k + 1 + stop_at]:g}"
         if has_altitude:
             m = xs.shape[0] if stop_at is None else stop_at
             if m > 0:
-                alt = np.asarray(
-                    system.outputs.map(m)(tau[k + 1 : k + 1 + m], xs[:m].T, np.tile(p, (m, 1)).T)[alt_index]
-                ).ravel()
-                low = np.nonzero(alt <= 0)[0]
+                P = np.tile(p, (m, 1)).T
+                alt = np.asarray(system.outputs.map(m)(tau[k + 1 : k + 1 + m], xs[:m].T, P)[alt_index])
+                low = np.nonzero(alt.ravel() <= 0)[0]
                 if low.size:
                     stop_at = int(low[0]) + 1  # keep the first point at or below ground
                     status = "ground_contact"

@@ -1,13 +1,22 @@
 """Equilibrium (trim) states by exact Newton on the AD Jacobian.
 
-The residual is the full right-hand side ``dy/dtau = g(tau0, y, u, p)`` with constant
-controls, so every state is an unknown (the rates come out zero). The Jacobian is the
-exact CasADi one (sparse), the Newton step uses a backtracking line search on the
+By default the residual is the full right-hand side ``dy/dtau = g(tau0, y, u, p)`` with
+constant controls, so every state is an unknown (the rates come out zero). The Jacobian is
+the exact CasADi one (sparse), the Newton step uses a backtracking line search on the
 residual norm when a full step does not decrease it.
+
+A *subset trim* solves only some states (``free_states``; the others keep their guess
+values) for as many chosen equations (``residuals``). A residual is named either by a
+state, meaning that state's component of ``dy/dtau``, or by a model output,
+``"<output>"`` for a scalar or ``"<output>[k]"`` for component ``k`` (0-based) of a vector
+output. This reproduces equilibrium finders that fix some coordinates by symmetry or
+solve a reduced balance, e.g. LAKSA's KiteAcrobat one (``gamma, theta`` with zero
+generalised momenta, equations ``dp_gamma/dt = dp_theta/dt = 0``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -64,6 +73,85 @@ def residual_functions(model: Model, tau0: float = 0.0) -> tuple[ca.Function, ca
     g = model.ode(tau0, y, u, p)
     res = ca.Function("trim_residual", [y, u, p], [g])
     jac = ca.Function("trim_jacobian", [y, u, p], [ca.jacobian(g, y)])
+    return res, jac
+
+
+def _residual_expressions(
+    model: Model, tau0: float, y: ca.SX, u: ca.SX, p: ca.SX, residuals: Sequence[str]
+) -> ca.SX:
+    """The residual components named in ``residuals`` (see the module docstring)."""
+    g = model.ode(tau0, y, u, p)
+    outs = model.output_function(tau0, y, u, p)
+    outs = outs if isinstance(outs, (list, tuple)) else [outs]
+    by_output = dict(zip(model.output_names, outs, strict=True))
+    parts = []
+    for entry in residuals:
+        name, comp = entry, None
+        if entry.endswith("]") and "[" in entry:
+            name, _, idx = entry[:-1].partition("[")
+            try:
+                comp = int(idx)
+            except ValueError:
+                raise ValueError(f"residual '{entry}': component must be an integer") from None
+        if comp is None and name in model.state_names:
+            if name in by_output:
+                raise ValueError(f"residual '{entry}' is both a state and an output name")
+            parts.append(g[model.state_index(name)])
+            continue
+        if name not in by_output:
+            raise ValueError(
+                f"residual '{entry}' is neither a state ({', '.join(model.state_names)}) "
+                f"nor an output of model '{model.name}'"
+            )
+        expr = by_output[name]
+        size = model.output(name).size
+        if comp is None:
+            if size != 1:
+                raise ValueError(f"residual '{entry}': output has {size} components, give '{name}[k]'")
+            comp = 0
+        if not 0 <= comp < size:
+            raise ValueError(f"residual '{entry}': component outside 0..{size - 1}")
+        parts.append(ca.vec(expr)[comp])
+    return ca.vertcat(*parts)
+
+
+def subset_residual_functions(
+    model: Model,
+    free_states: Sequence[str],
+    residuals: Sequence[str] | None = None,
+    tau0: float = 0.0,
+) -> tuple[ca.Function, ca.Function]:
+    """Residual ``r(x, y_base, u, p)`` of a subset trim and its Jacobian ``dr/dx``.
+
+    Parameters
+    ----------
+    model
+        The model.
+    free_states
+        Names of the unknown states ``x``; the others are taken from ``y_base``.
+    residuals
+        Equations (state names or output components, see the module docstring);
+        default: the ``dy/dtau`` components of the free states. As many as free states.
+    tau0
+        Time at which the residual is evaluated.
+    """
+    free = list(free_states)
+    for n in free:
+        model.state_index(n)
+    if len(set(free)) != len(free):
+        raise ValueError("free_states has repeated names")
+    eqs = list(free if residuals is None else residuals)
+    if len(eqs) != len(free):
+        raise ValueError(f"{len(eqs)} residual(s) for {len(free)} free state(s): the system must be square")
+    x = ca.SX.sym("x", len(free))
+    y_base = ca.SX.sym("y_base", model.n_states)
+    u = ca.SX.sym("u", model.n_controls)
+    p = ca.SX.sym("p", model.n_parameters)
+    idx = [model.state_index(n) for n in free]
+    y = ca.vertcat(*[x[idx.index(i)] if i in idx else y_base[i] for i in range(model.n_states)])
+    r = _residual_expressions(model, tau0, y, u, p, eqs)
+    res = ca.Function("subset_trim_residual", [x, y_base, u, p], [r])
+    jac = ca.Function("subset_trim_jacobian", [x, y_base, u, p], [ca.jacobian(r, x)])
     return res, jac
 
 
@@ -141,6 +229,8 @@ def trim(
     *,
     tau0: float = 0.0,
     options: TrimOptions | None = None,
+    free_states: Sequence[str] | None = None,
+    residuals: Sequence[str] | None = None,
 ) -> TrimResult:
     """Equilibrium of ``model`` for constant controls ``u``.
 
@@ -158,12 +248,29 @@ def trim(
     tau0
         Time at which the right-hand side is evaluated (matters only for
         time-dependent wind).
+    options
+        Newton settings.
+    free_states, residuals
+        Subset trim (see the module docstring): solve only ``free_states`` (the other
+        states keep their ``guess`` values) for the equations ``residuals``. ``None``
+        (default) for both: every state, full right-hand side. ``residuals`` alone
+        selects equations for all the states.
     """
-    res, jac = residual_functions(model, tau0)
     y0 = np.asarray(model.trim_guess if guess is None else guess, dtype=float)
     if y0.size != model.n_states:
         raise ValueError(f"guess has {y0.size} entries, model has {model.n_states} states")
-    return newton(res, jac, y0, (np.asarray(u, float), np.asarray(p, float)), options)
+    u = np.asarray(u, float)
+    p = np.asarray(p, float)
+    if free_states is None and residuals is None:
+        res, jac = residual_functions(model, tau0)
+        return newton(res, jac, y0, (u, p), options)
+    free = list(model.state_names if free_states is None else free_states)
+    res, jac = subset_residual_functions(model, free, residuals, tau0)
+    idx = [model.state_index(n) for n in free]
+    r = newton(res, jac, y0[idx], (y0, u, p), options)
+    y = y0.copy()
+    y[idx] = r.y
+    return TrimResult(y, r.residual, r.iterations, r.history)
 
 
 def equilibrium(
@@ -174,8 +281,14 @@ def equilibrium(
     *,
     tau0: float = 0.0,
     options: TrimOptions | None = None,
+    free_states: Sequence[str] | None = None,
+    residuals: Sequence[str] | None = None,
 ) -> Equilibrium:
     """Equilibrium of ``model`` for controls ``u`` with its linear stability.
+
+    Arguments as :func:`trim`. After a subset trim ``residual`` is the norm of the
+    equations solved; the Jacobian and eigenvalues are always those of the full
+    right-hand side at the solution.
 
     Returns
     -------
@@ -187,7 +300,7 @@ def equilibrium(
 
     p = np.asarray(p, float)
     u = np.asarray(u, float)
-    r = trim(model, p, u, guess, tau0=tau0, options=options)
+    r = trim(model, p, u, guess, tau0=tau0, options=options, free_states=free_states, residuals=residuals)
     A, B = jacobians(model, tau0, r.y, u, p)
     T = model.reference_scales(p)[1]
     lam, mode_list = modes(A, model.state_names, T)
