@@ -90,6 +90,10 @@ class Model:
         ``Function(p) -> (length, time, force)``: the reference scales in SI.
     energy
         ``Function(t, y, u, p) -> (kinetic, potential)`` or ``None``.
+    output_function_implicit
+        ``Function(t, y, u, p, ydot) -> outputs`` or ``None``: the outputs with the state
+        derivative given instead of solved for (collocation passes the polynomial's
+        derivative, so no mass matrix is factorised inside the NLP).
     n_coordinates
         Number of generalised coordinates ``q`` when ``y = [q; qdot]``, else 0.
     nominal_controls
@@ -112,6 +116,7 @@ class Model:
     output_function: ca.Function
     scales: ca.Function
     energy: ca.Function | None = None
+    output_function_implicit: ca.Function | None = None
     n_coordinates: int = 0
     nominal_controls: Mapping[str, float] = field(default_factory=dict)
     trim_guess: tuple[float, ...] = ()
@@ -149,6 +154,9 @@ class Model:
                     )
         if self.ode.size1_out(0) != self.n_states:
             raise ModelError(f"model '{self.name}': ode output size != number of states")
+        fi = self.output_function_implicit
+        if fi is not None and (fi.n_in() != 5 or fi.n_out() != len(self.outputs) or fi.has_free()):
+            raise ModelError(f"model '{self.name}': output_function_implicit must map (t, y, u, p, ydot)")
         if self.output_function.n_out() != len(self.outputs):
             raise ModelError(f"model '{self.name}': output function/outputs mismatch")
         for k, v in enumerate(self.outputs):

@@ -320,8 +320,11 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
     m_total = aero.moment + m_p + m_m
     Q = generalized_forces(qd, forces=[(f_total, v_G)], moments=[(m_total, omega)])
     eom = lagrange_equations(T_kin, U_pot, q, qd, Q)
-    qdd = eom.accelerations()
-    ydot = ca.vertcat(qd, qdd)
+    ydot = ca.vertcat(qd, eom.accelerations())
+    # post-processing takes the accelerations as an input: the explicit model feeds the
+    # solved ones, collocation the derivative of its polynomial
+    ydot_in = ca.SX.sym("ydot", 10)
+    qdd = ydot_in[5:]
 
     # --- post-processing -------------------------------------------------------------
     a_G_E = ca.jtimes(v_G_E, q, qd) + ca.jtimes(v_G_E, qd, qdd)
@@ -381,6 +384,10 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
         (Variable("tension_B+", "force", "tension of the elastic trailing line at B+"), T_p),
         (Variable("tension_B-", "force", "tension of the elastic trailing line at B-"), T_m),
         (Variable("tension_short_line", "force", "tension of the short line"), short_line),
+        (
+            Variable("line_pull", "force", "force of all four lines on the pilot, Earth axes (towards the kite)", 3),
+            -(F_Ap + F_Am + f_p_E + f_m_E),
+        ),
         (Variable("force_A+", "force", "leading-line force on the kite at A+, Earth axes", 3), F_Ap),
         (Variable("force_A-", "force", "leading-line force on the kite at A-, Earth axes", 3), F_Am),
         (Variable("force_B+", "force", "trailing-line force on the kite at B+, Earth axes", 3), f_p_E),
@@ -414,8 +421,12 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
     ode = ca.Function("kite_surf_ode", args, [ydot], names_in, ["ydot"])
     E = ca.diagcat(ca.SX.eye(5), eom.M)
     implicit = ca.Function("kite_surf_implicit", args, [E, ca.vertcat(qd, eom.F)], names_in, ["E", "f"])
+    out_names = [v.name for v, _ in outputs]
+    output_function_implicit = ca.Function(
+        "kite_surf_outputs_implicit", [*args, ydot_in], [e for _, e in outputs], [*names_in, "ydot"], out_names
+    )
     output_function = ca.Function(
-        "kite_surf_outputs", args, [e for _, e in outputs], names_in, [v.name for v, _ in outputs]
+        "kite_surf_outputs", args, output_function_implicit(*args, ydot), names_in, out_names
     )
     energy = ca.Function("kite_surf_energy", args, [T_kin, U_pot], names_in, ["kinetic", "potential"])
     L = p["lines.leading_length"]
@@ -438,6 +449,7 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
         output_function=output_function,
         scales=scales,
         energy=energy,
+        output_function_implicit=output_function_implicit,
         n_coordinates=5,
         nominal_controls={"power_ratio": 0.5, "bar_angle": 0.0},
         trim_guess=(0.0, math.pi / 4, 0.0, -math.pi / 6, 0.0, 0, 0, 0, 0, 0),

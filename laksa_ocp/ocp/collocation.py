@@ -1,0 +1,494 @@
+"""Direct collocation of an :class:`~laksa_ocp.ocp.spec.OcpSpec` on any model.
+
+The augmented state is ``x = [y; z]``: the model states and the control-chain states;
+the decisions per interval are the highest control derivatives ``v`` (piecewise
+constant). Dynamics enter through the model's implicit form ``E(y) ydot = f``:
+
+    [E 0; 0 I] (sum_r C[r, j] x_r) = h [f; zdot]   at each collocation point j,
+
+so no mass matrix is inverted. Time is dimensionless (tau), the horizon ``T`` a decision
+variable when free. One SX function per interval is mapped over the grid and called on
+MX, which keeps the NLP graph small and fast to build.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..model import Model
+from .chains import ControlChains
+from .scheme import CollocationScheme, collocation_scheme
+from .spec import OcpSpec
+from .terms import PointContext, TermImpl, build_term
+
+
+@dataclass
+class Guess:
+    """Initial guess: node values of the augmented state and the decisions.
+
+    ``X`` has shape ``(N, nx, d + 1)``, ``XN`` ``(nx,)``, ``V`` ``(N, nv)``, ``T`` the
+    horizon in tau units.
+    """
+
+    X: np.ndarray
+    XN: np.ndarray
+    V: np.ndarray
+    T: float
+
+
+@dataclass
+class _Block:
+    name: str
+    start: int
+    size: int
+
+
+@dataclass
+class Transcription:
+    """The NLP of an optimal-control problem (built on construction)."""
+
+    model: Model
+    p: np.ndarray
+    spec: OcpSpec
+    scheme: CollocationScheme = field(init=False)
+    chains: ControlChains = field(init=False)
+
+    def __post_init__(self) -> None:
+        m, spec = self.model, self.spec
+        self.p = np.asarray(self.p, float)
+        self.length, self.time_scale, self.force = m.reference_scales(self.p)
+        self.scheme = collocation_scheme(spec.collocation.degree, spec.collocation.scheme)
+        self.chains = ControlChains.of(m)
+        self.state_names = m.state_names + self.chains.state_names
+        self.decision_names = self.chains.decision_names
+        self.ny, self.nz = m.n_states, len(self.chains.state_names)
+        self.nx, self.nv = self.ny + self.nz, len(self.decision_names)
+        self.N, self.d = spec.collocation.intervals, spec.collocation.degree
+        self.fractions = np.asarray(spec.collocation.fractions())
+        self.terms: list[TermImpl] = [build_term(t.kind, t.options, m) for t in spec.objective]
+        self._validate()
+        self._build_point_function()
+        self._build_nlp()
+
+    # -- helpers -------------------------------------------------------------------
+    def si(self, quantity_name: str) -> float:
+        return self.model.si_factor(quantity_name, self.p)
+
+    def state_quantity(self, name: str) -> str:
+        if name in self.model.state_names:
+            return self.model.states[self.model.state_index(name)].quantity
+        return self.chains.quantity(name)
+
+    def _validate(self) -> None:
+        m, spec = self.model, self.spec
+        known = set(self.state_names) | set(self.decision_names) | set(m.output_names)
+        for b in spec.bounds:
+            if b.name not in known:
+                raise KeyError(f"bound on unknown variable '{b.name}'; states: {self.state_names}, "
+                               f"decisions: {self.decision_names}, outputs: see model.output_names")
+        for name in list(spec.initial) + list(spec.final) + ([spec.phase_fix[0]] if spec.phase_fix else []):
+            if name not in self.state_names:
+                raise KeyError(f"boundary condition on unknown state '{name}'")
+        for c in list(spec.free_controls) + list(spec.fixed_controls):
+            if c not in [ch[0] for ch in self.chains.chains]:
+                raise KeyError(f"'{c}' is not a base control of model '{m.name}'")
+
+    # -- symbolic pieces -----------------------------------------------------------
+    def _build_point_function(self) -> None:
+        m = self.model
+        tau = ca.SX.sym("tau")
+        x = ca.SX.sym("x", self.nx)
+        v = ca.SX.sym("v", self.nv)
+        xdot = ca.SX.sym("xdot", self.nx)  # derivative of the collocation polynomial
+        y, z = x[: self.ny], x[self.ny :]
+        u = self.chains.controls(z, v)
+        E, f = m.implicit(tau, y, u, self.p)
+        E_aug = ca.diagcat(E, ca.SX.eye(self.nz)) if self.nz else E
+        f_aug = ca.vertcat(f, self.chains.derivatives(z, v))
+        if m.output_function_implicit is not None:
+            outs = m.output_function_implicit(tau, y, u, self.p, xdot[: self.ny])
+        else:
+            outs = m.output_function(tau, y, u, self.p)
+        outs = outs if isinstance(outs, (list, tuple)) else [outs]
+        outd = dict(zip(m.output_names, outs, strict=True))
+        self.output_bounds = [b for b in self.spec.bounds if b.name in m.output_names]
+        bounded = []
+        for b in self.output_bounds:
+            var = m.output(b.name)
+            val = outd[b.name] if b.component is None else outd[b.name][b.component]
+            if val.numel() != 1:
+                raise ValueError(f"bound on vector output '{b.name}' needs a component")
+            bounded.append(val * self.si(var.quantity))
+        ctx = PointContext(
+            tau=tau, y=y, u=u, v=v, outputs=outd, si=self.si, model=m,
+            v_quantities=[self.chains.quantity(n) for n in self.decision_names],
+            v_names=self.decision_names, time_scale=self.time_scale,
+        )
+        integrands = [t.integrand(ctx) if t.integrand is not None else ca.SX(0) for t in self.terms]
+        self.point = ca.Function(
+            "point", [tau, x, v, xdot], [E_aug, f_aug, ca.vertcat(*bounded), ca.vertcat(*integrands)],
+            ["tau", "x", "v", "xdot"], ["E", "f", "bounded", "integrands"],
+        )
+        self.n_bounded = len(bounded)
+        self.n_terms = len(self.terms)
+        # one interval
+        S = self.scheme
+        Xk = ca.SX.sym("X", self.nx, self.d + 1)
+        Vk = ca.SX.sym("V", self.nv)
+        h = ca.SX.sym("h")
+        t0 = ca.SX.sym("t0")
+        res, bnd, quad = [], [], 0
+        for j in range(1, self.d + 1):
+            xp = Xk @ ca.DM(S.C[:, j])
+            Ej, fj, bj, qj = self.point(t0 + h * S.points[j], Xk[:, j], Vk, xp / h)
+            res.append(Ej @ xp - h * fj)
+            bnd.append(bj)
+            quad = quad + S.W[j - 1] * qj
+        x_end = Xk @ ca.DM(S.D)
+        self.interval = ca.Function(
+            "interval", [Xk, Vk, h, t0],
+            [ca.vertcat(*res), x_end, ca.vertcat(*bnd), quad],
+            ["X", "V", "h", "t0"], ["residual", "x_end", "bounded", "quadrature"],
+        )
+
+    # -- NLP -----------------------------------------------------------------------
+    def _build_nlp(self) -> None:
+        spec, N, d, nx, nv = self.spec, self.N, self.d, self.nx, self.nv
+        free_T = spec.horizon.fixed is None
+        n_w = (1 if free_T else 0) + N * (nx * (d + 1) + nv) + nx
+        w = ca.MX.sym("w", n_w)
+        self.n_w = n_w
+        off = 0
+        if free_T:
+            T = w[0]
+            off = 1
+        else:
+            T = ca.MX(spec.horizon.fixed / self.time_scale)
+        self.T_index = 0 if free_T else None
+        self.X_index = np.zeros((N, nx, d + 1), dtype=int)
+        self.V_index = np.zeros((N, nv), dtype=int)
+        Xs, Vs = [], []
+        for k in range(N):
+            idx = off + np.arange(nx * (d + 1)).reshape(d + 1, nx).T  # column-major blocks
+            self.X_index[k] = idx
+            Xs.append(ca.reshape(w[off : off + nx * (d + 1)], nx, d + 1))
+            off += nx * (d + 1)
+            self.V_index[k] = off + np.arange(nv)
+            Vs.append(w[off : off + nv])
+            off += nv
+        self.XN_index = off + np.arange(nx)
+        XN = w[off : off + nx]
+        h = T * ca.DM(self.fractions).T
+        t0 = T * ca.DM(np.concatenate([[0.0], np.cumsum(self.fractions)[:-1]])).T
+        F = self.interval.map(N)
+        res, x_end, bnd, quad = F(ca.horzcat(*Xs), ca.horzcat(*Vs) if nv else ca.MX(0, N), h, t0)
+        g, lbg, ubg, blocks = [], [], [], []
+
+        def add(name: str, expr: ca.MX, lo, hi) -> None:
+            expr = ca.vec(expr)
+            n = expr.numel()
+            blocks.append(_Block(name, sum(b.size for b in blocks), n))
+            g.append(expr)
+            lbg.append(np.broadcast_to(lo, (n,)).astype(float))
+            ubg.append(np.broadcast_to(hi, (n,)).astype(float))
+
+        add("collocation", res, 0.0, 0.0)
+        starts = ca.horzcat(*[X[:, 0] for X in Xs[1:]], XN)
+        add("continuity", x_end - starts, 0.0, 0.0)
+        x0 = Xs[0][:, 0]
+        if spec.periodic:
+            add("periodicity", XN - x0, 0.0, 0.0)
+        if spec.phase_fix:
+            name, val = spec.phase_fix
+            i = self.state_names.index(name)
+            add(f"phase_fix:{name}", x0[i], val / self.si(self.state_quantity(name)), val / self.si(self.state_quantity(name)))
+        for name, val in spec.initial.items():
+            i = self.state_names.index(name)
+            vv = val / self.si(self.state_quantity(name))
+            add(f"initial:{name}", x0[i], vv, vv)
+        for name, val in spec.final.items():
+            i = self.state_names.index(name)
+            vv = val / self.si(self.state_quantity(name))
+            add(f"final:{name}", XN[i], vv, vv)
+        if self.n_bounded:
+            nb = self.n_bounded
+            lo = np.tile([b.lower for b in self.output_bounds], d)
+            hi = np.tile([b.upper for b in self.output_bounds], d)
+            add("output_bounds", bnd, np.tile(lo, N), np.tile(hi, N))
+            self.bound_labels = [
+                f"{b.name}{'' if b.component is None else f'[{b.component}]'}" for b in self.output_bounds
+            ]
+            self._nb = nb
+        means = quad @ ca.DM(self.fractions) if self.n_terms else ca.MX(0, 1)
+        T_si = T * self.time_scale
+        J = 0
+        term_values = []
+        for t, impl, i in zip(spec.objective, self.terms, range(self.n_terms), strict=True):
+            val = impl.combine(means[i], T_si)
+            term_values.append(val)
+            J = J + t.weight * (-1 if t.sense == "max" else 1) * val
+        self.blocks = blocks
+        self._term_weights = [t.weight * (-1 if t.sense == "max" else 1) for t in spec.objective]
+        self.nlp = {"x": w, "f": J, "g": ca.vertcat(*g)}
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self.term_function = ca.Function("terms", [w], [ca.vertcat(*term_values)])
+        self.lbw, self.ubw = self._variable_bounds()
+
+    def structured_hessian(self) -> ca.Function | None:
+        """Exact Hessian of the Lagrangian assembled interval by interval.
+
+        Only the collocation residuals, the output bounds and the objective quadrature
+        are nonlinear, and each touches one interval's nodes, decisions and the horizon;
+        so the Hessian is the sum of one small symbolic (SX) Hessian per interval,
+        mapped over the grid and scattered into the global sparsity. This is several
+        times cheaper to evaluate than differentiating the MX graph, and builds in a
+        fraction of a second. Returns ``None`` when a term's combination is not affine.
+        """
+        if not all(t.affine for t in self.terms):
+            return None
+        nx, nv, d, N = self.nx, self.nv, self.d, self.N
+        free_T = self.T_index is not None
+        X = ca.SX.sym("X", nx, d + 1)
+        V = ca.SX.sym("V", nv)
+        T = ca.SX.sym("T") if free_T else ca.SX(self.spec.horizon.fixed / self.time_scale)
+        frac, cum = ca.SX.sym("frac"), ca.SX.sym("cum")
+        lam_res = ca.SX.sym("lam_res", nx * d)
+        lam_b = ca.SX.sym("lam_b", self.n_bounded * d)
+        coef = ca.SX.sym("coef", self.n_terms)
+        res, _, bnd, quad = self.interval(X, V, frac * T, cum * T)
+        L = ca.dot(lam_res, res) + frac * ca.dot(coef, quad)
+        if self.n_bounded:
+            L += ca.dot(lam_b, bnd)
+        xi = ca.vertcat(ca.vec(X), V, T) if free_T else ca.vertcat(ca.vec(X), V)
+        H = ca.triu(ca.hessian(L, xi)[0])
+        ins = [X, V] + ([T] if free_T else []) + [frac, cum, lam_res, lam_b, coef]
+        Hk = ca.Function("interval_hessian", ins, [H], {"cse": True})
+        sp_local = H.sparsity()
+        r_loc, c_loc = (np.asarray(a) for a in sp_local.get_triplet())
+        # global index of each local variable, per interval
+        gidx = []
+        for k in range(N):
+            g_k = list(self.X_index[k].T.ravel()) + list(self.V_index[k])  # vec(X) is column-major
+            if free_T:
+                g_k.append(self.T_index)
+            gidx.append(np.asarray(g_k))
+        rows = np.concatenate([np.minimum(g[r_loc], g[c_loc]) for g in gidx])
+        cols = np.concatenate([np.maximum(g[r_loc], g[c_loc]) for g in gidx])
+        keys = cols.astype(np.int64) * self.n_w + rows
+        uniq, pos = np.unique(keys, return_inverse=True)  # sorted by (col, row): CasADi order
+        sp_global = ca.Sparsity.triplet(self.n_w, self.n_w, list(uniq % self.n_w), list(uniq // self.n_w))
+        A = ca.DM(ca.Sparsity.triplet(len(uniq), len(keys), list(pos), list(range(len(keys)))), 1.0)
+        w = ca.MX.sym("w", self.n_w)
+        p = ca.MX.sym("p", 0)
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", self.lbg.size)
+        sol = self.unpack_symbolic(w)
+        blk = {b.name: b for b in self.blocks}
+        b0 = blk["collocation"]
+        LR = ca.reshape(lam_g[b0.start : b0.start + b0.size], nx * d, N)
+        if self.n_bounded:
+            bb = blk["output_bounds"]
+            LB = ca.reshape(lam_g[bb.start : bb.start + bb.size], self.n_bounded * d, N)
+        else:
+            LB = ca.MX(0, N)
+        C = ca.repmat(lam_f * ca.DM(self._term_weights), 1, N) if self.n_terms else ca.MX(0, N)
+        fr = ca.DM(self.fractions).T
+        cu = ca.DM(np.concatenate([[0.0], np.cumsum(self.fractions)[:-1]])).T
+        args = [sol["X"], sol["V"]] + ([ca.repmat(w[self.T_index], 1, N)] if free_T else []) + [fr, cu, LR, LB, C]
+        blocks = Hk.map(N)(*args)
+        H_global = ca.MX(sp_global, ca.mtimes(A, blocks.nz[:]))
+        return ca.Function(
+            "hess_lag", [w, p, lam_f, lam_g], [H_global], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
+        )
+
+    def structured_jacobian(self) -> ca.Function:
+        """Constraint Jacobian assembled from one SX Jacobian per interval.
+
+        The rows of the collocation residuals and output bounds of interval ``k``
+        depend on that interval's nodes, decisions and the horizon only; every other
+        constraint is linear, so its rows are a constant matrix.
+        """
+        nx, nv, d, N = self.nx, self.nv, self.d, self.N
+        free_T = self.T_index is not None
+        X = ca.SX.sym("X", nx, d + 1)
+        V = ca.SX.sym("V", nv)
+        T = ca.SX.sym("T") if free_T else ca.SX(self.spec.horizon.fixed / self.time_scale)
+        frac, cum = ca.SX.sym("frac"), ca.SX.sym("cum")
+        res, _, bnd, _ = self.interval(X, V, frac * T, cum * T)
+        xi = ca.vertcat(ca.vec(X), V, T) if free_T else ca.vertcat(ca.vec(X), V)
+        Jloc = ca.jacobian(ca.vertcat(res, bnd), xi)
+        ins = [X, V] + ([T] if free_T else []) + [frac, cum]
+        Jk = ca.Function("interval_jacobian", ins, [Jloc], {"cse": True})
+        r_loc, c_loc = (np.asarray(a) for a in Jloc.sparsity().get_triplet())
+        blk = {b.name: b for b in self.blocks}
+        nres, nb = nx * d, self.n_bounded * d
+        rows, cols = [], []
+        for k in range(N):
+            g_k = list(self.X_index[k].T.ravel()) + list(self.V_index[k]) + ([self.T_index] if free_T else [])
+            g_k = np.asarray(g_k)
+            row_map = np.concatenate([
+                blk["collocation"].start + k * nres + np.arange(nres),
+                (blk["output_bounds"].start + k * nb + np.arange(nb)) if nb else np.zeros(0, int),
+            ])
+            rows.append(row_map[r_loc])
+            cols.append(g_k[c_loc])
+        rows_nl, cols_nl = np.concatenate(rows), np.concatenate(cols)
+        # constant part: the Jacobian of the linear constraints (evaluated once)
+        w = self.nlp["x"]
+        nonlinear_rows = np.zeros(self.lbg.size, bool)
+        nonlinear_rows[np.unique(rows_nl)] = True
+        for name in ("collocation", "output_bounds"):
+            if name in blk:
+                b = blk[name]
+                nonlinear_rows[b.start : b.start + b.size] = True
+        lin_idx = np.nonzero(~nonlinear_rows)[0]
+        Jlin = ca.Function("jlin", [w], [ca.jacobian(self.nlp["g"][list(lin_idx)], w)])(np.zeros(self.n_w))
+        Jlin = ca.DM(Jlin)
+        lr, lc = (np.asarray(a) for a in Jlin.sparsity().get_triplet())
+        lv = np.asarray(Jlin.nonzeros())
+        rows_all = np.concatenate([rows_nl, lin_idx[lr]])
+        cols_all = np.concatenate([cols_nl, lc])
+        keys = cols_all.astype(np.int64) * self.lbg.size + rows_all
+        uniq, pos = np.unique(keys, return_inverse=True)
+        m = self.lbg.size
+        sp = ca.Sparsity.triplet(m, self.n_w, list(uniq % m), list(uniq // m))
+        n_nl = len(rows_nl)
+        A = ca.DM(ca.Sparsity.triplet(len(uniq), n_nl, list(pos[:n_nl]), list(range(n_nl))), 1.0)
+        c0 = np.zeros(len(uniq))
+        np.add.at(c0, pos[n_nl:], lv)
+        wm = ca.MX.sym("w", self.n_w)
+        p = ca.MX.sym("p", 0)
+        sol = self.unpack_symbolic(wm)
+        fr = ca.DM(self.fractions).T
+        cu = ca.DM(np.concatenate([[0.0], np.cumsum(self.fractions)[:-1]])).T
+        args = [sol["X"], sol["V"]] + ([ca.repmat(wm[self.T_index], 1, N)] if free_T else []) + [fr, cu]
+        blocks = Jk.map(N)(*args)
+        J = ca.MX(sp, ca.mtimes(A, blocks.nz[:]) + ca.DM(c0))
+        g = ca.Function("g", [w], [self.nlp["g"]])(wm)
+        return ca.Function("jac_g", [wm, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+
+    def unpack_symbolic(self, w: ca.MX) -> dict[str, ca.MX]:
+        """Node matrices of a symbolic NLP vector: ``X`` (nx x N(d+1)), ``V`` (nv x N)."""
+        Xs = [ca.reshape(w[int(self.X_index[k][0, 0]) : int(self.X_index[k][0, 0]) + self.nx * (self.d + 1)],
+                         self.nx, self.d + 1) for k in range(self.N)]
+        Vs = [w[int(self.V_index[k][0]) : int(self.V_index[k][0]) + self.nv] if self.nv else ca.MX(0, 1)
+              for k in range(self.N)]
+        return {"X": ca.horzcat(*Xs), "V": ca.horzcat(*Vs)}
+
+    def _variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        spec = self.spec
+        lbw, ubw = np.full(self.n_w, -np.inf), np.full(self.n_w, np.inf)
+        if self.T_index is not None:
+            lbw[0] = spec.horizon.lower / self.time_scale
+            ubw[0] = spec.horizon.upper / self.time_scale
+        state_lo = np.full(self.nx, -np.inf)
+        state_hi = np.full(self.nx, np.inf)
+        v_lo, v_hi = np.full(self.nv, -np.inf), np.full(self.nv, np.inf)
+        for b in spec.bounds:
+            if b.name in self.state_names:
+                i, s = self.state_names.index(b.name), self.si(self.state_quantity(b.name))
+                state_lo[i], state_hi[i] = b.lower / s, b.upper / s
+            elif b.name in self.decision_names:
+                i, s = self.decision_names.index(b.name), self.si(self.chains.quantity(b.name))
+                v_lo[i], v_hi[i] = b.lower / s, b.upper / s
+        # controls that are not optimised: fixed value, zero rates
+        free = set(spec.free_controls)
+        for ch in self.chains.chains:
+            if ch[0] in free:
+                continue
+            value = spec.fixed_controls.get(ch[0], self.model.nominal_controls.get(ch[0], 0.0))
+            for level_i, level in enumerate(ch):
+                val = value / self.si(self.chains.quantity(ch[0])) if level_i == 0 else 0.0
+                if level in self.state_names:
+                    i = self.state_names.index(level)
+                    state_lo[i] = state_hi[i] = val
+                else:
+                    i = self.decision_names.index(level)
+                    v_lo[i] = v_hi[i] = val
+        for k in range(self.N):
+            for j in range(self.d + 1):
+                lbw[self.X_index[k][:, j]] = state_lo
+                ubw[self.X_index[k][:, j]] = state_hi
+            lbw[self.V_index[k]] = v_lo
+            ubw[self.V_index[k]] = v_hi
+        lbw[self.XN_index] = state_lo
+        ubw[self.XN_index] = state_hi
+        return lbw, ubw
+
+    # -- packing -------------------------------------------------------------------
+    def pack(self, guess: Guess) -> np.ndarray:
+        w = np.zeros(self.n_w)
+        if self.T_index is not None:
+            w[0] = guess.T
+        for k in range(self.N):
+            w[self.X_index[k]] = guess.X[k]
+            w[self.V_index[k]] = guess.V[k]
+        w[self.XN_index] = guess.XN
+        return np.clip(w, self.lbw, self.ubw)
+
+    def unpack(self, w: np.ndarray) -> Guess:
+        w = np.asarray(w, float).ravel()
+        T = w[0] if self.T_index is not None else self.spec.horizon.fixed / self.time_scale
+        X = np.stack([w[self.X_index[k]] for k in range(self.N)])
+        V = np.stack([w[self.V_index[k]] for k in range(self.N)]) if self.nv else np.zeros((self.N, 0))
+        return Guess(X=X, XN=w[self.XN_index], V=V, T=float(T))
+
+    def node_times(self, T: float) -> np.ndarray:
+        """Dimensionless times of every node, shape ``(N, d + 1)``."""
+        starts = T * np.concatenate([[0.0], np.cumsum(self.fractions)[:-1]])
+        return starts[:, None] + T * self.fractions[:, None] * self.scheme.points[None, :]
+
+    def violations(self, g: np.ndarray, top: int = 5) -> list[tuple[str, float]]:
+        """The worst-violated constraints by name."""
+        g = np.asarray(g, float).ravel()
+        viol = np.maximum(np.maximum(self.lbg - g, g - self.ubg), 0.0)
+        out = []
+        for i in np.argsort(-viol)[:top]:
+            if viol[i] <= 0:
+                break
+            out.append((self.constraint_name(int(i)), float(viol[i])))
+        return out
+
+    def constraint_name(self, i: int) -> str:
+        for b in self.blocks:
+            if b.start <= i < b.start + b.size:
+                r = i - b.start
+                if b.name == "collocation":
+                    per = self.nx * self.d
+                    k, r2 = divmod(r, per)
+                    j, s = divmod(r2, self.nx)
+                    return f"collocation[interval {k}, point {j + 1}, state {self.state_names[s]}]"
+                if b.name == "continuity":
+                    k, s = divmod(r, self.nx)
+                    return f"continuity[interval {k}, state {self.state_names[s]}]"
+                if b.name == "periodicity":
+                    return f"periodicity[{self.state_names[r]}]"
+                if b.name == "output_bounds":
+                    per = self._nb * self.d
+                    k, r2 = divmod(r, per)
+                    j, s = divmod(r2, self._nb)
+                    return f"bound {self.bound_labels[s]} [interval {k}, point {j + 1}]"
+                return b.name
+        return f"constraint {i}"
+
+    @property
+    def size(self) -> dict[str, int]:
+        return {"variables": self.n_w, "constraints": int(self.lbg.size)}
+
+
+def guess_from_samples(tr: Transcription, T: float, sample) -> Guess:
+    """Guess from a function ``sample(tau) -> (x, v)`` of dimensionless time."""
+    times = tr.node_times(T)
+    X = np.zeros((tr.N, tr.nx, tr.d + 1))
+    V = np.zeros((tr.N, tr.nv))
+    for k in range(tr.N):
+        for j in range(tr.d + 1):
+            X[k, :, j], vv = sample(times[k, j])
+            if j == 0:
+                V[k] = vv
+    XN, _ = sample(T)
+    return Guess(X=X, XN=XN, V=V, T=T)
+

@@ -1,0 +1,160 @@
+"""Typed, frozen descriptions of an optimal-control problem.
+
+All user-facing values are SI (seconds, radians, metres, newtons, watts); the
+transcription converts them with the model's reference scales.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+SCHEMES = ("radau", "legendre")
+
+
+@dataclass(frozen=True)
+class Collocation:
+    """Direct collocation settings.
+
+    Attributes
+    ----------
+    intervals
+        Number of intervals ``N``.
+    degree
+        Collocation points per interval ``d``.
+    scheme
+        ``"radau"`` (order 2d-1, stiffly accurate) or ``"legendre"`` (Gauss, order 2d).
+    grid
+        Optional interval lengths as fractions of the horizon (``N`` positive numbers,
+        normalised to sum 1); uniform when ``None``.
+    """
+
+    intervals: int = 40
+    degree: int = 3
+    scheme: str = "radau"
+    grid: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        if self.intervals < 1 or not 1 <= self.degree <= 9:
+            raise ValueError("intervals must be >= 1 and degree in 1..9")
+        if self.grid is not None and (len(self.grid) != self.intervals or min(self.grid) <= 0):
+            raise ValueError("grid must have one positive fraction per interval")
+
+    def fractions(self) -> list[float]:
+        """Interval lengths as fractions of the horizon."""
+        if self.grid is None:
+            return [1.0 / self.intervals] * self.intervals
+        s = sum(self.grid)
+        return [g / s for g in self.grid]
+
+
+@dataclass(frozen=True)
+class Horizon:
+    """Fixed or free horizon (seconds).
+
+    ``fixed`` set: the horizon is that; otherwise it is a decision variable in
+    ``[lower, upper]`` started at ``guess``.
+    """
+
+    fixed: float | None = None
+    lower: float = 0.0
+    upper: float = math.inf
+    guess: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.fixed is not None and self.fixed <= 0:
+            raise ValueError("fixed horizon must be positive")
+        if self.fixed is None and not (0 <= self.lower < self.upper):
+            raise ValueError("need 0 <= lower < upper for a free horizon")
+
+
+@dataclass(frozen=True)
+class Bound:
+    """Bounds on a state, control (any level of a rate chain) or model output, in SI.
+
+    ``component`` selects one component of a vector output.
+    """
+
+    name: str
+    lower: float = -math.inf
+    upper: float = math.inf
+    component: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.lower > self.upper:
+            raise ValueError(f"bound on '{self.name}': lower > upper")
+
+
+@dataclass(frozen=True)
+class Term:
+    """One named objective term (see :mod:`laksa_ocp.ocp.terms`).
+
+    ``sense`` ``"max"`` maximises the term (it enters the cost with a minus sign).
+    """
+
+    kind: str
+    weight: float = 1.0
+    sense: str = "min"
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.sense not in ("min", "max"):
+            raise ValueError("sense must be 'min' or 'max'")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """IPOPT settings (MUMPS by default; ``"ma27"``/``"ma57"`` if HSL is installed)."""
+
+    linear_solver: str = "mumps"
+    max_iter: int = 1000
+    tol: float = 1e-8
+    acceptable_tol: float = 1e-6
+    print_level: int = 0
+    mu_strategy: str = "adaptive"
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class OcpSpec:
+    """An optimal-control problem on a model.
+
+    Attributes
+    ----------
+    horizon
+        Fixed or free horizon.
+    periodic
+        Periodic boundary conditions on every state (model states and control chains).
+    phase_fix
+        For free-period periodic orbits: ``(state name, value in SI)`` fixed at t = 0.
+    initial, final
+        Two-point boundary values ``{state name: SI value}`` (for non-periodic problems
+        or in addition to periodicity).
+    bounds
+        Bounds on states, controls and outputs.
+    objective
+        Terms summed into the cost (each scaled by its weight).
+    free_controls
+        Base controls that are optimised; the others are held at ``fixed_controls`` or
+        the nominal value with zero rates.
+    fixed_controls
+        SI values of the controls that are not optimised.
+    collocation, solver
+        Numerical settings.
+    """
+
+    horizon: Horizon
+    objective: tuple[Term, ...]
+    periodic: bool = True
+    phase_fix: tuple[str, float] | None = None
+    initial: Mapping[str, float] = field(default_factory=dict)
+    final: Mapping[str, float] = field(default_factory=dict)
+    bounds: tuple[Bound, ...] = ()
+    free_controls: tuple[str, ...] = ()
+    fixed_controls: Mapping[str, float] = field(default_factory=dict)
+    collocation: Collocation = field(default_factory=Collocation)
+    solver: SolverOptions = field(default_factory=SolverOptions)
