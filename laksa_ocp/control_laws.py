@@ -86,6 +86,11 @@ class ControlLaw(ABC):
         """Constant control values for an equilibrium of this law (SI)."""
         return dict(model.nominal_controls)
 
+    def equilibrium_procedure(self):
+        """A model-specific equilibrium procedure ``(problem, tau0) -> Equilibrium``
+        for this law, or ``None`` for the generic trim (the default)."""
+        return None
+
 
 def _rate_chain(model: Model) -> dict[str, str]:
     """Map control name -> name of the control that is its time derivative."""

@@ -153,8 +153,15 @@ class Problem:
             the full right-hand side, except with the LAKSA quirk (and no ``controls``)
             when the problem has an ``[equilibrium.laksa_solve]`` table: then LAKSA's
             unknowns and equations from that table.
+
+        A law may carry its own procedure (e.g. LAKSA's KiteFlex fly-gen trim, which
+        also solves for the motor torque and the aileron); it is used when neither
+        ``controls``, ``guess`` nor ``free_states`` is given.
         """
         quirk = self.laksa_quirk if laksa_quirk is None else laksa_quirk
+        procedure = self.law.equilibrium_procedure()
+        if procedure is not None and controls is None and guess is None and free_states is None:
+            return procedure(self, tau0=tau0)
         if controls is not None:
             u = self.model.control_vector({**self.law.frozen_controls(self.model), **controls}, self.p)
         else:

@@ -267,10 +267,18 @@ def trim(
     free = list(model.state_names if free_states is None else free_states)
     res, jac = subset_residual_functions(model, free, residuals, tau0)
     idx = [model.state_index(n) for n in free]
-    r = newton(res, jac, y0[idx], (y0, u, p), options)
-    y = y0.copy()
-    y[idx] = r.y
-    return TrimResult(y, r.residual, r.iterations, r.history)
+
+    def full(x: np.ndarray) -> np.ndarray:
+        y = y0.copy()
+        y[idx] = x
+        return y
+
+    try:
+        r = newton(res, jac, y0[idx], (y0, u, p), options)
+    except ConvergenceError as exc:
+        last = None if exc.last_iterate is None else full(exc.last_iterate)
+        raise ConvergenceError(str(exc), last_iterate=last, stats=exc.stats) from None
+    return TrimResult(full(r.y), r.residual, r.iterations, r.history)
 
 
 def equilibrium(

@@ -7,11 +7,15 @@ from functools import lru_cache
 from typing import Any
 
 from ..model import Model
+from .kite_acrobat import KiteAcrobatOptions, kite_acrobat
+from .kite_flex import KiteFlexOptions, kite_flex
 from .kite_surf import KiteSurfOptions, kite_surf
 
 #: factory and option class of every registered model
 MODELS: dict[str, tuple[Callable[..., Model], type]] = {
     "kite_surf": (kite_surf, KiteSurfOptions),
+    "kite_acrobat": (kite_acrobat, KiteAcrobatOptions),
+    "kite_flex": (kite_flex, KiteFlexOptions),
 }
 
 

@@ -385,7 +385,9 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
         (Variable("tension_B-", "force", "tension of the elastic trailing line at B-"), T_m),
         (Variable("tension_short_line", "force", "tension of the short line"), short_line),
         (
-            Variable("line_pull", "force", "force of all four lines on the pilot, Earth axes (towards the kite)", 3),
+            Variable(
+                "line_pull", "force", "force of all four lines on the pilot, Earth axes (towards the kite)", 3
+            ),
             -(F_Ap + F_Am + f_p_E + f_m_E),
         ),
         (Variable("force_A+", "force", "leading-line force on the kite at A+, Earth axes", 3), F_Ap),
@@ -423,7 +425,11 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
     implicit = ca.Function("kite_surf_implicit", args, [E, ca.vertcat(qd, eom.F)], names_in, ["E", "f"])
     out_names = [v.name for v, _ in outputs]
     output_function_implicit = ca.Function(
-        "kite_surf_outputs_implicit", [*args, ydot_in], [e for _, e in outputs], [*names_in, "ydot"], out_names
+        "kite_surf_outputs_implicit",
+        [*args, ydot_in],
+        [e for _, e in outputs],
+        [*names_in, "ydot"],
+        out_names,
     )
     output_function = ca.Function(
         "kite_surf_outputs", args, output_function_implicit(*args, ydot), names_in, out_names

@@ -87,8 +87,10 @@ class Transcription:
         known = set(self.state_names) | set(self.decision_names) | set(m.output_names)
         for b in spec.bounds:
             if b.name not in known:
-                raise KeyError(f"bound on unknown variable '{b.name}'; states: {self.state_names}, "
-                               f"decisions: {self.decision_names}, outputs: see model.output_names")
+                raise KeyError(
+                    f"bound on unknown variable '{b.name}'; states: {self.state_names}, "
+                    f"decisions: {self.decision_names}, outputs: see model.output_names"
+                )
         for name in list(spec.initial) + list(spec.final) + ([spec.phase_fix[0]] if spec.phase_fix else []):
             if name not in self.state_names:
                 raise KeyError(f"boundary condition on unknown state '{name}'")
@@ -123,14 +125,24 @@ class Transcription:
                 raise ValueError(f"bound on vector output '{b.name}' needs a component")
             bounded.append(val * self.si(var.quantity))
         ctx = PointContext(
-            tau=tau, y=y, u=u, v=v, outputs=outd, si=self.si, model=m,
+            tau=tau,
+            y=y,
+            u=u,
+            v=v,
+            outputs=outd,
+            si=self.si,
+            model=m,
             v_quantities=[self.chains.quantity(n) for n in self.decision_names],
-            v_names=self.decision_names, time_scale=self.time_scale,
+            v_names=self.decision_names,
+            time_scale=self.time_scale,
         )
         integrands = [t.integrand(ctx) if t.integrand is not None else ca.SX(0) for t in self.terms]
         self.point = ca.Function(
-            "point", [tau, x, v, xdot], [E_aug, f_aug, ca.vertcat(*bounded), ca.vertcat(*integrands)],
-            ["tau", "x", "v", "xdot"], ["E", "f", "bounded", "integrands"],
+            "point",
+            [tau, x, v, xdot],
+            [E_aug, f_aug, ca.vertcat(*bounded), ca.vertcat(*integrands)],
+            ["tau", "x", "v", "xdot"],
+            ["E", "f", "bounded", "integrands"],
         )
         self.n_bounded = len(bounded)
         self.n_terms = len(self.terms)
@@ -149,9 +161,11 @@ class Transcription:
             quad = quad + S.W[j - 1] * qj
         x_end = Xk @ ca.DM(S.D)
         self.interval = ca.Function(
-            "interval", [Xk, Vk, h, t0],
+            "interval",
+            [Xk, Vk, h, t0],
             [ca.vertcat(*res), x_end, ca.vertcat(*bnd), quad],
-            ["X", "V", "h", "t0"], ["residual", "x_end", "bounded", "quadrature"],
+            ["X", "V", "h", "t0"],
+            ["residual", "x_end", "bounded", "quadrature"],
         )
 
     # -- NLP -----------------------------------------------------------------------
@@ -204,7 +218,12 @@ class Transcription:
         if spec.phase_fix:
             name, val = spec.phase_fix
             i = self.state_names.index(name)
-            add(f"phase_fix:{name}", x0[i], val / self.si(self.state_quantity(name)), val / self.si(self.state_quantity(name)))
+            add(
+                f"phase_fix:{name}",
+                x0[i],
+                val / self.si(self.state_quantity(name)),
+                val / self.si(self.state_quantity(name)),
+            )
         for name, val in spec.initial.items():
             i = self.state_names.index(name)
             vv = val / self.si(self.state_quantity(name))
@@ -297,11 +316,19 @@ class Transcription:
         C = ca.repmat(lam_f * ca.DM(self._term_weights), 1, N) if self.n_terms else ca.MX(0, N)
         fr = ca.DM(self.fractions).T
         cu = ca.DM(np.concatenate([[0.0], np.cumsum(self.fractions)[:-1]])).T
-        args = [sol["X"], sol["V"]] + ([ca.repmat(w[self.T_index], 1, N)] if free_T else []) + [fr, cu, LR, LB, C]
+        args = (
+            [sol["X"], sol["V"]]
+            + ([ca.repmat(w[self.T_index], 1, N)] if free_T else [])
+            + [fr, cu, LR, LB, C]
+        )
         blocks = Hk.map(N)(*args)
         H_global = ca.MX(sp_global, ca.mtimes(A, blocks.nz[:]))
         return ca.Function(
-            "hess_lag", [w, p, lam_f, lam_g], [H_global], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
+            "hess_lag",
+            [w, p, lam_f, lam_g],
+            [H_global],
+            ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
         )
 
     def structured_jacobian(self) -> ca.Function:
@@ -329,10 +356,12 @@ class Transcription:
         for k in range(N):
             g_k = list(self.X_index[k].T.ravel()) + list(self.V_index[k]) + ([self.T_index] if free_T else [])
             g_k = np.asarray(g_k)
-            row_map = np.concatenate([
-                blk["collocation"].start + k * nres + np.arange(nres),
-                (blk["output_bounds"].start + k * nb + np.arange(nb)) if nb else np.zeros(0, int),
-            ])
+            row_map = np.concatenate(
+                [
+                    blk["collocation"].start + k * nres + np.arange(nres),
+                    (blk["output_bounds"].start + k * nb + np.arange(nb)) if nb else np.zeros(0, int),
+                ]
+            )
             rows.append(row_map[r_loc])
             cols.append(g_k[c_loc])
         rows_nl, cols_nl = np.concatenate(rows), np.concatenate(cols)
@@ -372,10 +401,18 @@ class Transcription:
 
     def unpack_symbolic(self, w: ca.MX) -> dict[str, ca.MX]:
         """Node matrices of a symbolic NLP vector: ``X`` (nx x N(d+1)), ``V`` (nv x N)."""
-        Xs = [ca.reshape(w[int(self.X_index[k][0, 0]) : int(self.X_index[k][0, 0]) + self.nx * (self.d + 1)],
-                         self.nx, self.d + 1) for k in range(self.N)]
-        Vs = [w[int(self.V_index[k][0]) : int(self.V_index[k][0]) + self.nv] if self.nv else ca.MX(0, 1)
-              for k in range(self.N)]
+        Xs = [
+            ca.reshape(
+                w[int(self.X_index[k][0, 0]) : int(self.X_index[k][0, 0]) + self.nx * (self.d + 1)],
+                self.nx,
+                self.d + 1,
+            )
+            for k in range(self.N)
+        ]
+        Vs = [
+            w[int(self.V_index[k][0]) : int(self.V_index[k][0]) + self.nv] if self.nv else ca.MX(0, 1)
+            for k in range(self.N)
+        ]
         return {"X": ca.horzcat(*Xs), "V": ca.horzcat(*Vs)}
 
     def _variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -491,4 +528,3 @@ def guess_from_samples(tr: Transcription, T: float, sample) -> Guess:
                 V[k] = vv
     XN, _ = sample(T)
     return Guess(X=X, XN=XN, V=V, T=T)
-

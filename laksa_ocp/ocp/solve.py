@@ -158,12 +158,22 @@ def node_trajectory(tr: Transcription, nodes: Guess) -> Trajectory:
         a = np.asarray(arr).T.reshape(n, v.size) * tr.si(v.quantity)
         signals[v.name] = a[:, 0] if v.size == 1 else a
         units[v.name], desc[v.name] = v.unit, v.description
-    return Trajectory(tau=tau, y=X, state_names=tr.state_names, time_scale=tr.time_scale,
-                      signals=signals, units=units, descriptions=desc, status="completed",
-                      message="optimal-control solution at the collocation nodes")
+    return Trajectory(
+        tau=tau,
+        y=X,
+        state_names=tr.state_names,
+        time_scale=tr.time_scale,
+        signals=signals,
+        units=units,
+        descriptions=desc,
+        status="completed",
+        message="optimal-control solution at the collocation nodes",
+    )
 
 
-def resimulate(tr: Transcription, nodes: Guess, rtol: float = 1e-10, atol: float = 1e-12) -> tuple[float, np.ndarray]:
+def resimulate(
+    tr: Transcription, nodes: Guess, rtol: float = 1e-10, atol: float = 1e-12
+) -> tuple[float, np.ndarray]:
     """Integrate the model with the optimal piecewise-constant decisions from the
     optimal initial state; returns the max relative mismatch at the interval ends and
     the integrated interval-end states ``(N + 1, nx)``.

@@ -22,13 +22,22 @@ def test_problem_loads_and_has_a_finite_rhs(name):
 
 @pytest.mark.parametrize("name", PROBLEMS)
 def test_expected_equilibrium(name):
+    """The [expected] equilibrium numbers (LAKSA's) of each problem that has them:
+    ``equilibrium_state`` (a prefix of the state in LAKSA order) or
+    ``equilibrium_gamma``/``equilibrium_theta``, within ``equilibrium_tolerance``."""
     prob = lk.load_problem(name)
     exp = prob.expected
-    if "equilibrium_gamma" not in exp:
+    if "equilibrium_state" not in exp and "equilibrium_gamma" not in exp:
         pytest.skip("no [expected] equilibrium in this problem")
     eq = prob.equilibrium()
     tol = exp["equilibrium_tolerance"]
-    assert abs(eq.y[prob.model.state_index("gamma")] - exp["equilibrium_gamma"]) < tol
-    assert abs(eq.y[prob.model.state_index("theta")] - exp["equilibrium_theta"]) < tol
+    if "equilibrium_state" in exp:
+        ref = np.asarray(exp["equilibrium_state"])
+        assert np.max(np.abs(eq.y[: ref.size] - ref)) < tol
+    else:
+        assert abs(eq.y[prob.model.state_index("gamma")] - exp["equilibrium_gamma"]) < tol
+        assert abs(eq.y[prob.model.state_index("theta")] - exp["equilibrium_theta"]) < tol
     if "unstable_eigenvalue" in exp:
         assert np.isclose(eq.eigenvalues.real.max(), exp["unstable_eigenvalue"], rtol=1e-5)
+    if "slowest_eigenvalue" in exp:
+        assert np.isclose(eq.eigenvalues.real.max(), exp["slowest_eigenvalue"], rtol=1e-5)

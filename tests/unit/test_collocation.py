@@ -30,7 +30,10 @@ def toy_model(name: str, rhs) -> Model:
         states=(Variable("x", "length", "position"), Variable("x_dot", "velocity", "velocity")),
         controls=(Variable("push", "acceleration", "applied acceleration"),),
         parameters=(),
-        outputs=(Variable("x_squared", "dimensionless", "x^2"), Variable("push_squared", "dimensionless", "u^2")),
+        outputs=(
+            Variable("x_squared", "dimensionless", "x^2"),
+            Variable("push_squared", "dimensionless", "u^2"),
+        ),
         ode=ca.Function("ode", args, [ydot]),
         implicit=ca.Function("imp", args, [ca.SX.eye(2), ydot]),
         output_function=ca.Function("out", args, [y[0] ** 2, u[0] ** 2]),
@@ -126,5 +129,7 @@ def test_failed_solve_reports_violations_by_name():
     tr = Transcription(DBL, np.zeros(0), spec)
     sol = solve(tr, guess_from_samples(tr, 1.0, lambda s: (np.array([s, 0.0]), np.zeros(1))))
     assert not sol.success
-    assert sol.violations and any("final" in n or "continuity" in n or "collocation" in n for n, _ in sol.violations)
+    assert sol.violations and any(
+        "final" in n or "continuity" in n or "collocation" in n for n, _ in sol.violations
+    )
     assert sol.nodes.X.shape == (8, 2, 3)

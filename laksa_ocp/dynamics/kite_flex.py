@@ -1,0 +1,744 @@
+"""KiteFlex: a kite or tethered drone on a tether of N rigid rods (LAKSA's KiteFlex module).
+
+A rigid kite (or fixed-wing drone, optionally with ``rotors`` on-board rotors) is held by a
+tether of ``n_rods`` identical, rigid, inelastic, massive rods joined by spherical joints
+and pinned at the ground anchor. The knot ``Q`` at the top of the last rod is a point
+fixed in the kite frame (the three-line bridle, described by its length ``l_b`` and two
+angles ``(delta, eta)``), so the kite attitude is free. Tether length and bridle geometry
+are prescribed (rheonomic) controls; the rotor spin angles are cyclic, so only their rates
+are states.
+
+Generalised coordinates and state order are LAKSA's::
+
+    y = [gamma_1..N, varphi_1..N, theta, psi, phi,            (q, n_q = 2N + 3)
+         gamma_1..N_dot, varphi_1..N_dot, theta_dot, psi_dot, phi_dot,
+         lambda_1..NG_dot]                                     (u, n_u = n_q + NG)
+
+(note the Euler angles are stored pitch, yaw, roll), all dimensionless with the tether
+reference length ``L0``, the time ``sqrt(L0/g)`` and the force ``m g``.
+
+Only the kinematics (positions as functions of ``q`` and the controls, angular
+velocities), the two energies and the applied forces are written here; the mass matrix and
+every inertial and rheonomic term come from :mod:`laksa_ocp.mechanics.lagrange` by AD.
+
+References: G. Sanchez-Arriaga, A. Pastor-Rodriguez, M. Sanjurjo-Rivo, R. Schmehl, "A
+Lagrangian flight simulator for airborne wind energy systems", Appl. Math. Modelling 69
+(2019) 665-684, doi:10.1016/j.apm.2018.12.016; A. Pastor-Rodriguez, G. Sanchez-Arriaga,
+M. Sanjurjo-Rivo, "Modeling and stability analysis of tethered kites at high altitudes",
+J. Guid. Control Dyn. 40(8) (2017), doi:10.2514/1.G002550.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import casadi as ca
+
+from ..mechanics import aero as aero_mod
+from ..mechanics.lagrange import generalized_forces, lagrange_equations
+from ..mechanics.rotations import euler_321, rot_x, rot_y, rot_z
+from ..mechanics.wind import WIND_TYPES, wind_velocity
+from ..model import Model, Variable
+from ..parameters import ParameterSpec
+from . import kite_flex_laws  # noqa: F401  (registers the KiteFlex control-law readers)
+
+CITATION = (
+    "G. Sanchez-Arriaga, A. Pastor-Rodriguez, M. Sanjurjo-Rivo, R. Schmehl, A Lagrangian flight "
+    "simulator for airborne wind energy systems, Appl. Math. Modelling 69 (2019) 665-684, "
+    "doi:10.1016/j.apm.2018.12.016"
+)
+
+_P = ParameterSpec
+
+#: parameters common to every KiteFlex build (rotor parameters are added per rotor)
+BASE_PARAMETERS: tuple[ParameterSpec, ...] = (
+    _P("kite.chord", "m", "mean aerodynamic chord c", 0, positive=True),
+    _P("kite.span", "m", "span b", 0, positive=True),
+    _P("kite.height", "m", "kite height h (drawing only)", 0),
+    _P("kite.mass", "kg", "kite/drone mass m (without rotors)", 0, positive=True),
+    _P("kite.area", "m^2", "wing area A", 0, positive=True),
+    _P("kite.Ix", "kg m^2", "moment of inertia about x_K", 0, positive=True),
+    _P("kite.Iy", "kg m^2", "moment of inertia about y_K", 0, positive=True),
+    _P("kite.Iz", "kg m^2", "moment of inertia about z_K", 0, positive=True),
+    _P("kite.Ixz", "kg m^2", "off-diagonal entry of the inertia tensor (LAKSA sign: +Ixz)"),
+    _P("tail.horizontal_area", "m^2", "horizontal tail area S_t", 0),
+    _P("tail.arm", "m", "distance from G to the tail aerodynamic centre l_t", 0),
+    _P("tail.fin_area", "m^2", "vertical fin area S_v", 0),
+    _P("tail.fin_height", "m", "fin height h_v", 0),
+    _P("tail.aileron_area", "m^2", "aileron area S_a", 0),
+    _P("tail.aileron_arm", "m", "aileron spanwise arm y_a", 0),
+    _P("tail.tail_lift_slope", "-", "corrected lift slope of the tail a_t (1/rad)", 0),
+    _P("tail.fin_lift_slope", "-", "corrected lift slope of the fin a_v (1/rad)", 0),
+    _P("tail.aileron_lift_slope", "-", "corrected lift slope of the ailerons a_a (1/rad)", 0),
+    _P("aero.Cx0", "-", "CX at zero alpha"),
+    _P("aero.Cxalpha", "-", "dCX/dalpha (per rad)"),
+    _P("aero.Cybeta", "-", "dCY/dbeta (per rad)"),
+    _P("aero.Cz0", "-", "CZ at zero alpha"),
+    _P("aero.Czalpha", "-", "dCZ/dalpha (per rad)"),
+    _P("aero.Clbeta", "-", "dCl/dbeta (per rad)"),
+    _P("aero.Clp", "-", "dCl/dp~"),
+    _P("aero.Cm0", "-", "Cm at zero alpha"),
+    _P("aero.Cmalpha", "-", "dCm/dalpha (per rad)"),
+    _P("aero.Cmq", "-", "dCm/dq~"),
+    _P("aero.Cnbeta", "-", "dCn/dbeta (per rad)"),
+    _P("aero.Cnr", "-", "dCn/dr~"),
+    _P("aero.reference_speed", "m/s", "reference speed V_ref scaling p, q, r", 0, positive=True),
+    _P("aero.stall_angle", "rad", "stall angle (limit for constraints; unused by LAKSA)", 0),
+    _P("aero.max_sideslip", "rad", "maximum sideslip (limit for constraints; unused by LAKSA)", 0),
+    _P("environment.gravity", "m/s^2", "gravitational acceleration g", 0, positive=True),
+    _P("environment.air_density", "kg/m^3", "air density rho", 0),
+    _P("environment.wind_speed", "m/s", "wind speed V_w (at the reference height)", 0),
+    _P("environment.shear_exponent", "-", "wind shear exponent (shear_gust wind)", 0, 1),
+    _P("environment.reference_height", "m", "wind reference height H_0", 0, positive=True),
+    _P("environment.gust_amplitude", "-", "relative gust amplitude", 0, 1),
+    _P("environment.gust_frequency", "rad/s", "gust angular frequency", 0),
+    _P("tether.length", "m", "reference tether length L0 (total length at zero reel-out)", 0, positive=True),
+    _P("tether.density", "kg/m^3", "tether material density rho_t", 0),
+    _P("tether.diameter", "m", "tether diameter d_t", 0, positive=True),
+    _P("tether.drag_coefficient", "-", "tether cross-flow drag coefficient C_d,t", 0),
+    _P("bridle.length", "m", "nominal distance l_b from G to the bridle knot Q", 0, positive=True),
+    _P("bridle.elevation", "rad", "nominal bridle elevation angle delta_0 (towards +z_K)"),
+)
+
+ROTOR_PARAMETERS: tuple[ParameterSpec, ...] = (
+    _P("rotors.mass", "kg", "mass of one rotor m_G", 0),
+    _P("rotors.blade_length", "m", "blade length (rotor radius) L_G", 0, positive=True),
+    _P("rotors.thrust_coefficient", "-", "rotor thrust coefficient C_f", 0),
+    _P("rotors.torque_coefficient", "-", "rotor torque coefficient C_m"),
+)
+
+
+def parameter_specs(n_rotors: int) -> tuple[ParameterSpec, ...]:
+    """The parameter schema of a build with ``n_rotors`` rotors."""
+    if n_rotors == 0:
+        return BASE_PARAMETERS
+    per_rotor = []
+    for i in range(1, n_rotors + 1):
+        per_rotor += [
+            _P(f"rotors.x_{i}", "m", f"x_K of the hub of rotor {i} relative to G"),
+            _P(f"rotors.y_{i}", "m", f"y_K of the hub of rotor {i} relative to G"),
+            _P(f"rotors.z_{i}", "m", f"z_K of the hub of rotor {i} relative to G"),
+            _P(f"rotors.tilt_{i}", "rad", f"tilt nu of the axis of rotor {i} from x_K (towards -z_K)"),
+        ]
+    return BASE_PARAMETERS + ROTOR_PARAMETERS + tuple(per_rotor)
+
+
+@dataclass(frozen=True)
+class KiteFlexOptions:
+    """Build options of :func:`kite_flex` (structural choices and LAKSA quirk switches).
+
+    Attributes
+    ----------
+    n_rods
+        Number of tether rods ``N`` (LAKSA ``Num.N``).
+    rotors
+        Number of on-board rotors ``N_G`` (0: ground generation; LAKSA ``Gen.Num``).
+    wind
+        ``"uniform"`` (LAKSA ``Env.Type = 0``) or ``"shear_gust"`` (``Env.Type = 1``).
+    aero_full
+        Normalise body rates with the airspeed (LAKSA ``Aero.Full = 1``).
+    atan2_alpha
+        Use ``atan2`` for the angle of attack instead of LAKSA's ``atan``.
+    laksa_cy_slot
+        LAKSA puts the rudder side-force derivative ``C_y,delta_r`` in the elevator slot of
+        the CY array (``C_Y = C_Ybeta beta + C_y,delta_r delta_e``); ``False`` gives the
+        physical ``C_y,delta_r delta_r``.
+    drag_regularization
+        ``eps`` in ``|v_n| = sqrt(v_n . v_n + eps**2)`` of the rod drag (keeps the AD
+        derivative finite at zero normal airspeed; changes values by ``< eps**2/|v_n|``).
+    min_altitude
+        Floor of the altitude in the ``shear_gust`` wind law (``None``: LAKSA, no floor).
+    solve
+        ``"schur"`` (default): eliminate the rotor spin-rate rows analytically (their
+        diagonal block of ``M`` is constant, ``m_G L_G**2/3``), then solve the well-scaled
+        reduced system symbolically; ``"direct"``: symbolic solve of the full ``M``.
+    linear_solve
+        ``"cholesky"`` (default): Jacobi-scaled symbolic Cholesky (:func:`spd_solve`);
+        ``"casadi"``: CasADi's generic symbolic ``solve`` (loses digits, kept for comparison).
+    """
+
+    n_rods: int = 3
+    rotors: int = 0
+    wind: str = "uniform"
+    aero_full: bool = False
+    atan2_alpha: bool = False
+    laksa_cy_slot: bool = True
+    drag_regularization: float = 1e-12
+    min_altitude: float | None = None
+    solve: str = "schur"
+    linear_solve: str = "cholesky"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n_rods, int) or self.n_rods < 1:
+            raise ValueError(f"n_rods must be an integer >= 1, got {self.n_rods!r}")
+        if not isinstance(self.rotors, int) or self.rotors < 0:
+            raise ValueError(f"rotors must be an integer >= 0, got {self.rotors!r}")
+        if self.wind not in WIND_TYPES:
+            raise ValueError(f"wind must be one of {WIND_TYPES}, got {self.wind!r}")
+        if self.solve not in ("schur", "direct"):
+            raise ValueError("solve must be 'schur' or 'direct'")
+        if self.linear_solve not in ("cholesky", "casadi"):
+            raise ValueError("linear_solve must be 'cholesky' or 'casadi'")
+
+
+def dimensionless_groups(p: dict[str, ca.SX], n_rotors: int) -> dict[str, ca.SX]:
+    """LAKSA's dimensionless parameters (``Fun_PND_KF``) from the SI ones."""
+    g = p["environment.gravity"]
+    m = p["kite.mass"]
+    L = p["tether.length"]
+    rho = p["environment.air_density"]
+    A = p["kite.area"]
+    c, b = p["kite.chord"], p["kite.span"]
+    d: dict[str, ca.SX] = {}
+    d["mu"] = rho * A * L / (2 * m)
+    d["c"] = c / L
+    d["b"] = b / L
+    s = m * L**2
+    d["iK"] = ca.vertcat(
+        ca.horzcat(p["kite.Ix"] / s, 0, p["kite.Ixz"] / s),
+        ca.horzcat(0, p["kite.Iy"] / s, 0),
+        ca.horzcat(p["kite.Ixz"] / s, 0, p["kite.Iz"] / s),
+    )
+    v_ref = ca.sqrt(g * L)
+    d["vw"] = p["environment.wind_speed"] / v_ref
+    d["h0"] = p["environment.reference_height"] / L
+    d["Omega_w"] = p["environment.gust_frequency"] * ca.sqrt(L / g)
+    d["vt"] = p["aero.reference_speed"] / v_ref
+    d["lb0"] = p["bridle.length"] / L
+    d["delta0"] = p["bridle.elevation"]
+    d["sigma"] = p["tether.density"] * math.pi * (p["tether.diameter"] / 2) ** 2 * L / m
+    d["Xi"] = p["tether.drag_coefficient"] / 2 * rho * p["tether.diameter"] * L**2 / m
+    # control-surface derivatives from the tail-volume formulas
+    lt, St, Sv, hv = p["tail.arm"], p["tail.horizontal_area"], p["tail.fin_area"], p["tail.fin_height"]
+    av = p["tail.fin_lift_slope"]
+    d["Cmdelta_e"] = -(St * lt / (A * c)) * p["tail.tail_lift_slope"]
+    d["Cydelta_r"] = (Sv / A) * av
+    d["Cldelta_r"] = (Sv * hv / (A * b)) * av
+    d["Cndelta_r"] = -(Sv * lt / (A * b)) * av
+    d["Cldelta_a"] = (p["tail.aileron_area"] * p["tail.aileron_arm"] / (A * b)) * p["tail.aileron_lift_slope"]
+    if n_rotors:
+        LG = p["rotors.blade_length"]
+        d["sigmaG"] = p["rotors.mass"] / m
+        d["lG"] = LG / L
+        d["chi"] = rho * math.pi * LG**2 * L / (2 * m)
+        d["Cf"] = p["rotors.thrust_coefficient"]
+        d["Cm"] = p["rotors.torque_coefficient"]
+        d["dG"] = [
+            ca.vertcat(p[f"rotors.x_{i}"], p[f"rotors.y_{i}"], p[f"rotors.z_{i}"]) / L
+            for i in range(1, n_rotors + 1)
+        ]
+        d["nu"] = [p[f"rotors.tilt_{i}"] for i in range(1, n_rotors + 1)]
+    return d
+
+
+def _aero_table(p: dict[str, ca.SX], d: dict[str, ca.SX], options: KiteFlexOptions) -> aero_mod.AeroTable:
+    cy_slot = "delta_e" if options.laksa_cy_slot else "delta_r"
+    return aero_mod.table_from_derivatives(
+        {
+            ("CX", "bias", 0): p["aero.Cx0"],
+            ("CX", "bias", 1): p["aero.Cxalpha"],
+            ("CY", "beta", 0): p["aero.Cybeta"],
+            ("CY", cy_slot, 0): d["Cydelta_r"],
+            ("CZ", "bias", 0): p["aero.Cz0"],
+            ("CZ", "bias", 1): p["aero.Czalpha"],
+            ("Cl", "beta", 0): p["aero.Clbeta"],
+            ("Cl", "p", 0): p["aero.Clp"],
+            ("Cl", "delta_a", 0): d["Cldelta_a"],
+            ("Cl", "delta_r", 0): d["Cldelta_r"],
+            ("Cm", "bias", 0): p["aero.Cm0"],
+            ("Cm", "bias", 1): p["aero.Cmalpha"],
+            ("Cm", "q", 0): p["aero.Cmq"],
+            ("Cm", "delta_e", 0): d["Cmdelta_e"],
+            ("Cn", "beta", 0): p["aero.Cnbeta"],
+            ("Cn", "r", 0): p["aero.Cnr"],
+            ("Cn", "delta_r", 0): d["Cndelta_r"],
+        }
+    )
+
+
+#: names of the four kinematic (rheonomic) controls, their quantities and their rates'
+KINEMATIC_CONTROLS = (
+    ("reel_out", "length", "velocity", "acceleration", "tether length minus L0 (all rods stretch equally)"),
+    ("bridle_extension", "length", "velocity", "acceleration", "bridle length l_b minus its nominal value"),
+    (
+        "bridle_elevation_offset",
+        "angle",
+        "angular_velocity",
+        "angular_acceleration",
+        "bridle elevation delta minus its nominal value delta_0",
+    ),
+    (
+        "bridle_azimuth",
+        "angle",
+        "angular_velocity",
+        "angular_acceleration",
+        "bridle azimuth eta (lateral steering input; LAKSA eta_0 = 0)",
+    ),
+)
+
+
+def state_names(n_rods: int, n_rotors: int) -> list[str]:
+    """LAKSA state order ``[q; u]``."""
+    N = n_rods
+    q = [f"gamma_{j}" for j in range(1, N + 1)] + [f"varphi_{j}" for j in range(1, N + 1)]
+    q += ["theta", "psi", "phi"]
+    return q + [f"{n}_dot" for n in q] + [f"lambda_{i}_dot" for i in range(1, n_rotors + 1)]
+
+
+def _states(n_rods: int, n_rotors: int) -> tuple[Variable, ...]:
+    names = state_names(n_rods, n_rotors)
+    nq = 2 * n_rods + 3
+    out = []
+    for k, n in enumerate(names):
+        if k < nq:
+            out.append(Variable(n, "angle", f"generalised coordinate {n}"))
+        elif n.startswith("lambda"):
+            out.append(
+                Variable(n, "angular_velocity", f"spin rate of rotor {n.split('_')[1]} (relative to kite)")
+            )
+        else:
+            out.append(Variable(n, "angular_velocity", f"rate of {n[:-4]}"))
+    return tuple(out)
+
+
+def _controls(n_rotors: int) -> tuple[Variable, ...]:
+    out = [Variable(n, qv, desc) for n, qv, _, _, desc in KINEMATIC_CONTROLS]
+    out += [Variable(f"{n}_rate", qr, f"d/dt {n}", derivative_of=n) for n, _, qr, _, _ in KINEMATIC_CONTROLS]
+    out += [
+        Variable(f"{n}_acceleration", qa, f"d2/dt2 {n}", derivative_of=f"{n}_rate")
+        for n, _, _, qa, _ in KINEMATIC_CONTROLS
+    ]
+    out += [
+        Variable(f"motor_torque_{i}", "moment", f"motor-controller torque of rotor {i} (brakes the rotor)")
+        for i in range(1, n_rotors + 1)
+    ]
+    out += [
+        Variable("aileron", "angle", "aileron deflection delta_a"),
+        Variable("rudder", "angle", "rudder deflection delta_r"),
+        Variable("elevator", "angle", "elevator deflection delta_e"),
+    ]
+    return tuple(out)
+
+
+def _rod_direction(gamma: ca.SX, varphi: ca.SX) -> ca.SX:
+    """Unit vector e_j along the rod, from its upper to its lower end (Earth axes)."""
+    return ca.vertcat(ca.cos(gamma) * ca.cos(varphi), ca.cos(gamma) * ca.sin(varphi), ca.sin(gamma))
+
+
+def spd_solve(M: ca.SX, F: ca.SX) -> ca.SX:
+    """Solve ``M x = F`` for a symmetric positive definite ``M`` symbolically.
+
+    Jacobi-scaled Cholesky (``S M S = L L^T`` with ``S = diag(M)**-1/2``), unrolled in SX.
+    Cholesky is backward stable for SPD matrices without pivoting, and the scaling removes
+    the disparity between the kite's small inertia and the tether terms; CasADi's generic
+    symbolic ``solve`` loses up to 3 more digits on these matrices.
+    """
+    n = M.shape[0]
+    s = [1 / ca.sqrt(M[i, i]) for i in range(n)]
+    A = [[M[i, j] * s[i] * s[j] for j in range(n)] for i in range(n)]
+    b = [F[i] * s[i] for i in range(n)]
+    L = [[ca.SX(0)] * n for _ in range(n)]
+    for j in range(n):
+        diag = A[j][j] - sum((L[j][k] ** 2 for k in range(j)), ca.SX(0))
+        L[j][j] = ca.sqrt(diag)
+        for i in range(j + 1, n):
+            L[i][j] = (A[i][j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
+    z = [ca.SX(0)] * n
+    for i in range(n):
+        z[i] = (b[i] - sum((L[i][k] * z[k] for k in range(i)), ca.SX(0))) / L[i][i]
+    x = [ca.SX(0)] * n
+    for i in range(n - 1, -1, -1):
+        x[i] = (z[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i][i]
+    return ca.vertcat(*[x[i] * s[i] for i in range(n)])
+
+
+def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
+    """Build the KiteFlex model.
+
+    Parameters
+    ----------
+    options
+        Build options; keyword arguments (``n_rods``, ``rotors``, ``wind``, ...) override
+        its fields.
+
+    Returns
+    -------
+    Model
+        States in LAKSA's order (``gamma_j``, ``varphi_j``, ``theta``, ``psi``, ``phi``,
+        their rates, the rotor spin rates); controls: the four kinematic controls
+        (``reel_out``, ``bridle_extension``, ``bridle_elevation_offset``,
+        ``bridle_azimuth``), their rates and accelerations, ``motor_torque_i`` and the
+        three deflections.
+    """
+    if options is None:
+        options = KiteFlexOptions(**kwargs)
+    elif kwargs:
+        options = KiteFlexOptions(**{**asdict(options), **kwargs})
+    N, NG = options.n_rods, options.rotors
+    nq, nu = 2 * N + 3, 2 * N + 3 + NG
+    specs = parameter_specs(NG)
+    controls = _controls(NG)
+    n_controls = len(controls)
+
+    t = ca.SX.sym("tau")
+    y = ca.SX.sym("y", nq + nu)
+    uc = ca.SX.sym("u", n_controls)
+    pvec = ca.SX.sym("p", len(specs))
+    p = {s.name: pvec[i] for i, s in enumerate(specs)}
+    d = dimensionless_groups(p, NG)
+    q, w = y[:nq], y[nq:]
+    wq = w[:nq]
+    gam, vphi = q[:N], q[N : 2 * N]
+    theta, psi, phi = q[2 * N], q[2 * N + 1], q[2 * N + 2]
+    gam_d, vphi_d = wq[:N], wq[N : 2 * N]
+    theta_d, psi_d, phi_d = wq[2 * N], wq[2 * N + 1], wq[2 * N + 2]
+    lam_d = w[nq:]
+
+    # --- controls (dimensionless) -> LAKSA's c = [l_t, l_b, delta, eta] --------------
+    cv, cr, ca_ = uc[0:4], uc[4:8], uc[8:12]
+    xi = uc[12 : 12 + NG]
+    defl = {"delta_a": uc[12 + NG], "delta_r": uc[13 + NG], "delta_e": uc[14 + NG]}
+    c = ca.vertcat((1 + cv[0]) / N, d["lb0"] + cv[1], d["delta0"] + cv[2], cv[3])
+    c_d = ca.vertcat(cr[0] / N, cr[1], cr[2], cr[3])
+    c_dd = ca.vertcat(ca_[0] / N, ca_[1], ca_[2], ca_[3])
+    # Kinematics, energies and forces are written with stand-in symbols cs = c and
+    # cds = dc/dtau; the equations of motion treat [cs; cds] as rheonomic signals with
+    # rates [c_d; c_dd], and both are replaced by the control expressions at the end.
+    cs = ca.SX.sym("c", 4)
+    cds = ca.SX.sym("cdot", 4)
+    lt, lt_d = cs[0], cds[0]
+
+    # --- kinematics (positions as functions of q and cs) -----------------------------
+    e = [_rod_direction(gam[j], vphi[j]) for j in range(N)]
+    nodes = [ca.SX.zeros(3)]
+    centres = []
+    for j in range(N):
+        centres.append(nodes[-1] - cs[0] / 2 * e[j])
+        nodes.append(nodes[-1] - cs[0] * e[j])
+    r_Q = nodes[-1]
+    R_KE = rot_x(phi) @ rot_y(theta) @ rot_z(psi)
+    b_K = -cs[1] * ca.vertcat(ca.cos(cs[2]) * ca.cos(cs[3]), ca.cos(cs[2]) * ca.sin(cs[3]), ca.sin(cs[2]))
+    r_K = r_Q + R_KE.T @ b_K
+    axes = []
+    r_G = []
+    if NG:
+        for i in range(NG):
+            nu_i = d["nu"][i]
+            axes.append(ca.vertcat(ca.cos(nu_i), 0, -ca.sin(nu_i)))
+            r_G.append(r_K + R_KE.T @ d["dG"][i])
+
+    z = ca.vertcat(q, cs)
+    zd = ca.vertcat(wq, cds)
+
+    def vel(r: ca.SX) -> ca.SX:
+        return ca.jtimes(r, z, zd)
+
+    v_R = [vel(r) for r in centres]
+    v_K = vel(r_K)
+    v_G = [vel(r) for r in r_G]
+    omega_K = ca.vertcat(
+        phi_d - psi_d * ca.sin(theta),
+        theta_d * ca.cos(phi) + psi_d * ca.cos(theta) * ca.sin(phi),
+        -theta_d * ca.sin(phi) + psi_d * ca.cos(theta) * ca.cos(phi),
+    )
+    omega_R = [
+        ca.vertcat(vphi_d[j] * ca.sin(gam[j]), -gam_d[j], vphi_d[j] * ca.cos(gam[j])) for j in range(N)
+    ]
+    omega_G = [omega_K + lam_d[i] * axes[i] for i in range(NG)]
+
+    # --- energies --------------------------------------------------------------------
+    sigma, iK = d["sigma"], d["iK"]
+    T_kin = 0.5 * ca.dot(v_K, v_K) + 0.5 * ca.dot(omega_K, iK @ omega_K)
+    for j in range(N):
+        # slender rod: inertia diag(0, 1, 1)/12 of (mass x length^2) in rod axes
+        rot = (omega_R[j][1] ** 2 + omega_R[j][2] ** 2) / 12
+        T_kin += 0.5 * sigma * cs[0] * (ca.dot(v_R[j], v_R[j]) + cs[0] ** 2 * rot)
+    U_pot = -r_K[2] - sigma * cs[0] * sum(r[2] for r in centres)
+    for i in range(NG):
+        a = axes[i]
+        ioG = (ca.DM.eye(3) - a @ a.T) / 6 + a @ a.T / 3
+        T_kin += (
+            0.5 * d["sigmaG"] * (ca.dot(v_G[i], v_G[i]) + d["lG"] ** 2 * ca.dot(omega_G[i], ioG @ omega_G[i]))
+        )
+        U_pot += -d["sigmaG"] * r_G[i][2]
+
+    # --- forces ----------------------------------------------------------------------
+    def wind_at(r: ca.SX) -> ca.SX:
+        return wind_velocity(
+            options.wind,
+            t,
+            -r[2],
+            speed=d["vw"],
+            shear_exponent=p["environment.shear_exponent"],
+            reference_height=d["h0"],
+            gust_amplitude=p["environment.gust_amplitude"],
+            gust_frequency=d["Omega_w"],
+            min_altitude=options.min_altitude,
+        )
+
+    vw_K = wind_at(r_K)
+    v_air = R_KE @ (v_K - vw_K)
+    aero = aero_mod.aerodynamics(
+        _aero_table(p, d, options),
+        v_air,
+        omega_K,
+        mu=d["mu"],
+        span=d["b"],
+        chord=d["c"],
+        reference_speed=d["vt"],
+        deflections=defl,
+        full=options.aero_full,
+        atan2_alpha=options.atan2_alpha,
+    )
+    m_MC = ca.SX.zeros(3)
+    for i in range(NG):
+        m_MC += xi[i] * axes[i]
+    forces = [(R_KE.T @ aero.force, v_K)]
+    moments = [(aero.moment + m_MC, omega_K)]
+    eps2 = options.drag_regularization**2
+    rod_drag = []
+    for j in range(N):
+        v_a = v_R[j] - wind_at(centres[j])
+        tj = -e[j]
+        v_n = v_a - ca.dot(v_a, tj) * tj
+        f = -d["Xi"] * cs[0] * ca.sqrt(ca.dot(v_n, v_n) + eps2) * v_n
+        rod_drag.append(f)
+        forces.append((f, v_R[j]))
+    rotor_thrust, rotor_torque = [], []
+    for i in range(NG):
+        a = axes[i]
+        v_perp = ca.dot(a, R_KE @ (v_G[i] - wind_at(r_G[i])))
+        f_G = -d["chi"] * d["Cf"] * v_perp**2 * a
+        m_G = d["lG"] * d["chi"] * d["Cm"] * v_perp**2 * a
+        rotor_thrust.append(f_G)
+        rotor_torque.append(m_G)
+        forces.append((R_KE.T @ f_G, v_G[i]))
+        moments.append((m_G - xi[i] * a, omega_G[i]))
+    Q = generalized_forces(w, forces=forces, moments=moments)
+
+    # --- equations of motion by AD ---------------------------------------------------
+    lam = ca.SX.sym("lambda", NG)  # cyclic rotor angles (appear nowhere)
+    q_hat = ca.vertcat(q, lam)
+    # T depends on cds through the velocities, so d/dt(dT/du) contains
+    # d(dT/du)/d(cds) * c_dd: the signals are [c; cdot] with rates [cdot; cddot].
+    eom = lagrange_equations(
+        T_kin,
+        U_pot,
+        q_hat,
+        w,
+        Q,
+        signals=ca.vertcat(cs, cds),
+        signal_rates=ca.vertcat(cds, c_dd),
+    )
+    M, F = eom.M, eom.F
+    _solve = ca.solve if options.linear_solve == "casadi" else spd_solve
+    if NG and options.solve == "schur":
+        A = M[:nq, :nq]
+        B = M[:nq, nq:]
+        Dg = ca.vertcat(*[M[nq + i, nq + i] for i in range(NG)])
+        Fq, Fl = F[:nq], F[nq:]
+        Binv = B @ ca.diag(1 / Dg)
+        wq_dot = _solve(A - Binv @ B.T, Fq - Binv @ Fl)
+        wl_dot = (Fl - B.T @ wq_dot) / Dg
+        w_dot = ca.vertcat(wq_dot, wl_dot)
+    else:
+        w_dot = _solve(M, F)
+    ydot = ca.vertcat(wq, w_dot)
+
+    # --- post-processing -------------------------------------------------------------
+    zz = ca.vertcat(q, w, cs, cds)
+    zzd = ca.vertcat(wq, w_dot, cds, c_dd)
+
+    def acc(v: ca.SX) -> ca.SX:
+        return ca.jtimes(v, zz, zzd)
+
+    a_K = acc(v_K)
+    a_R = [acc(v) for v in v_R]
+    e_z = ca.DM([0, 0, 1])
+    f_A_E = R_KE.T @ aero.force
+    F_TK = a_K - e_z - (f_A_E)
+    F_GK = ca.SX.zeros(3)
+    omega_K_dot = ca.jtimes(omega_K, ca.vertcat(q, w), ca.vertcat(wq, w_dot))
+    M_GK = ca.SX.zeros(3)
+    for i in range(NG):
+        a = axes[i]
+        a_G = acc(v_G[i])
+        F_TG = d["sigmaG"] * (a_G - e_z) - R_KE.T @ (rotor_thrust[i])
+        F_GK -= F_TG
+        IG = d["sigmaG"] * d["lG"] ** 2 * ((ca.DM.eye(3) - a @ a.T) / 6 + a @ a.T / 3)
+        oG = omega_G[i]
+        oG_dot = w_dot[nq + i] * a + omega_K_dot + ca.cross(omega_K, lam_d[i] * a)
+        M_TG = IG @ oG_dot + ca.cross(oG, IG @ oG) - (rotor_torque[i]) + xi[i] * a
+        M_GK += -M_TG - ca.cross(d["dG"][i], R_KE @ F_TG)
+    F_RK = F_TK - F_GK
+    F_plus = [None] * N
+    F_minus = [None] * N
+    F_plus[N - 1] = -F_RK
+    for j in range(N - 1, -1, -1):
+        F_TR = sigma * lt * (a_R[j] - e_z) - (rod_drag[j]) + sigma * lt_d * v_R[j]
+        F_minus[j] = F_TR - F_plus[j]
+        if j > 0:
+            F_plus[j - 1] = -F_minus[j]
+    tension_cols = [-F_minus[0]] + F_plus
+    tension_mag = [ca.norm_2(f) for f in tension_cols]
+    GQ_K = -(b_K)
+    M_RK = ca.cross(GQ_K, R_KE @ F_RK)
+    M_TK = iK @ omega_K_dot + ca.cross(omega_K, iK @ omega_K) - (aero.moment) - m_MC
+    moment_error = ca.norm_inf(M_TK - M_RK - M_GK)
+
+    T_c, U_c = T_kin, U_pot
+    # Jacobi energy H = u.p - L with p = dT/du (LAKSA's "Hamiltonian")
+    H = ca.dot(w, ca.gradient(T_kin, w)) - T_kin + U_pot
+    reel_speed = N * lt_d
+    power_winch = tension_mag[0] * reel_speed
+    V = ca.sqrt(aero.airspeed_squared)
+
+    def o(name, qty, desc, expr, size=1):
+        return (Variable(name, qty, desc, size), expr)
+
+    outputs = [
+        o("tension_ground", "force", "tether tension at the ground anchor |Tension(:,1)|", tension_mag[0]),
+        o("tension_kite", "force", "tether tension at the bridle knot |Tension(:,N+1)|", tension_mag[-1]),
+        o(
+            "tensions",
+            "force",
+            "tension magnitudes at the N+1 nodes, ground to kite",
+            ca.vertcat(*tension_mag),
+            N + 1,
+        ),
+        o(
+            "tether_forces",
+            "force",
+            "joint forces (LAKSA Tension), Earth axes, node by node from the ground",
+            ca.vertcat(*tension_cols),
+            3 * (N + 1),
+        ),
+        o("node_positions", "length", "tether nodes r_N0..r_NN, Earth axes", ca.vertcat(*nodes), 3 * (N + 1)),
+        o("rod_centres", "length", "rod centres, Earth axes", ca.vertcat(*centres), 3 * N),
+        o("rod_drag", "force", "drag on each rod, Earth axes", (ca.vertcat(*rod_drag)), 3 * N),
+        o("position_knot", "length", "bridle knot Q, Earth axes", (r_Q), 3),
+        o("position_kite", "length", "kite centre of mass G, Earth axes", r_K, 3),
+        o("velocity_kite", "velocity", "velocity of G, Earth axes", v_K, 3),
+        o("acceleration_kite", "acceleration", "acceleration of G, Earth axes", a_K, 3),
+        o("altitude", "length", "altitude of G above the anchor", -r_K[2]),
+        o("euler_angles", "angle", "yaw, pitch, roll (3-2-1) of the kite", euler_321(R_KE), 3),
+        o("angular_velocity_body", "angular_velocity", "kite angular velocity, kite axes", omega_K, 3),
+        o(
+            "angular_acceleration_body",
+            "angular_acceleration",
+            "kite angular acceleration, kite axes",
+            omega_K_dot,
+            3,
+        ),
+        o("alpha", "angle", "angle of attack (LAKSA atan)", (aero.alpha)),
+        o("beta", "angle", "sideslip angle", (aero.beta)),
+        o("airspeed", "velocity", "airspeed |v_A| at G", (V)),
+        o("aero_force_body", "force", "kite aerodynamic force, kite axes (LAKSA FA_K)", (aero.force), 3),
+        o("aero_force", "force", "kite aerodynamic force, Earth axes", (f_A_E), 3),
+        o(
+            "aero_moment_body",
+            "moment",
+            "aerodynamic moment about G, kite axes (LAKSA MA_K)",
+            (aero.moment),
+            3,
+        ),
+        o(
+            "tether_force_on_kite",
+            "force",
+            "force of the tether on the kite, Earth axes (LAKSA FR_K)",
+            F_RK,
+            3,
+        ),
+        o("tether_moment_on_kite", "moment", "tether moment about G, kite axes (LAKSA MR_K)", M_RK, 3),
+        o("tether_length", "length", "total tether length N l_t", N * lt),
+        o("rod_length", "length", "length of each rod l_t", lt),
+        o("reel_speed", "velocity", "reel-out speed N dl_t/dt (positive out)", reel_speed),
+        o(
+            "winch_power",
+            "power",
+            "mechanical winch power |T_ground| x reel speed (positive reel-out)",
+            power_winch,
+        ),
+        o("kinetic_energy", "energy", "kinetic energy T", T_c),
+        o("potential_energy", "energy", "gravitational potential energy U", U_c),
+        o("jacobi_energy", "energy", "LAKSA's H = u.dT/du - T + U", H),
+        o(
+            "newton_euler_error",
+            "dimensionless",
+            "|kite Euler equation - tether and rotor moments|_inf",
+            moment_error,
+        ),
+    ]
+    if NG:
+        outputs += [
+            o("rotor_speeds", "angular_velocity", "rotor spin rates relative to the kite", lam_d, NG),
+            o(
+                "rotor_power",
+                "power",
+                "mechanical power of the motor-generators sum(xi_i lambda_i_dot)",
+                ca.dot(xi, lam_d),
+            ),
+            o(
+                "rotor_thrust",
+                "force",
+                "axial rotor forces along a_i (negative: drag), per rotor",
+                (ca.vertcat(*[ca.dot(axes[i], rotor_thrust[i]) for i in range(NG)])),
+                NG,
+            ),
+            o(
+                "rotor_aero_torque",
+                "moment",
+                "aerodynamic rotor torques along a_i, per rotor",
+                (ca.vertcat(*[ca.dot(axes[i], rotor_torque[i]) for i in range(NG)])),
+                NG,
+            ),
+            o(
+                "rotor_force_on_kite",
+                "force",
+                "force of the rotors on the kite, Earth axes (LAKSA FG_K)",
+                F_GK,
+                3,
+            ),
+            o("rotor_moment_on_kite", "moment", "rotor moment about G, kite axes (LAKSA MG_K)", M_GK, 3),
+        ]
+
+    # replace the stand-ins c, cdot by the control expressions
+    exprs = [ydot, ca.diagcat(ca.SX.eye(nq), M), ca.vertcat(wq, F), T_c, U_c] + [ex for _, ex in outputs]
+    exprs = ca.substitute(exprs, [cs, cds], [c, c_d])
+    ydot, E, f_impl, T_c, U_c = exprs[:5]
+    args = [t, y, uc, pvec]
+    names_in = ["tau", "y", "u", "p"]
+    ode = ca.Function("kite_flex_ode", args, [ydot], names_in, ["ydot"])
+    implicit = ca.Function("kite_flex_implicit", args, [E, f_impl], names_in, ["E", "f"])
+    output_function = ca.Function(
+        "kite_flex_outputs", args, exprs[5:], names_in, [v.name for v, _ in outputs]
+    )
+    energy = ca.Function("kite_flex_energy", args, [T_c, U_c], names_in, ["kinetic", "potential"])
+    L0 = p["tether.length"]
+    g = p["environment.gravity"]
+    scales = ca.Function(
+        "kite_flex_scales",
+        [pvec],
+        [L0, ca.sqrt(L0 / g), p["kite.mass"] * g],
+        ["p"],
+        ["length", "time", "force"],
+    )
+    guess = [math.pi / 4] * N + [0.0] * N + [math.radians(15), 0.0, 0.0] + [0.0] * nu
+    return Model(
+        name="kite_flex",
+        states=_states(N, NG),
+        controls=controls,
+        parameters=specs,
+        outputs=tuple(v for v, _ in outputs),
+        ode=ode,
+        implicit=implicit,
+        output_function=output_function,
+        scales=scales,
+        energy=energy,
+        n_coordinates=nq,
+        nominal_controls={},
+        trim_guess=tuple(guess),
+        options=asdict(options),
+        citation=CITATION,
+    )
