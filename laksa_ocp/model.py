@@ -100,6 +100,12 @@ class Model:
         Control values used when nothing else is given (trim defaults).
     trim_guess
         Default initial guess of an equilibrium (state vector).
+    trim_presolve
+        Optional subset trim ``(free_states, residuals)`` solved first from the guess
+        when a full-state trim is asked for (plain Newton, no line search); its solution
+        starts the full Newton. Used
+        where the full Newton from the raw guess wanders off (e.g. KiteElastic: LAKSA's
+        symmetric unknowns, as the lateral block is singular somewhere along the path).
     options
         The build options the model was made with (quirk switches etc.).
     citation
@@ -120,6 +126,7 @@ class Model:
     n_coordinates: int = 0
     nominal_controls: Mapping[str, float] = field(default_factory=dict)
     trim_guess: tuple[float, ...] = ()
+    trim_presolve: tuple[tuple[str, ...], tuple[str, ...]] | None = None
     options: Mapping[str, Any] = field(default_factory=dict)
     citation: str = ""
 

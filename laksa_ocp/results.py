@@ -206,6 +206,9 @@ class Equilibrium:
         ``control.StateSpace`` (dimensionless time) with named states and inputs.
     time_scale
         Seconds per unit of tau.
+    state_si
+        Optional ``(factor, unit)`` per state turning ``y`` into SI; without it states
+        are taken as angles (rad) and, if named ``*_dot``, angular rates.
     """
 
     y: np.ndarray
@@ -222,6 +225,7 @@ class Equilibrium:
     statespace: Any
     time_scale: float
     history: list[float] = field(default_factory=list)
+    state_si: list[tuple[float, str]] | None = None
 
     @property
     def stable(self) -> bool:
@@ -233,9 +237,17 @@ class Equilibrium:
         n = len(self.y)
         out = {}
         for k, name in enumerate(self.state_names[:n]):
-            scale = 1.0 / self.time_scale if name.endswith("_dot") else 1.0
+            if self.state_si is not None:
+                scale = self.state_si[k][0]
+            else:
+                scale = 1.0 / self.time_scale if name.endswith("_dot") else 1.0
             out[name] = float(self.y[k] * scale)
         return out
+
+    def _state_unit(self, k: int, name: str) -> str:
+        if self.state_si is not None:
+            return self.state_si[k][1]
+        return "rad/s" if name.endswith("_dot") else "rad"
 
     def modes_table(self) -> str:
         """The modes as a plain-text table."""
@@ -244,9 +256,11 @@ class Equilibrium:
     def summary(self) -> str:
         """Equilibrium in physical units and the modes table."""
         lines = ["Equilibrium state:"]
-        for name, v in self.state().items():
-            unit = "deg/s" if name.endswith("_dot") else "deg"
-            lines.append(f"  {name:<14s} {np.degrees(v):14.8f} {unit}")
+        for k, (name, v) in enumerate(self.state().items()):
+            unit = self._state_unit(k, name)
+            if unit in ("rad", "rad/s"):
+                v, unit = np.degrees(v), unit.replace("rad", "deg")
+            lines.append(f"  {name:<14s} {v:14.8f} {unit}")
         lines.append(f"  residual |dy/dtau|_inf = {self.residual:.2e} ({self.iterations} Newton steps)")
         lines.append("Outputs:")
         for k, v in self.outputs.items():

@@ -50,10 +50,14 @@ def modes(
     lam, V = lam[order], V[:, order]
     base = [n[:-4] if n.endswith("_dot") else n for n in state_names]
     groups = list(dict.fromkeys(base))
+    members: dict[str, list[int]] = {g: [] for g in groups}
+    for i, b in enumerate(base):
+        members[b].append(i)
+    W = np.abs(V) ** 2
+    GW = np.array([W[members[g], :].sum(axis=0) for g in groups])  # (groups, modes)
     out = []
     for k in range(len(lam)):
-        w = np.abs(V[:, k]) ** 2
-        gw = np.array([w[[i for i, b in enumerate(base) if b == g]].sum() for g in groups])
+        gw = GW[:, k]
         gw = gw / gw.sum() if gw.sum() > 0 else gw
         top = np.argsort(-gw)[:n_dominant]
         dom = [(groups[i], float(gw[i])) for i in top if gw[i] > 0.05]

@@ -16,8 +16,9 @@ generalised momenta, equations ``dp_gamma/dt = dp_theta/dt = 0``).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -186,8 +187,10 @@ def newton(
         J = jacobian(y, *args)
         Js = sp.csc_matrix(J.sparse()) if hasattr(J, "sparse") else sp.csc_matrix(np.asarray(J))
         try:
-            step = spla.spsolve(Js, -f) if Js.shape[0] > 50 else np.linalg.solve(Js.toarray(), -f)
-        except (np.linalg.LinAlgError, RuntimeError) as exc:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", spla.MatrixRankWarning)
+                step = spla.spsolve(Js, -f) if Js.shape[0] > 50 else np.linalg.solve(Js.toarray(), -f)
+        except (np.linalg.LinAlgError, RuntimeError, spla.MatrixRankWarning) as exc:
             raise ConvergenceError(
                 f"singular Jacobian at Newton step {it} (|g|_inf = {nrm:.3e}): {exc}",
                 last_iterate=y,
@@ -253,8 +256,9 @@ def trim(
     free_states, residuals
         Subset trim (see the module docstring): solve only ``free_states`` (the other
         states keep their ``guess`` values) for the equations ``residuals``. ``None``
-        (default) for both: every state, full right-hand side. ``residuals`` alone
-        selects equations for all the states.
+        (default) for both: every state, full right-hand side (after the model's
+        ``trim_presolve`` subset, if it declares one). ``residuals`` alone selects
+        equations for all the states.
     """
     y0 = np.asarray(model.trim_guess if guess is None else guess, dtype=float)
     if y0.size != model.n_states:
@@ -263,7 +267,15 @@ def trim(
     p = np.asarray(p, float)
     if free_states is None and residuals is None:
         res, jac = residual_functions(model, tau0)
-        return newton(res, jac, y0, (u, p), options)
+        if model.trim_presolve is None:
+            return newton(res, jac, y0, (u, p), options)
+        # the presolve is LAKSA's plain Newton-Raphson (no line search): on these stiff
+        # systems a max-norm line search stalls where the full steps converge
+        free, eqs = model.trim_presolve
+        plain = replace(options or TrimOptions(), line_search=False)
+        pre = trim(model, p, u, y0, tau0=tau0, options=plain, free_states=free, residuals=eqs)
+        r = newton(res, jac, pre.y, (u, p), options)
+        return TrimResult(r.y, r.residual, pre.iterations + r.iterations, pre.history + r.history[1:])
     free = list(model.state_names if free_states is None else free_states)
     res, jac = subset_residual_functions(model, free, residuals, tau0)
     idx = [model.state_index(n) for n in free]
@@ -327,4 +339,5 @@ def equilibrium(
         statespace=state_space(model, A, B),
         time_scale=T,
         history=r.history,
+        state_si=[(model.si_factor(v.quantity, p), v.unit) for v in model.states],
     )

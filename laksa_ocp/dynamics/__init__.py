@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 from ..model import Model
+from ..parameters import ParameterSet, ParameterSpec, load_parameters
+from . import kite_elastic_config
 from .kite_acrobat import KiteAcrobatOptions, kite_acrobat
+from .kite_elastic import KiteElasticOptions, kite_elastic
 from .kite_flex import KiteFlexOptions, kite_flex
 from .kite_surf import KiteSurfOptions, kite_surf
 
@@ -16,7 +21,47 @@ MODELS: dict[str, tuple[Callable[..., Model], type]] = {
     "kite_surf": (kite_surf, KiteSurfOptions),
     "kite_acrobat": (kite_acrobat, KiteAcrobatOptions),
     "kite_flex": (kite_flex, KiteFlexOptions),
+    "kite_elastic": (kite_elastic, KiteElasticOptions),
 }
+
+
+def _no_structure(path: Path) -> dict[str, Any]:
+    return {}
+
+
+@dataclass(frozen=True)
+class ParameterFormat:
+    """How a model's parameter files are read.
+
+    Attributes
+    ----------
+    default_file
+        Name of the bundled file used when none is given (``models/<model>/<name>.toml``).
+    structure_options
+        Build options implied by a parameter file (for models whose files also declare
+        the structure, e.g. KiteElastic's topology); explicit options take precedence.
+    read
+        ``(path, specs) -> ParameterSet``.
+    """
+
+    default_file: str = "default"
+    structure_options: Callable[[Path], dict[str, Any]] = field(default=_no_structure)
+    read: Callable[[Path, Iterable[ParameterSpec]], ParameterSet] = field(default=load_parameters)
+
+
+#: models whose parameter files are not the flat format of :mod:`laksa_ocp.parameters`
+PARAMETER_FORMATS: dict[str, ParameterFormat] = {
+    "kite_elastic": ParameterFormat(
+        default_file="train_10",
+        structure_options=kite_elastic_config.structure_options,
+        read=kite_elastic_config.read_parameters,
+    ),
+}
+
+
+def parameter_format(name: str) -> ParameterFormat:
+    """The parameter-file format of model ``name`` (the flat one unless registered)."""
+    return PARAMETER_FORMATS.get(name, ParameterFormat())
 
 
 @lru_cache(maxsize=32)
@@ -38,4 +83,14 @@ def build_model(name: str, **options: Any) -> Model:
     return _build(name, tuple(sorted(options.items())))
 
 
-__all__ = ["MODELS", "build_model", "kite_surf", "KiteSurfOptions"]
+__all__ = [
+    "MODELS",
+    "PARAMETER_FORMATS",
+    "ParameterFormat",
+    "build_model",
+    "parameter_format",
+    "kite_surf",
+    "KiteSurfOptions",
+    "kite_elastic",
+    "KiteElasticOptions",
+]

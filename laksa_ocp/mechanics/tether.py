@@ -33,7 +33,8 @@ def spring_damper_tension(
         return ca.if_else(eps > 0, ca.fmax(law, 0.0), 0.0)
     if rule == "smooth":
         w = smoothing
-        eps_pos = w * ca.log1p(ca.exp(eps / w))
+        # overflow-free softplus: max(x, 0) + log1p(exp(-|x|))
+        eps_pos = ca.fmax(eps, 0) + w * ca.log1p(ca.exp(-ca.fabs(eps) / w))
         gate = 1 / (1 + ca.exp(-eps / w))
         return kappa * (eps_pos + gate * damping_time * eps_dot)
     raise ValueError(f"unknown slack rule '{rule}'; allowed: {', '.join(SLACK_RULES)}")

@@ -1,0 +1,633 @@
+"""Configuration of a KiteElastic system: vehicles, tethers and how they are linked.
+
+A configuration file (``models/kite_elastic/<name>.toml``) declares the whole system, the
+structure (how many kites, which points each tether links, how many lumped masses each
+tether has) and the values of every physical parameter, in SI::
+
+    [about]
+    title = "..."
+    source = "..."
+
+    [reference]
+    length = { value = 100.0, unit = "m" }        # L0, the length scale
+
+    [environment]                                  # gravity, air_density, wind_speed, ...
+    gravity = { value = 9.81, unit = "m/s^2" }
+
+    [kite_defaults]                                # values shared by every kite
+    chord = { value = 1.5, unit = "m" }
+    ...
+    [[kite]]                                       # one entry per kite (1, 2, ...)
+    name = "lower kite"                            # optional; any kite key overrides
+    mass = { value = 5.0, unit = "kg" }
+
+    [tether_defaults]                              # values shared by every tether
+    natural_length = { value = 100.0, unit = "m" }
+    masses = 3                                     # lumped masses (0 = massless spring)
+    down_point = { value = [0, 0, 0], unit = "m" } # body axes of the lower kite
+    ...
+    [[tether]]                                     # one entry per tether (1, 2, ...)
+    down = "ground"                                # "ground" (or 0) or a kite number
+    up = 1                                         # a kite number
+    up_point = { value = [0.75, 2.9, 2.0], unit = "m" }
+
+The lower end of a tether tied to the ground is the anchor ``O`` (``down_point`` must then be
+zero); the upper end is always a kite. Inside the model every value is a parameter with a
+flat name (``kite_3.mass``, ``tether_5.natural_length``, ``tether_5.up_x``), so it can be
+swept or optimised without rebuilding; the structure is fixed at build time.
+
+Every error names the file, the key (``tether[3].up``, numbered from 1) and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import ParameterError
+from ..parameters import ParameterSet, ParameterSpec, parse_quantity, read_toml
+from ..resources import model_file
+
+_P = ParameterSpec
+INF = math.inf
+
+REFERENCE_PARAMETERS: tuple[ParameterSpec, ...] = (
+    _P("reference.length", "m", "reference length L0 (length scale; not a tether length)", 0, positive=True),
+)
+
+ENVIRONMENT_PARAMETERS: tuple[ParameterSpec, ...] = (
+    _P("environment.gravity", "m/s^2", "gravitational acceleration g", 0, positive=True),
+    _P("environment.air_density", "kg/m^3", "air density rho", 0),
+    _P("environment.wind_speed", "m/s", "wind speed V_w (at the reference height)", 0),
+    _P("environment.shear_exponent", "-", "wind shear exponent (shear_gust wind)", 0, 1),
+    _P("environment.reference_height", "m", "wind reference height H_0", 0, positive=True),
+    _P("environment.gust_amplitude", "-", "relative gust amplitude", 0, 1),
+    _P("environment.gust_frequency", "rad/s", "gust angular frequency", 0),
+)
+
+#: per-kite keys (``kite_<k>.<key>``)
+KITE_KEYS: tuple[ParameterSpec, ...] = (
+    _P("chord", "m", "mean aerodynamic chord c", 0, positive=True),
+    _P("span", "m", "span b", 0, positive=True),
+    _P("mass", "kg", "kite mass m (kite 1 sets the mass scale)", 0, positive=True),
+    _P("height", "m", "kite height h (drawing only)", 0),
+    _P("tip_height", "m", "z-distance from G to the tips h_g (drawing only)", 0),
+    _P("area", "m^2", "reference surface A", 0, positive=True),
+    _P("Ix", "kg m^2", "moment of inertia about x_B", 0, positive=True),
+    _P("Iy", "kg m^2", "moment of inertia about y_B", 0, positive=True),
+    _P("Iz", "kg m^2", "moment of inertia about z_B", 0, positive=True),
+    _P("Ixz", "kg m^2", "off-diagonal entry of the inertia tensor (LAKSA sign: +Ixz)"),
+    _P("Cx0", "-", "CX at zero alpha"),
+    _P("Cxalpha", "-", "dCX/dalpha (per rad)"),
+    _P("Cybeta", "-", "dCY/dbeta (per rad)"),
+    _P("Cz0", "-", "CZ at zero alpha"),
+    _P("Czalpha", "-", "dCZ/dalpha (per rad)"),
+    _P("Clbeta", "-", "dCl/dbeta (per rad)"),
+    _P("Clp", "-", "dCl/dp~"),
+    _P("Cm0", "-", "Cm at zero alpha"),
+    _P("Cmalpha", "-", "dCm/dalpha (per rad)"),
+    _P("Cmq", "-", "dCm/dq~"),
+    _P("Cnbeta", "-", "dCn/dbeta (per rad)"),
+    _P("Cnr", "-", "dCn/dr~"),
+    _P("Cydelta_r", "-", "dCY/ddelta_r (LAKSA applies it to delta_e, see laksa_cy_slot)"),
+    _P("Cmdelta_e", "-", "dCm/ddelta_e"),
+    _P("Cldelta_a", "-", "dCl/ddelta_a"),
+    _P("Cldelta_r", "-", "dCl/ddelta_r"),
+    _P("Cndelta_r", "-", "dCn/ddelta_r"),
+    _P("reference_speed", "m/s", "reference speed V_ref scaling p, q, r", 0, positive=True),
+    _P("stall_angle", "rad", "stall angle (limit for constraints; unused by the dynamics)", 0),
+    _P("max_sideslip", "rad", "maximum sideslip (limit for constraints; unused by the dynamics)", 0),
+)
+
+#: per-tether scalar keys (``tether_<j>.<key>``)
+TETHER_KEYS: tuple[ParameterSpec, ...] = (
+    _P("natural_length", "m", "natural (unstretched) length L00", 0, positive=True),
+    _P("young_modulus", "Pa", "Young modulus E", 0, positive=True),
+    _P("diameter", "m", "diameter d_t", 0, positive=True),
+    _P("damping_time", "s", "Kelvin-Voigt damping time F_t (T = EA (eps + F_t deps/dt))", 0),
+    _P("density", "kg/m^3", "material density rho_t", 0, positive=True),
+    _P("drag_coefficient", "-", "drag coefficient C_d of the lumped masses", 0),
+)
+
+#: vector keys of a tether entry and the scalar parameters they expand to
+TETHER_POINTS = {"down_point": ("down_x", "down_y", "down_z"), "up_point": ("up_x", "up_y", "up_z")}
+_POINT_TEXT = {
+    "down": "of the lower attachment point relative to G of the lower kite (body axes)",
+    "up": "of the upper attachment point relative to G of the upper kite (body axes)",
+}
+MAX_MASSES = 200
+
+
+@dataclass(frozen=True)
+class TetherLink:
+    """Structure of one tether.
+
+    Attributes
+    ----------
+    down
+        Kite carrying the lower end (1-based), 0 for the ground anchor.
+    up
+        Kite carrying the upper end (1-based).
+    masses
+        Number of lumped masses (0: a single massless spring-damper).
+    """
+
+    down: int
+    up: int
+    masses: int
+
+
+@dataclass(frozen=True)
+class Topology:
+    """The structure fixed at build time: number of kites and the tether graph."""
+
+    n_kites: int
+    tethers: tuple[TetherLink, ...]
+
+    @property
+    def n_tethers(self) -> int:
+        return len(self.tethers)
+
+    @property
+    def n_masses(self) -> int:
+        return sum(t.masses for t in self.tethers)
+
+    @property
+    def n_states(self) -> int:
+        return 12 * self.n_kites + 6 * self.n_masses
+
+    def mass_offsets(self) -> list[int]:
+        """Flat index of the first mass of each tether."""
+        out, k = [], 0
+        for t in self.tethers:
+            out.append(k)
+            k += t.masses
+        return out
+
+    def validate(self, *, file: str | None = None) -> None:
+        """Check indices and connectivity (every kite linked to the ground)."""
+        if self.n_kites < 1:
+            raise ParameterError("at least one [[kite]] entry is needed", file=file, key="kite")
+        if not self.tethers:
+            raise ParameterError("at least one [[tether]] entry is needed", file=file, key="tether")
+        for j, t in enumerate(self.tethers, start=1):
+            if not 1 <= t.up <= self.n_kites:
+                raise ParameterError(
+                    f"kite {t.up} does not exist; allowed 1..{self.n_kites} (the upper end is a kite)",
+                    file=file,
+                    key=f"tether[{j}].up",
+                )
+            if not 0 <= t.down <= self.n_kites:
+                raise ParameterError(
+                    f'kite {t.down} does not exist; allowed "ground" (0) or 1..{self.n_kites}',
+                    file=file,
+                    key=f"tether[{j}].down",
+                )
+            if t.down == t.up:
+                raise ParameterError(
+                    f"tether links kite {t.up} to itself", file=file, key=f"tether[{j}].down"
+                )
+            if not 0 <= t.masses <= MAX_MASSES:
+                raise ParameterError(
+                    f"number of lumped masses {t.masses} outside [0, {MAX_MASSES}]",
+                    file=file,
+                    key=f"tether[{j}].masses",
+                )
+        reached = {0}
+        changed = True
+        while changed:
+            changed = False
+            for t in self.tethers:
+                if (t.down in reached) != (t.up in reached):
+                    reached |= {t.down, t.up}
+                    changed = True
+        for k in range(1, self.n_kites + 1):
+            if k not in reached:
+                raise ParameterError(
+                    f"kite {k} is not connected to the ground by any chain of tethers",
+                    file=file,
+                    key=f"kite[{k}]",
+                )
+
+
+def parameter_specs(topology: Topology) -> tuple[ParameterSpec, ...]:
+    """The flat parameter schema of a topology."""
+    specs = list(REFERENCE_PARAMETERS + ENVIRONMENT_PARAMETERS)
+    for k in range(1, topology.n_kites + 1):
+        specs += [
+            replace(s, name=f"kite_{k}.{s.name}", description=f"kite {k}: {s.description}") for s in KITE_KEYS
+        ]
+    for j in range(1, topology.n_tethers + 1):
+        specs += [
+            replace(s, name=f"tether_{j}.{s.name}", description=f"tether {j}: {s.description}")
+            for s in TETHER_KEYS
+        ]
+        for end, names in (("down", TETHER_POINTS["down_point"]), ("up", TETHER_POINTS["up_point"])):
+            for axis, n in zip("xyz", names, strict=True):
+                specs.append(_P(f"tether_{j}.{n}", "m", f"tether {j}: {axis}_B {_POINT_TEXT[end]}"))
+    return tuple(specs)
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """A validated configuration: structure plus SI values of every parameter.
+
+    Attributes
+    ----------
+    topology
+        Structure (kites, tether links, masses).
+    values
+        ``(parameter name, SI value)`` pairs, schema order.
+    sources
+        ``(parameter name, source text)`` pairs where the file gives one.
+    kite_names
+        Display name of each kite.
+    file
+        The file it was read from (``None`` if built in code).
+    about
+        The ``[about]`` table as ``(key, text)`` pairs.
+    """
+
+    topology: Topology
+    values: tuple[tuple[str, float], ...]
+    sources: tuple[tuple[str, str], ...] = ()
+    kite_names: tuple[str, ...] = ()
+    file: str | None = None
+    about: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def specs(self) -> tuple[ParameterSpec, ...]:
+        return parameter_specs(self.topology)
+
+    def parameter_set(self) -> ParameterSet:
+        """The values as a validated :class:`ParameterSet` (model parameter order)."""
+        return ParameterSet(self.specs, dict(self.values), source=self.file, sources=dict(self.sources))
+
+
+# --- reading --------------------------------------------------------------------------
+
+
+def _table(data: Mapping[str, Any], key: str, file: str, *, required: bool = True) -> dict[str, Any]:
+    if key not in data:
+        if required:
+            raise ParameterError(f"missing table [{key}]", file=file, key=key)
+        return {}
+    v = data[key]
+    if not isinstance(v, dict):
+        raise ParameterError(f"expected a table [{key}]", file=file, key=key)
+    return v
+
+
+def _scalar(entry: Any, spec: ParameterSpec, where: str, file: str) -> float:
+    """Parse ``{value, unit}`` and check its range, with errors naming ``where``."""
+    s = replace(spec, name=where)
+    return s.check(parse_quantity(entry, s, file=file), file=file)
+
+
+def _point(entry: Any, where: str, file: str) -> tuple[float, float, float]:
+    if (
+        not isinstance(entry, dict)
+        or set(entry) - {"value", "unit", "source", "note"}
+        or "value" not in entry
+    ):
+        raise ParameterError('expected { value = [x, y, z], unit = "m" }', file=file, key=where)
+    if entry.get("unit") != "m":
+        raise ParameterError(f"unit {entry.get('unit')!r} not allowed; use 'm'", file=file, key=where)
+    v = entry["value"]
+    ok = isinstance(v, list) and len(v) == 3
+    ok = ok and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+    if not ok:
+        raise ParameterError(f"expected a list of 3 finite numbers (m), got {v!r}", file=file, key=where)
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _kite_index(v: Any, where: str, file: str, *, ground: bool) -> int:
+    if ground and (v == "ground" or (isinstance(v, int) and not isinstance(v, bool) and v == 0)):
+        return 0
+    if isinstance(v, int) and not isinstance(v, bool):
+        return v
+    allowed = '"ground" (0) or a kite number' if ground else "a kite number"
+    raise ParameterError(f"expected {allowed}, got {v!r}", file=file, key=where)
+
+
+def _entries(data: Mapping[str, Any], key: str, file: str) -> list[dict[str, Any]]:
+    v = data.get(key)
+    if not isinstance(v, list) or not v or not all(isinstance(e, dict) for e in v):
+        raise ParameterError(f"expected one or more [[{key}]] tables", file=file, key=key)
+    return v
+
+
+def read_configuration(path: str | Path) -> Configuration:
+    """Read and validate a configuration file (format in the module docstring).
+
+    Raises
+    ------
+    ParameterError
+        Naming the file and the key, for a missing or unknown key, a value of the wrong
+        type, unit or range, a tether to a kite that does not exist, a kite linked to
+        itself, or a kite not connected to the ground.
+    """
+    path = Path(path)
+    file = str(path)
+    data = read_toml(path)
+    allowed = ("about", "reference", "environment", "kite_defaults", "kite", "tether_defaults", "tether")
+    for k in data:
+        if k not in allowed:
+            raise ParameterError(f"unknown table; allowed: {', '.join(allowed)}", file=file, key=k)
+    values: dict[str, float] = {}
+    sources: dict[str, str] = {}
+
+    def note_source(name: str, entry: Any) -> None:
+        if isinstance(entry, dict) and "source" in entry:
+            sources[name] = str(entry["source"])
+
+    for table, specs in (("reference", REFERENCE_PARAMETERS), ("environment", ENVIRONMENT_PARAMETERS)):
+        content = _table(data, table, file)
+        known = {s.name.split(".", 1)[1]: s for s in specs}
+        for key, entry in content.items():
+            if key not in known:
+                raise ParameterError(
+                    f"unknown key; allowed: {', '.join(known)}", file=file, key=f"{table}.{key}"
+                )
+            values[known[key].name] = _scalar(entry, known[key], f"{table}.{key}", file)
+            note_source(known[key].name, entry)
+        for key, s in known.items():
+            if s.name not in values:
+                raise ParameterError("missing key", file=file, key=f"{table}.{key}")
+
+    # kites
+    kite_specs = {s.name: s for s in KITE_KEYS}
+    kdef = _table(data, "kite_defaults", file, required=False)
+    kites = _entries(data, "kite", file)
+    names = []
+    for k, entry in enumerate(kites, start=1):
+        names.append(str(entry.get("name", f"kite {k}")))
+        for key in list(kdef) + list(entry):
+            if key != "name" and key not in kite_specs:
+                src = f"kite[{k}].{key}" if key in entry else f"kite_defaults.{key}"
+                raise ParameterError(
+                    f"unknown key; allowed: name, {', '.join(kite_specs)}", file=file, key=src
+                )
+        for key, spec in kite_specs.items():
+            where = f"kite[{k}].{key}" if key in entry else f"kite_defaults.{key}"
+            raw = entry.get(key, kdef.get(key))
+            if raw is None:
+                raise ParameterError(
+                    "missing key (give it in [kite_defaults] or here)", file=file, key=f"kite[{k}].{key}"
+                )
+            values[f"kite_{k}.{key}"] = _scalar(raw, spec, where, file)
+            note_source(f"kite_{k}.{key}", raw)
+
+    # tethers
+    tether_specs = {s.name: s for s in TETHER_KEYS}
+    structural = ("down", "up", "masses")
+    tkeys = set(tether_specs) | set(TETHER_POINTS) | set(structural)
+    tdef = _table(data, "tether_defaults", file, required=False)
+    for key in tdef:
+        if key not in tkeys - {"down", "up"}:
+            raise ParameterError(
+                f"unknown key; allowed: {', '.join(sorted(tkeys - {'down', 'up'}))}",
+                file=file,
+                key=f"tether_defaults.{key}",
+            )
+    links = []
+    for j, entry in enumerate(_entries(data, "tether", file), start=1):
+        for key in entry:
+            if key not in tkeys:
+                raise ParameterError(
+                    f"unknown key; allowed: {', '.join(sorted(tkeys))}", file=file, key=f"tether[{j}].{key}"
+                )
+
+        def get(key: str, j: int = j, entry: dict = entry) -> tuple[Any, str]:
+            if key in entry:
+                return entry[key], f"tether[{j}].{key}"
+            if key in tdef:
+                return tdef[key], f"tether_defaults.{key}"
+            raise ParameterError(
+                "missing key (give it in [tether_defaults] or here)", file=file, key=f"tether[{j}].{key}"
+            )
+
+        for key in ("down", "up"):
+            if key not in entry:
+                raise ParameterError("missing key", file=file, key=f"tether[{j}].{key}")
+        down = _kite_index(entry["down"], f"tether[{j}].down", file, ground=True)
+        up = _kite_index(entry["up"], f"tether[{j}].up", file, ground=False)
+        raw_m, where_m = get("masses")
+        if not isinstance(raw_m, int) or isinstance(raw_m, bool):
+            raise ParameterError(
+                f"expected an integer in [0, {MAX_MASSES}], got {raw_m!r}", file=file, key=where_m
+            )
+        links.append(TetherLink(down=down, up=up, masses=raw_m))
+        for key, spec in tether_specs.items():
+            raw, where = get(key)
+            values[f"tether_{j}.{key}"] = _scalar(raw, spec, where, file)
+            note_source(f"tether_{j}.{key}", raw)
+        for key, scalars in TETHER_POINTS.items():
+            raw, where = get(key)
+            pt = _point(raw, where, file)
+            if key == "down_point" and down == 0 and any(x != 0 for x in pt):
+                raise ParameterError(
+                    "a tether tied to the ground starts at the anchor O; down_point must be [0, 0, 0]",
+                    file=file,
+                    key=where,
+                )
+            for n, x in zip(scalars, pt, strict=True):
+                values[f"tether_{j}.{n}"] = x
+    topology = Topology(n_kites=len(kites), tethers=tuple(links))
+    topology.validate(file=file)
+    specs = parameter_specs(topology)
+    about = data.get("about", {})
+    return Configuration(
+        topology=topology,
+        values=tuple((s.name, values[s.name]) for s in specs),
+        sources=tuple(sources.items()),
+        kite_names=tuple(names),
+        file=file,
+        about=tuple((str(k), str(v)) for k, v in about.items()) if isinstance(about, dict) else (),
+    )
+
+
+def resolve_configuration(name_or_path: str | Path) -> Path:
+    """Path of a bundled configuration (``"train_10"``) or of a TOML file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    return model_file("kite_elastic", str(name_or_path))
+
+
+def structure_options(path: str | Path) -> dict[str, Any]:
+    """Build options implied by a configuration file (its structure)."""
+    return {"configuration": str(path)}
+
+
+def read_parameters(path: str | Path, specs: Iterable[ParameterSpec]) -> ParameterSet:
+    """Parameter values of a configuration file, checked against a model's schema.
+
+    Raises
+    ------
+    ParameterError
+        If the file is invalid or describes another structure than the model's.
+    """
+    cfg = read_configuration(path)
+    specs = tuple(specs)
+    if [s.name for s in specs] != [s.name for s in cfg.specs]:
+        raise ParameterError(
+            "the file describes another structure (kites, tethers) than the model was built with; "
+            "build the model from this file (options configuration = <file>)",
+            file=str(path),
+        )
+    return ParameterSet(specs, dict(cfg.values), source=str(path), sources=dict(cfg.sources))
+
+
+# --- generated configurations ---------------------------------------------------------
+
+#: LAKSA's default kite (Fun_PD_KE), SI
+LAKSA_KITE: dict[str, float] = {
+    "chord": 1.5,
+    "span": 5.8,
+    "mass": 4.0,
+    "height": 3.0,
+    "tip_height": 2.0,
+    "area": 14.4,
+    "Ix": 21.1,
+    "Iy": 4.7,
+    "Iz": 17.9,
+    "Ixz": 0.0,
+    "Cx0": -0.065,
+    "Cxalpha": 0.18,
+    "Cybeta": -1.6,
+    "Cz0": 0.12,
+    "Czalpha": -3.0,
+    "Clbeta": 0.1,
+    "Clp": -0.15,
+    "Cm0": 0.13,
+    "Cmalpha": -0.76,
+    "Cmq": -0.17,
+    "Cnbeta": -0.03,
+    "Cnr": -0.002,
+    "Cydelta_r": 0.0,
+    "Cmdelta_e": 0.0,
+    "Cldelta_a": 0.0,
+    "Cldelta_r": 0.0,
+    "Cndelta_r": 0.0,
+    "reference_speed": 7.0,
+    "stall_angle": math.radians(25.0),
+    "max_sideslip": math.radians(15.0),
+}
+LAKSA_ENVIRONMENT: dict[str, float] = {
+    "gravity": 9.81,
+    "air_density": 1.225,
+    "wind_speed": 7.0,
+    "shear_exponent": 0.14,
+    "reference_height": 10.0,
+    "gust_amplitude": 0.0,
+    "gust_frequency": 0.0,
+}
+LAKSA_TETHER: dict[str, float] = {
+    "natural_length": 100.0,
+    "young_modulus": 90e9,
+    "diameter": 0.002,
+    "damping_time": 0.01 * math.sqrt(100.0 / 9.81),
+    "density": 970.0,
+    "drag_coefficient": 1.0,
+}
+
+
+def laksa_train(
+    n_kites: int,
+    *,
+    masses: int = 3,
+    natural_length: float = 100.0,
+    reference_length: float = 100.0,
+    up_point: Sequence[float] = (0.75, 2.9, 2.0),
+) -> Configuration:
+    """LAKSA's train: kite ``k`` held by two tethers from ``G`` of kite ``k-1`` (ground for
+    ``k = 1``) to the points ``(x, +-y, z)`` of kite ``k``; all kites and tethers alike.
+
+    ``laksa_train(10)`` is LAKSA's default (``models/kite_elastic/train_10.toml``).
+    """
+    if n_kites < 1:
+        raise ValueError("n_kites must be >= 1")
+    links = []
+    for k in range(1, n_kites + 1):
+        links += [TetherLink(k - 1, k, masses), TetherLink(k - 1, k, masses)]
+    topo = Topology(n_kites, tuple(links))
+    vals: dict[str, float] = {"reference.length": reference_length}
+    vals.update({f"environment.{k}": v for k, v in LAKSA_ENVIRONMENT.items()})
+    for k in range(1, n_kites + 1):
+        vals.update({f"kite_{k}.{key}": v for key, v in LAKSA_KITE.items()})
+    x, y, z = (float(c) for c in up_point)
+    for j in range(1, 2 * n_kites + 1):
+        vals.update({f"tether_{j}.{key}": v for key, v in LAKSA_TETHER.items()})
+        vals[f"tether_{j}.natural_length"] = natural_length
+        side = 1.0 if j % 2 else -1.0
+        vals.update({f"tether_{j}.down_x": 0.0, f"tether_{j}.down_y": 0.0, f"tether_{j}.down_z": 0.0})
+        vals.update({f"tether_{j}.up_x": x, f"tether_{j}.up_y": side * y, f"tether_{j}.up_z": z})
+    specs = parameter_specs(topo)
+    return Configuration(
+        topology=topo,
+        values=tuple((s.name, vals[s.name]) for s in specs),
+        kite_names=tuple(f"kite {k}" for k in range(1, n_kites + 1)),
+        about=(("title", f"LAKSA-style train of {n_kites} kites"),),
+    )
+
+
+def initial_guess(topology: Topology, values: Mapping[str, float]) -> np.ndarray:
+    """LAKSA's automatic equilibrium guess (dimensionless state, LAKSA order).
+
+    Every kite at pitch 15 deg, at rest; kite ``k`` displaced by ``1.08 L00/L0`` along a
+    75 deg elevation line from the kite (or ground) it hangs from; masses equally spaced on
+    the straight line between their tether's end points. For a general graph the kites are
+    placed in breadth-first order from the ground, through the last tether that links
+    them to an already placed node (LAKSA's choice for its train).
+    """
+    L0 = values["reference.length"]
+    theta = math.radians(15.0)
+    el = math.radians(75.0)
+    direction = np.array([-math.cos(el), 0.0, -math.sin(el)])
+    pos: dict[int, np.ndarray] = {0: np.zeros(3)}
+    pending = True
+    while pending:
+        pending = False
+        for k in range(1, topology.n_kites + 1):
+            if k in pos:
+                continue
+            best = None
+            for j, t in enumerate(topology.tethers, start=1):
+                if t.up == k and t.down in pos:
+                    best = (j, t.down, 1.0)
+                elif t.down == k and t.up in pos:
+                    best = (j, t.up, -1.0)
+            if best is not None:
+                j, parent, sign = best
+                ell = values[f"tether_{j}.natural_length"] / L0
+                pos[k] = pos[parent] + sign * 1.08 * ell * direction
+                pending = True
+    # body -> Earth rotation at attitude (0, theta, 0): r_E = R^T g
+    c, s = math.cos(theta), math.sin(theta)
+    RT = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    y = np.zeros(topology.n_states)
+    for k in range(1, topology.n_kites + 1):
+        b = 12 * (k - 1)
+        y[b + 0], y[b + 2] = pos[k][0], pos[k][2]
+        y[b + 7] = theta
+    base = 12 * topology.n_kites
+    m = 0
+    for j, t in enumerate(topology.tethers, start=1):
+
+        def point(kite: int, end: str, j: int = j) -> np.ndarray:
+            if kite == 0:
+                return np.zeros(3)
+            g = np.array([values[f"tether_{j}.{end}_{a}"] for a in "xyz"]) / L0
+            return pos[kite] + RT @ g
+
+        rD, rU = point(t.down, "down"), point(t.up, "up")
+        for ell in range(1, t.masses + 1):
+            y[base + 3 * m : base + 3 * m + 3] = rD + ell * (rU - rD) / (t.masses + 1)
+            m += 1
+    return y
