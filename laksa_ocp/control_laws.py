@@ -22,6 +22,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import casadi as ca
+import numpy as np
 
 from .model import Model
 from .quantities import quantity
@@ -90,6 +91,15 @@ class ControlLaw(ABC):
         """A model-specific equilibrium procedure ``(problem, tau0) -> Equilibrium``
         for this law, or ``None`` for the generic trim (the default)."""
         return None
+
+    def period(self, model: Model, p: np.ndarray) -> float | None:
+        """Period of the law in time (dimensionless ``tau``), or ``None`` if not periodic."""
+        return None
+
+    def breakpoints(self, model: Model, p: np.ndarray, tau0: float, tau1: float) -> list[float]:
+        """Times in ``(tau0, tau1)`` (dimensionless) where the controls or their rates are
+        not smooth in time; integrators restart there (default: none)."""
+        return []
 
 
 def _rate_chain(model: Model) -> dict[str, str]:
@@ -192,6 +202,19 @@ class OpenLoop(ControlLaw):
             for k, s in self.signals.items()
         }
         return LawExpressions(u=_fill_with_rates(ctx, vals), zdot=ca.SX(0, 1))
+
+    def period(self, model: Model, p: np.ndarray) -> float | None:
+        """``2 pi / omega`` (in tau) when every non-constant signal is a :class:`Sinusoid`
+        of the same ``omega``; otherwise ``None``."""
+        omegas = set()
+        for s in self.signals.values():
+            if isinstance(s, Sinusoid) and s.amplitude != 0 and s.omega != 0:
+                omegas.add(abs(s.omega))
+            elif not isinstance(s, (Constant, Sinusoid)):
+                return None
+        if len(omegas) != 1:
+            return None
+        return 2 * np.pi / omegas.pop() / model.reference_scales(p)[1]
 
     def frozen_controls(self, model: Model) -> dict[str, float]:
         # controls at t = 0 (SI): evaluate each signal numerically

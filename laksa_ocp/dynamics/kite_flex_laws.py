@@ -153,6 +153,31 @@ class LaksaKiteFlexLaw(ControlLaw):
             out["bridle_azimuth"] = -self.eps_eta
         return out
 
+    def period(self, model: Model, p: np.ndarray) -> float | None:
+        """Type 6: ``2 (TL + TC)``; type 1: ``2 pi / omega`` when the reel and bridle
+        sinusoids share their frequency (or only one is active); else ``None``."""
+        if self.type == 6:
+            return 2 * (self.TL + self.TC)
+        if self.type == 1:
+            omegas = {
+                abs(w) for e, w in ((self.eps_lt, self.ome_lt), (self.eps_eta, self.ome_eta)) if e and w
+            }
+            if len(omegas) == 1:
+                return 2 * math.pi / omegas.pop()
+        return None
+
+    def breakpoints(self, model: Model, p: np.ndarray, tau0: float, tau1: float) -> list[float]:
+        """Type 6: the kinks of ``eta`` (``TC``, ``TC + TL``, ``2 TC + TL``, ``Tp``, plus
+        multiples of ``Tp``) inside ``(tau0, tau1)``, where its rate jumps."""
+        if self.type != 6:
+            return []
+        Tp = 2 * (self.TL + self.TC)
+        base = (self.TC, self.TC + self.TL, 2 * self.TC + self.TL, Tp)
+        out = []
+        for k in range(math.floor(tau0 / Tp) - 1, math.ceil(tau1 / Tp) + 1):
+            out += [b + k * Tp for b in base if tau0 < b + k * Tp < tau1]
+        return sorted(out)
+
     def _steering(self, tau: ca.SX) -> ca.SX:
         TL, TC, eL = self.TL, self.TC, self.eps_eta
         Tp = 2 * (TL + TC)
