@@ -20,6 +20,14 @@ from .exceptions import (
 )
 from .model import Model, Variable
 from .parameters import ParameterSet, ParameterSpec, load_parameters
+from .periodic import (
+    Floquet,
+    PeriodicOptions,
+    PeriodicOrbit,
+    find_periodic_orbit,
+    floquet_multipliers,
+    monodromy,
+)
 from .problems import Problem, load_problem
 from .results import Equilibrium, Trajectory
 from .simulate import SimulationOptions, simulate
@@ -32,6 +40,7 @@ __all__ = [
     "ConstantControls",
     "ConvergenceError",
     "Equilibrium",
+    "Floquet",
     "LaksaError",
     "MODELS",
     "Model",
@@ -40,6 +49,8 @@ __all__ = [
     "ParameterError",
     "ParameterSet",
     "ParameterSpec",
+    "PeriodicOptions",
+    "PeriodicOrbit",
     "Problem",
     "ProblemError",
     "RatePID",
@@ -53,8 +64,11 @@ __all__ = [
     "Variable",
     "build_model",
     "equilibrium",
+    "find_periodic_orbit",
+    "floquet_multipliers",
     "load_parameters",
     "load_problem",
+    "monodromy",
     "simulate",
     "trim",
 ]

@@ -1,9 +1,10 @@
-"""Command line: ``laksa-ocp {list,info,trim,stability,simulate}``.
+"""Command line: ``laksa-ocp {list,info,trim,stability,simulate,periodic,optimize}``.
 
 Examples::
 
     laksa-ocp trim kite_surf
     laksa-ocp simulate kite_surf/pull_up --out results/pull_up
+    laksa-ocp optimize kite_surf/optimal_steering --out results/steering
 """
 
 from __future__ import annotations
@@ -136,6 +137,64 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if traj.completed else 3
 
 
+def cmd_periodic(args: argparse.Namespace) -> int:
+    from .periodic import orbit_state_si
+
+    prob = _apply_sets(load_problem(args.target), args.set)
+    print(f"Periodic orbit of {prob.name} (model {prob.model.name}), shooting from its initial state")
+    orbit = prob.periodic_orbit(with_trajectory=bool(args.json))
+    print(orbit.summary(orbit_state_si(prob.system, prob.p, orbit.x0)))
+    mono = orbit.timings.get("monodromy", [])
+    print(f"({len(mono)} monodromy evaluation(s), {orbit.timings.get('total', 0.0):.2f} s in total)")
+    if args.json:
+        fl = orbit.floquet
+        out = {
+            "problem": prob.name,
+            "status": orbit.status,
+            "period_tau": orbit.period,
+            "period_s": orbit.period_s,
+            "error": orbit.error,
+            "initial_error": orbit.initial_error,
+            "iterations": orbit.iterations,
+            "state_names": orbit.state_names,
+            "x0": orbit.x0.tolist(),
+            "multipliers_re": [] if fl is None else fl.multipliers.real.tolist(),
+            "multipliers_im": [] if fl is None else fl.multipliers.imag.tolist(),
+            "stable": None if fl is None else fl.stable,
+        }
+        Path(args.json).write_text(json.dumps(out, indent=1))
+        print(f"wrote {args.json}")
+    return 0 if orbit.converged else 3
+
+
+def cmd_optimize(args: argparse.Namespace) -> int:
+    prob = _apply_sets(load_problem(args.target), args.set)
+    if prob.ocp is None:
+        raise LaksaError(f"problem '{prob.name}' has no [ocp] section ({prob.file})")
+    out = Path(args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_ocp"))
+    grid = prob.ocp.spec.collocation
+    print(
+        f"Optimal control of {prob.name} (model {prob.model.name}): "
+        f"{args.intervals or grid.intervals} intervals, degree {args.degree or grid.degree} ({grid.scheme})"
+    )
+    sol = prob.solve(intervals=args.intervals, degree=args.degree, print_level=5 if args.verbose else 0)
+    print(sol.summary())
+    for st in sol.stats.get("stages", []):
+        print(
+            f"  homotopy s = {st['s']:g}: {st['status']}, {st['iterations']} iterations, "
+            f"{st['solve_s']:.2f} s"
+        )
+    for spec_term, value in zip(prob.ocp.spec.objective, sol.terms, strict=True):
+        print(f"  term {spec_term.kind} ({spec_term.sense}): {value:.6g}")
+    sol.save(out)
+    if not args.no_plots:
+        panels = prob.plots or default_panels(sol.trajectory)
+        for p in save_panels(sol.trajectory, panels, out):
+            print(f"  plot {p}")
+    print(f"Solution written to {out.resolve()} (trajectory.npz, nodes.npz, summary.json)")
+    return 0 if sol.success else 3
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="laksa-ocp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -167,6 +226,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--no-plots", action="store_true")
     p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser("periodic", help="periodic orbit (Newton shooting) and its Floquet multipliers")
+    p.add_argument("target", help="bundled problem (e.g. kite_flex/steering) or TOML path")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--json", help="also write the orbit's initial state and multipliers to this JSON file")
+    p.set_defaults(func=cmd_periodic)
+    p = sub.add_parser("optimize", help="solve a problem's [ocp] optimal-control problem")
+    p.add_argument("target", help="bundled problem (e.g. kite_surf/optimal_steering) or TOML path")
+    p.add_argument("--out", help="output folder (default laksa_output/<problem>_ocp)")
+    p.add_argument("--intervals", type=int, help="collocation intervals (overrides the problem)")
+    p.add_argument("--degree", type=int, help="collocation degree (overrides the problem)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
+    p.add_argument("--no-plots", action="store_true")
+    p.set_defaults(func=cmd_optimize)
     return parser
 
 

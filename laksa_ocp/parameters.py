@@ -30,6 +30,8 @@ from .exceptions import ParameterError
 UNIT_ALTERNATIVES: dict[str, dict[str, float]] = {
     "rad": {"rad": 1.0, "deg": math.pi / 180.0},
     "rad/s": {"rad/s": 1.0, "deg/s": math.pi / 180.0},
+    "rad/s^2": {"rad/s^2": 1.0, "deg/s^2": math.pi / 180.0},
+    "rad/s^3": {"rad/s^3": 1.0, "deg/s^3": math.pi / 180.0},
 }
 
 

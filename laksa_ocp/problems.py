@@ -26,6 +26,8 @@ Format (every key is checked; unknown keys are errors)::
     step = { value = 0.001, unit = "tau" }
     method = "cvodes"; rtol = 1e-8; atol = 1e-10
     [expected]                    reference numbers for the regression tests
+    [ocp]                         an optimal-control problem, see laksa_ocp.ocp.problem_setup
+    [periodic_orbit]              periodic-orbit shooting, see laksa_ocp.periodic.read_periodic_settings
 """
 
 from __future__ import annotations
@@ -39,11 +41,13 @@ from typing import Any
 import numpy as np
 
 from .control_laws import ConstantControls, ControlLaw
-from .dynamics import MODELS, build_model
+from .dynamics import MODELS, build_model, parameter_format
 from .exceptions import ProblemError
 from .law_readers import read_law
 from .model import Model
-from .parameters import ParameterSet, load_parameters, parse_quantity, read_toml
+from .ocp.problem_setup import OcpSetup, read_ocp, solve_problem
+from .parameters import ParameterSet, parse_quantity, read_toml
+from .periodic import PeriodicOrbit, PeriodicSettings, problem_periodic_orbit, read_periodic_settings
 from .plotting import Panel
 from .resources import data_dir, model_file
 from .results import Equilibrium, Trajectory
@@ -61,6 +65,8 @@ SECTIONS = (
     "simulation",
     "plots",
     "expected",
+    "ocp",
+    "periodic_orbit",
 )
 
 
@@ -86,6 +92,8 @@ class Problem:
     trim_options: TrimOptions = field(default_factory=TrimOptions)
     expected: dict[str, Any] = field(default_factory=dict)
     plots: list[Panel] = field(default_factory=list)
+    ocp: OcpSetup | None = None
+    periodic: PeriodicSettings | None = None
 
     @property
     def p(self) -> np.ndarray:
@@ -180,6 +188,37 @@ class Problem:
             residuals=residuals,
         )
 
+    def solve(
+        self,
+        *,
+        intervals: int | None = None,
+        degree: int | None = None,
+        print_level: int | None = None,
+    ):
+        """Solve the problem's ``[ocp]`` optimal-control problem from its cold start.
+
+        Returns an :class:`~laksa_ocp.ocp.OcpSolution` (check ``success``; a failed
+        solve keeps its last iterate and names the worst-violated constraints).
+        """
+        return solve_problem(self, intervals=intervals, degree=degree, print_level=print_level)
+
+    def periodic_orbit(
+        self,
+        *,
+        guess: np.ndarray | None = None,
+        period: float | None = None,
+        free_period: bool | None = None,
+        with_trajectory: bool = True,
+    ) -> PeriodicOrbit:
+        """Periodic orbit near the initial state (or ``guess``), with its Floquet multipliers.
+
+        Settings from the ``[periodic_orbit]`` section, the period from it or from the law
+        (see :func:`laksa_ocp.periodic.problem_periodic_orbit`).
+        """
+        return problem_periodic_orbit(
+            self, guess=guess, period=period, free_period=free_period, with_trajectory=with_trajectory
+        )
+
     def initial_state(self) -> np.ndarray:
         """Closed-loop initial state (LAKSA order and scaling)."""
         if self.initial["from"] == "laksa_state":
@@ -217,8 +256,10 @@ class Problem:
 
 
 def _default_problem(model_name: str) -> Problem:
-    model = build_model(model_name)
-    params = load_parameters(model_file(model_name), model.parameters)
+    fmt = parameter_format(model_name)
+    ppath = model_file(model_name, fmt.default_file)
+    model = build_model(model_name, **fmt.structure_options(ppath))
+    params = fmt.read(ppath, model.parameters)
     return Problem(name=model_name, model=model, parameters=params, law=ConstantControls())
 
 
@@ -259,15 +300,16 @@ def load_problem(name_or_path: str | Path) -> Problem:
     about = root.get("about", dict, {})
     mr = root.sub("model")
     model_name = mr.get("name", str, choices=tuple(sorted(MODELS)))
-    opts = dict(mr.get("options", dict, {}))
+    fmt = parameter_format(model_name)
+    pfile = mr.get("parameters", str, fmt.default_file)
+    bundled = "/" not in pfile and not pfile.endswith(".toml")
+    ppath = model_file(model_name, pfile) if bundled else path.parent / pfile
+    opts = {**fmt.structure_options(ppath), **dict(mr.get("options", dict, {}))}
     try:
         model = build_model(model_name, **opts)
     except (TypeError, ValueError) as exc:
         raise ProblemError(f"invalid model options: {exc}", file=file, key="model.options") from None
-    pfile = mr.get("parameters", str, "default")
-    bundled = "/" not in pfile and not pfile.endswith(".toml")
-    ppath = model_file(model_name, pfile) if bundled else path.parent / pfile
-    params = load_parameters(ppath, model.parameters)
+    params = fmt.read(ppath, model.parameters)
     overrides = mr.get("set", dict, {})
     if overrides:
         specs = {s.name: s for s in model.parameters}
@@ -350,6 +392,8 @@ def load_problem(name_or_path: str | Path) -> Problem:
         plots.append(Panel(pr.get("name", str), tuple(names), pr.get("title", str, "")))
         pr.finish()
     expected = root.get("expected", dict, {})
+    ocp = read_ocp(root.sub("ocp"), model, T) if "ocp" in data else None
+    periodic = read_periodic_settings(root.sub("periodic_orbit"), T) if "periodic_orbit" in data else None
     problem_name = name if _resolve(name) and not Path(name).suffix else path.stem
     return Problem(
         name=problem_name,
@@ -366,4 +410,6 @@ def load_problem(name_or_path: str | Path) -> Problem:
         sim_options=sim_opts,
         expected=dict(expected),
         plots=plots,
+        ocp=ocp,
+        periodic=periodic,
     )

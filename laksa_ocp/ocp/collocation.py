@@ -61,7 +61,13 @@ class Transcription:
         self.p = np.asarray(self.p, float)
         self.length, self.time_scale, self.force = m.reference_scales(self.p)
         self.scheme = collocation_scheme(spec.collocation.degree, spec.collocation.scheme)
-        self.chains = ControlChains.of(m)
+        free = tuple(spec.free_controls)
+        constants = {}
+        for c in m.controls:
+            if c.derivative_of is None and c.name not in free:
+                value = spec.fixed_controls.get(c.name, m.nominal_controls.get(c.name, 0.0))
+                constants[c.name] = value / m.si_factor(c.quantity, self.p)
+        self.chains = ControlChains.of(m, spec.extra_derivatives, free=free, constants=constants)
         self.state_names = m.state_names + self.chains.state_names
         self.decision_names = self.chains.decision_names
         self.ny, self.nz = m.n_states, len(self.chains.state_names)
@@ -91,11 +97,12 @@ class Transcription:
                     f"bound on unknown variable '{b.name}'; states: {self.state_names}, "
                     f"decisions: {self.decision_names}, outputs: see model.output_names"
                 )
-        for name in list(spec.initial) + list(spec.final) + ([spec.phase_fix[0]] if spec.phase_fix else []):
+        names = list(spec.initial) + list(spec.final) + [wp.name for wp in spec.waypoints]
+        for name in names + ([spec.phase_fix[0]] if spec.phase_fix else []):
             if name not in self.state_names:
                 raise KeyError(f"boundary condition on unknown state '{name}'")
         for c in list(spec.free_controls) + list(spec.fixed_controls):
-            if c not in [ch[0] for ch in self.chains.chains]:
+            if c not in self.chains.base_controls:
                 raise KeyError(f"'{c}' is not a base control of model '{m.name}'")
 
     # -- symbolic pieces -----------------------------------------------------------
@@ -232,6 +239,12 @@ class Transcription:
             i = self.state_names.index(name)
             vv = val / self.si(self.state_quantity(name))
             add(f"final:{name}", XN[i], vv, vv)
+        for wp in spec.waypoints:
+            i = self.state_names.index(wp.name)
+            k = int(round(wp.fraction * N))
+            node = XN if k == N else Xs[k][:, 0]
+            sc = self.si(self.state_quantity(wp.name))
+            add(f"waypoint:{wp.name}@{wp.fraction:g}", node[i], wp.lower / sc, wp.upper / sc)
         if self.n_bounded:
             nb = self.n_bounded
             lo = np.tile([b.lower for b in self.output_bounds], d)
@@ -251,10 +264,32 @@ class Transcription:
             J = J + t.weight * (-1 if t.sense == "max" else 1) * val
         self.blocks = blocks
         self._term_weights = [t.weight * (-1 if t.sense == "max" else 1) for t in spec.objective]
-        self.nlp = {"x": w, "f": J, "g": ca.vertcat(*g)}
+        # homotopy parameters: cost = s * J + (1 - s) * rho * sum of squared deviations
+        # of the state nodes from a reference (the guess); s = 1 is the problem itself
+        P = ca.MX.sym("P", 2 + self.n_w)
+        s_h, rho = P[0], P[1]
+        w_ref = P[2:]
+        node_idx = self._tracked_indices()
+        dev = w[list(node_idx)] - w_ref[list(node_idx)]
+        J_total = s_h * J + (1 - s_h) * rho * ca.sumsqr(dev)
+        self.n_P = 2 + self.n_w
+        self.nlp = {"x": w, "f": J_total, "g": ca.vertcat(*g), "p": P}
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.term_function = ca.Function("terms", [w], [ca.vertcat(*term_values)])
         self.lbw, self.ubw = self._variable_bounds()
+
+    def _tracked_indices(self) -> np.ndarray:
+        """Indices of the state nodes of every interval (tracked in the homotopy)."""
+        return np.sort(np.concatenate([self.X_index[k].ravel() for k in range(self.N)]))
+
+    def parameters(self, s: float = 1.0, rho: float = 0.0, reference: np.ndarray | None = None) -> np.ndarray:
+        """NLP parameter vector of the homotopy ``s * J + (1 - s) * rho * |X - X_ref|^2``.
+
+        ``s = 1`` is the problem as declared; ``s = 0`` tracks ``reference`` (the
+        packed guess) subject to the dynamics and every constraint.
+        """
+        ref = np.zeros(self.n_w) if reference is None else np.asarray(reference, float)
+        return np.concatenate([[s, rho], ref])
 
     def structured_hessian(self) -> ca.Function | None:
         """Exact Hessian of the Lagrangian assembled interval by interval.
@@ -277,13 +312,14 @@ class Transcription:
         lam_res = ca.SX.sym("lam_res", nx * d)
         lam_b = ca.SX.sym("lam_b", self.n_bounded * d)
         coef = ca.SX.sym("coef", self.n_terms)
+        track = ca.SX.sym("track")  # lam_f * (1 - s) * rho
         res, _, bnd, quad = self.interval(X, V, frac * T, cum * T)
-        L = ca.dot(lam_res, res) + frac * ca.dot(coef, quad)
+        L = ca.dot(lam_res, res) + frac * ca.dot(coef, quad) + track * ca.sumsqr(X)
         if self.n_bounded:
             L += ca.dot(lam_b, bnd)
         xi = ca.vertcat(ca.vec(X), V, T) if free_T else ca.vertcat(ca.vec(X), V)
         H = ca.triu(ca.hessian(L, xi)[0])
-        ins = [X, V] + ([T] if free_T else []) + [frac, cum, lam_res, lam_b, coef]
+        ins = [X, V] + ([T] if free_T else []) + [frac, cum, lam_res, lam_b, coef, track]
         Hk = ca.Function("interval_hessian", ins, [H], {"cse": True})
         sp_local = H.sparsity()
         r_loc, c_loc = (np.asarray(a) for a in sp_local.get_triplet())
@@ -301,7 +337,7 @@ class Transcription:
         sp_global = ca.Sparsity.triplet(self.n_w, self.n_w, list(uniq % self.n_w), list(uniq // self.n_w))
         A = ca.DM(ca.Sparsity.triplet(len(uniq), len(keys), list(pos), list(range(len(keys)))), 1.0)
         w = ca.MX.sym("w", self.n_w)
-        p = ca.MX.sym("p", 0)
+        p = ca.MX.sym("p", self.n_P)
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", self.lbg.size)
         sol = self.unpack_symbolic(w)
@@ -313,13 +349,14 @@ class Transcription:
             LB = ca.reshape(lam_g[bb.start : bb.start + bb.size], self.n_bounded * d, N)
         else:
             LB = ca.MX(0, N)
-        C = ca.repmat(lam_f * ca.DM(self._term_weights), 1, N) if self.n_terms else ca.MX(0, N)
+        C = ca.repmat(lam_f * p[0] * ca.DM(self._term_weights), 1, N) if self.n_terms else ca.MX(0, N)
+        TR = ca.repmat(lam_f * (1 - p[0]) * p[1], 1, N)
         fr = ca.DM(self.fractions).T
         cu = ca.DM(np.concatenate([[0.0], np.cumsum(self.fractions)[:-1]])).T
         args = (
             [sol["X"], sol["V"]]
             + ([ca.repmat(w[self.T_index], 1, N)] if free_T else [])
-            + [fr, cu, LR, LB, C]
+            + [fr, cu, LR, LB, C, TR]
         )
         blocks = Hk.map(N)(*args)
         H_global = ca.MX(sp_global, ca.mtimes(A, blocks.nz[:]))
@@ -389,7 +426,7 @@ class Transcription:
         c0 = np.zeros(len(uniq))
         np.add.at(c0, pos[n_nl:], lv)
         wm = ca.MX.sym("w", self.n_w)
-        p = ca.MX.sym("p", 0)
+        p = ca.MX.sym("p", self.n_P)
         sol = self.unpack_symbolic(wm)
         fr = ca.DM(self.fractions).T
         cu = ca.DM(np.concatenate([[0.0], np.cumsum(self.fractions)[:-1]])).T
@@ -431,20 +468,6 @@ class Transcription:
             elif b.name in self.decision_names:
                 i, s = self.decision_names.index(b.name), self.si(self.chains.quantity(b.name))
                 v_lo[i], v_hi[i] = b.lower / s, b.upper / s
-        # controls that are not optimised: fixed value, zero rates
-        free = set(spec.free_controls)
-        for ch in self.chains.chains:
-            if ch[0] in free:
-                continue
-            value = spec.fixed_controls.get(ch[0], self.model.nominal_controls.get(ch[0], 0.0))
-            for level_i, level in enumerate(ch):
-                val = value / self.si(self.chains.quantity(ch[0])) if level_i == 0 else 0.0
-                if level in self.state_names:
-                    i = self.state_names.index(level)
-                    state_lo[i] = state_hi[i] = val
-                else:
-                    i = self.decision_names.index(level)
-                    v_lo[i] = v_hi[i] = val
         for k in range(self.N):
             for j in range(self.d + 1):
                 lbw[self.X_index[k][:, j]] = state_lo

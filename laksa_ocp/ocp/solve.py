@@ -40,12 +40,20 @@ class OcpSolution:
     trajectory
         States, controls and outputs at every node, SI, as a :class:`Trajectory`.
     resimulation_error
-        Max relative state mismatch over the horizon when the optimal decisions are
-        re-integrated with CVODES from the optimal initial state (``nan`` if not run).
+        Discretisation check: max relative state mismatch at the interval ends when each
+        interval is re-integrated with CVODES from its node with the optimal decisions
+        (``nan`` if not run).
+    open_loop_drift
+        Max relative mismatch when the whole horizon is flown open loop from the optimal
+        initial state (large on an unstable orbit).
     violations
         Worst-violated constraints by name at the returned iterate.
     stats
-        Solver statistics (iterations, times) and NLP size.
+        Solver statistics (iterations, times, homotopy stages) and NLP size.
+    problem
+        Name of the problem solved (if any).
+    transcription
+        The NLP it solves (not saved).
     """
 
     success: bool
@@ -57,8 +65,11 @@ class OcpSolution:
     nodes: Guess
     trajectory: Trajectory
     resimulation_error: float = float("nan")
+    open_loop_drift: float = float("nan")
     violations: list[tuple[str, float]] = field(default_factory=list)
     stats: dict[str, Any] = field(default_factory=dict)
+    problem: str = ""
+    transcription: Transcription | None = field(default=None, repr=False)
 
     def summary(self) -> str:
         lines = [
@@ -67,34 +78,98 @@ class OcpSolution:
             f"  NLP {self.stats.get('variables')} variables, {self.stats.get('constraints')} constraints; "
             f"{self.stats.get('iterations')} iterations; build {self.stats.get('build_s', 0):.2f} s, "
             f"solve {self.stats.get('solve_s', 0):.2f} s",
-            f"  re-simulation mismatch {self.resimulation_error:.2e}",
+            f"  re-simulation mismatch per interval {self.resimulation_error:.2e}, "
+            f"open loop over the horizon {self.open_loop_drift:.2e}",
         ]
         if self.violations:
             lines.append("  worst violations: " + "; ".join(f"{n} {v:.2e}" for n, v in self.violations))
         return "\n".join(lines)
 
-    def save(self, path: str | Path) -> Path:
-        """Save the node trajectory (``.npz``) and a JSON summary beside it."""
-        path = Path(path)
-        out = self.trajectory.save(path)
+    def save(self, folder: str | Path) -> Path:
+        """Write the solution to ``folder``: ``trajectory.npz`` (SI signals at every
+        node, named), ``nodes.npz`` (the raw NLP solution, enough to rebuild the optimal
+        law with the problem) and ``summary.json``. Returns the folder."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        self.trajectory.save(folder / "trajectory.npz")
+        tr = self.transcription
+        extra = {}
+        if tr is not None:
+            extra = {
+                "fractions": tr.fractions,
+                "degree": tr.d,
+                "scheme": tr.spec.collocation.scheme,
+                "state_names": np.asarray(tr.state_names),
+                "decision_names": np.asarray(tr.decision_names),
+                "extra_derivatives": tr.spec.extra_derivatives,
+                "time_scale": tr.time_scale,
+            }
+        np.savez(
+            folder / "nodes.npz",
+            X=self.nodes.X,
+            XN=self.nodes.XN,
+            V=self.nodes.V,
+            T=self.nodes.T,
+            problem=self.problem,
+            **extra,
+        )
         info = {
+            "problem": self.problem,
             "success": self.success,
             "status": self.status,
             "objective": self.objective,
             "terms": self.terms,
             "period_s": self.period,
             "resimulation_error": self.resimulation_error,
+            "open_loop_drift": self.open_loop_drift,
             "violations": self.violations,
             "stats": self.stats,
         }
-        out.with_suffix(".json").write_text(json.dumps(info, indent=1, default=str))
-        return out
+        (folder / "summary.json").write_text(json.dumps(info, indent=1, default=str))
+        return folder
 
 
-def solve_transcription(
-    tr: Transcription, guess: Guess, solver: SolverOptions | None = None
-) -> tuple[np.ndarray, dict[str, Any], float]:
-    """Run IPOPT from ``guess``; returns the iterate, stats and build time."""
+@dataclass
+class SavedSolution:
+    """A solution read back by :func:`load_solution`: the node values, the SI node
+    trajectory and the summary (objective, status, statistics)."""
+
+    problem: str
+    nodes: Guess
+    trajectory: Trajectory
+    summary: dict[str, Any]
+    grid: dict[str, Any]
+
+
+def load_solution(folder: str | Path) -> SavedSolution:
+    """Read a folder written by :meth:`OcpSolution.save`.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``folder`` lacks ``nodes.npz``, ``trajectory.npz`` or ``summary.json``.
+    """
+    folder = Path(folder)
+    for name in ("nodes.npz", "trajectory.npz", "summary.json"):
+        if not (folder / name).exists():
+            raise FileNotFoundError(f"{folder / name}: missing (not a saved optimal-control solution?)")
+    with np.load(folder / "nodes.npz", allow_pickle=False) as z:
+        nodes = Guess(X=z["X"], XN=z["XN"], V=z["V"], T=float(z["T"]))
+        grid = {k: z[k] for k in z.files if k not in ("X", "XN", "V", "T")}
+    grid = {k: (v.tolist() if v.ndim else v.item()) for k, v in grid.items()}
+    summary = json.loads((folder / "summary.json").read_text())
+    return SavedSolution(
+        problem=str(grid.pop("problem", summary.get("problem", ""))),
+        nodes=nodes,
+        trajectory=Trajectory.load(folder / "trajectory.npz"),
+        summary=summary,
+        grid=grid,
+    )
+
+
+def build_solver(tr: Transcription, solver: SolverOptions | None = None) -> tuple[ca.Function, float]:
+    """The IPOPT solver of a transcription (structured exact Hessian and Jacobian)
+    and its build time in seconds."""
     o = solver or tr.spec.solver
     opts = {
         "ipopt.linear_solver": o.linear_solver,
@@ -114,14 +189,56 @@ def solve_transcription(
         opts["hess_lag"] = hess
     opts["jac_g"] = tr.structured_jacobian()
     solver_fn = ca.nlpsol("ocp", "ipopt", tr.nlp, opts)
-    build = time.perf_counter() - t0
+    return solver_fn, time.perf_counter() - t0
+
+
+def run_stage(
+    tr: Transcription, solver_fn: ca.Function, w0: np.ndarray, params: np.ndarray
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """One IPOPT run from ``w0`` with NLP parameters ``params``."""
     t0 = time.perf_counter()
-    res = solver_fn(x0=tr.pack(guess), lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+    res = solver_fn(x0=np.clip(w0, tr.lbw, tr.ubw), p=params, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
     stats = dict(solver_fn.stats())
     stats["solve_s"] = time.perf_counter() - t0
     stats["g"] = np.asarray(res["g"]).ravel()
     stats["f"] = float(res["f"])
-    return np.asarray(res["x"]).ravel(), stats, build
+    return np.asarray(res["x"]).ravel(), stats
+
+
+def solve_transcription(
+    tr: Transcription, guess: Guess, solver: SolverOptions | None = None
+) -> tuple[np.ndarray, dict[str, Any], float]:
+    """Run IPOPT from ``guess`` through the spec's homotopy stages; returns the last
+    iterate, its stats (with ``stages``: one summary per stage) and the build time.
+
+    A failed intermediate stage stops the continuation; its iterate is returned.
+    """
+    solver_fn, build = build_solver(tr, solver)
+    w_guess = tr.pack(guess)
+    hom = tr.spec.homotopy
+    stages = hom.stages or (1.0,)
+    w, stats, summaries = w_guess, {}, []
+    for s in stages:
+        w, stats = run_stage(tr, solver_fn, w, tr.parameters(s, hom.tracking_weight, w_guess))
+        status = str(stats.get("return_status", "unknown"))
+        summaries.append(
+            {
+                "s": s,
+                "status": status,
+                "iterations": int(stats.get("iter_count", -1)),
+                "solve_s": stats["solve_s"],
+            }
+        )
+        ok = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"
+        if not ok:
+            break
+    stats["stages"] = summaries
+    stats["solve_s"] = sum(x["solve_s"] for x in summaries)
+    stats["iter_count"] = sum(x["iterations"] for x in summaries)
+    if summaries[-1]["s"] != 1.0:
+        stats["return_status"] = f"homotopy stopped at s = {summaries[-1]['s']}: {summaries[-1]['status']}"
+        stats["success"] = False
+    return w, stats, build
 
 
 def node_trajectory(tr: Transcription, nodes: Guess) -> Trajectory:
@@ -172,13 +289,17 @@ def node_trajectory(tr: Transcription, nodes: Guess) -> Trajectory:
 
 
 def resimulate(
-    tr: Transcription, nodes: Guess, rtol: float = 1e-10, atol: float = 1e-12
+    tr: Transcription, nodes: Guess, rtol: float = 1e-10, atol: float = 1e-12, *, restart: bool = False
 ) -> tuple[float, np.ndarray]:
-    """Integrate the model with the optimal piecewise-constant decisions from the
-    optimal initial state; returns the max relative mismatch at the interval ends and
-    the integrated interval-end states ``(N + 1, nx)``.
+    """Integrate the model with the optimal piecewise-constant decisions; returns the
+    max relative mismatch at the interval ends and the integrated interval-end states
+    ``(N + 1, nx)``.
 
-    The mismatch of state ``i`` is divided by ``max(max_t |x_i|, 1e-3 range-floor)``.
+    ``restart=False`` flies the whole horizon open loop from the optimal initial state
+    (on an unstable orbit this measures the orbit's instability as much as the
+    discretisation); ``restart=True`` restarts every interval from its collocation node
+    and so measures the discretisation error alone. The mismatch of each state is
+    divided by :func:`state_scales`.
     """
     m, p = tr.model, tr.p
     x = ca.SX.sym("x", tr.nx)
@@ -192,6 +313,7 @@ def resimulate(
     starts = nodes.T * np.concatenate([[0.0], np.cumsum(tr.fractions)[:-1]])
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000, "linear_solver": "csparse"}
     cache: dict[float, ca.Function] = {}
+    ref = np.vstack([nodes.X[:, :, 0], nodes.XN[None, :]])
     xk = nodes.X[0, :, 0].copy()
     ends = [xk.copy()]
     for k in range(tr.N):
@@ -199,13 +321,22 @@ def resimulate(
         key = round(hk, 12)
         if key not in cache:
             cache[key] = ca.integrator("resim", "cvodes", dae, 0.0, hk, opts)
-        xk = np.asarray(cache[key](x0=xk, p=np.append(nodes.V[k], starts[k]))["xf"]).ravel()
+        start = ref[k] if restart else xk
+        xk = np.asarray(cache[key](x0=start, p=np.append(nodes.V[k], starts[k]))["xf"]).ravel()
         ends.append(xk.copy())
     ends = np.asarray(ends)
-    ref = np.vstack([nodes.X[:, :, 0], nodes.XN[None, :]])
-    scale = np.maximum(np.max(np.abs(ref), axis=0), 1e-3)
-    err = np.max(np.abs(ends - ref) / scale)
+    err = np.max(np.abs(ends - ref) / state_scales(tr, ref))
     return float(err), ends
+
+
+def state_scales(tr: Transcription, ref: np.ndarray) -> np.ndarray:
+    """Scale of each state for relative errors: the largest magnitude reached by any
+    state of the same physical quantity (angles together, angular rates together...),
+    so a state that hardly moves is judged against its kind, not against itself."""
+    peak = np.max(np.abs(ref), axis=0)
+    quantities = [tr.state_quantity(n) for n in tr.state_names]
+    group = {q: max(peak[i] for i, qq in enumerate(quantities) if qq == q) for q in set(quantities)}
+    return np.array([max(group[q], 1e-12) for q in quantities])
 
 
 def solve(tr: Transcription, guess: Guess, *, resimulation: bool = True) -> OcpSolution:
@@ -215,20 +346,24 @@ def solve(tr: Transcription, guess: Guess, *, resimulation: bool = True) -> OcpS
     nodes = tr.unpack(w)
     status = str(stats.get("return_status", "unknown"))
     success = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"
+    if status.startswith("homotopy stopped"):
+        success = False
     terms = np.asarray(tr.term_function(w)).ravel().tolist()
     viol = tr.violations(stats["g"])
-    err = float("nan")
+    err = drift = float("nan")
     if resimulation:
         try:
-            err, _ = resimulate(tr, nodes)
+            err, _ = resimulate(tr, nodes, restart=True)
+            drift, _ = resimulate(tr, nodes)
         except RuntimeError:
-            err = float("inf")
+            err = drift = float("inf")
     info = {
         **tr.size,
         "iterations": int(stats.get("iter_count", -1)),
         "build_s": build,
         "solve_s": stats["solve_s"],
         "t_wall_total": stats.get("t_wall_total"),
+        "stages": stats.get("stages", []),
     }
     return OcpSolution(
         success=success,
@@ -240,6 +375,7 @@ def solve(tr: Transcription, guess: Guess, *, resimulation: bool = True) -> OcpS
         nodes=nodes,
         trajectory=node_trajectory(tr, nodes),
         resimulation_error=err,
+        open_loop_drift=drift,
         violations=viol,
         stats=info,
     )

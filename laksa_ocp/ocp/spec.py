@@ -90,6 +90,26 @@ class Bound:
 
 
 @dataclass(frozen=True)
+class Waypoint:
+    """A state held within ``[lower, upper]`` (SI) at a fraction of the horizon.
+
+    The constraint applies at the interval boundary nearest ``fraction * horizon``
+    (e.g. the azimuth at half period for a figure of eight).
+    """
+
+    fraction: float
+    name: str
+    lower: float
+    upper: float
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.fraction <= 1.0:
+            raise ValueError(f"waypoint on '{self.name}': fraction must be in [0, 1], got {self.fraction}")
+        if self.lower > self.upper:
+            raise ValueError(f"waypoint on '{self.name}': lower > upper")
+
+
+@dataclass(frozen=True)
 class Term:
     """One named objective term (see :mod:`laksa_ocp.ocp.terms`).
 
@@ -120,6 +140,28 @@ class SolverOptions:
 
 
 @dataclass(frozen=True)
+class Homotopy:
+    """Continuation from the initial guess to the problem.
+
+    Stage ``s`` minimises ``s * J + (1 - s) * tracking_weight * |X - X_guess|^2`` over
+    the state nodes, subject to the dynamics and every constraint, each stage started
+    from the previous one. ``stages = (0.0, 1.0)`` first makes the guess a consistent
+    (periodic) trajectory near itself and then optimises; ``()`` solves directly.
+    """
+
+    stages: tuple[float, ...] = ()
+    tracking_weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        if any(not 0.0 <= s <= 1.0 for s in self.stages):
+            raise ValueError("homotopy stages must lie in [0, 1]")
+        if self.stages and self.stages[-1] != 1.0:
+            raise ValueError("the last homotopy stage must be 1 (the problem itself)")
+        if self.tracking_weight < 0:
+            raise ValueError("tracking_weight must be >= 0")
+
+
+@dataclass(frozen=True)
 class OcpSpec:
     """An optimal-control problem on a model.
 
@@ -136,6 +178,8 @@ class OcpSpec:
         or in addition to periodicity).
     bounds
         Bounds on states, controls and outputs.
+    waypoints
+        States constrained at given fractions of the horizon.
     objective
         Terms summed into the cost (each scaled by its weight).
     free_controls
@@ -145,6 +189,12 @@ class OcpSpec:
         SI values of the controls that are not optimised.
     collocation, solver
         Numerical settings.
+    homotopy
+        Continuation from the guess (see :class:`Homotopy`).
+    extra_derivatives
+        Extra derivative levels of every control chain (see
+        :mod:`laksa_ocp.ocp.chains`): 1 makes the model's highest control rate
+        continuous, its derivative the decision.
     """
 
     horizon: Horizon
@@ -154,7 +204,10 @@ class OcpSpec:
     initial: Mapping[str, float] = field(default_factory=dict)
     final: Mapping[str, float] = field(default_factory=dict)
     bounds: tuple[Bound, ...] = ()
+    waypoints: tuple[Waypoint, ...] = ()
     free_controls: tuple[str, ...] = ()
     fixed_controls: Mapping[str, float] = field(default_factory=dict)
     collocation: Collocation = field(default_factory=Collocation)
     solver: SolverOptions = field(default_factory=SolverOptions)
+    homotopy: Homotopy = field(default_factory=Homotopy)
+    extra_derivatives: int = 0

@@ -71,7 +71,7 @@ def _oscillator_error(N: int, d: int, scheme: str) -> float:
         solver=QUIET,
     )
     tr = Transcription(OSC, np.zeros(0), spec)
-    g = guess_from_samples(tr, 1.0, lambda s: (np.array([np.cos(s), -np.sin(s)]), np.zeros(1)))
+    g = guess_from_samples(tr, 1.0, lambda s: (np.array([np.cos(s), -np.sin(s)]), np.zeros(0)))
     sol = solve(tr, g, resimulation=False)
     assert sol.success, sol.status
     exact = 0.5 + np.sin(2.0) / 4

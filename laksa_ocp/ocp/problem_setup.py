@@ -1,0 +1,408 @@
+"""The ``[ocp]`` section of a problem file: an optimal-control problem declared in TOML.
+
+Format (every key is checked; values with units are ``{ value = x, unit = "u" }`` in the
+variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
+
+    [ocp]
+    periodic = true
+    extra_derivatives = 1       # the model's highest control rates become states
+    free_controls = ["power_ratio", "bar_angle"]
+    fixed_controls = { power_ratio = 0.5 }          # SI values of controls not optimised
+    horizon = { guess = { value = 12.566, unit = "tau" }, lower = ..., upper = ... }
+                                                    # or { fixed = {...} }; unit "s" or "tau"
+    phase_fix = { state = "varphi", value = "guess" } # or a value with unit
+    [ocp.guess]
+    from = "simulation"         # the problem's [control] law flown from [initial_state]
+    start = { value = 12.566, unit = "tau" }         # the guess is [start, start + horizon]
+    [[ocp.objective]]
+    term = "mean_output"; output = "line_pull"; projection = [-1, 0, 0]; sense = "max"
+    weight = 1e-3               # every other key is an option of the term
+    [[ocp.bounds]]
+    name = "bar_angle"; lower = { value = -8, unit = "deg" }; upper = { value = 8, unit = "deg" }
+    [[ocp.waypoints]]
+    fraction = 0.5; name = "varphi"; upper = { value = -0.2, unit = "rad" }
+    [ocp.collocation]            intervals, degree, scheme
+    [ocp.solver]                 max_iter, tol, acceptable_tol, print_level, linear_solver
+    [ocp.homotopy]               stages = [0.0, 1.0], tracking_weight = 1.0
+    [ocp.expected]               objective = 139.4, rel_tol = 0.01 (regression tests)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import ProblemError
+from ..model import Model
+from ..parameters import UNIT_ALTERNATIVES
+from ..quantities import quantity
+from ..toml_reader import TIME_UNITS, Reader
+from .chains import ControlChains
+from .spec import (
+    SCHEMES,
+    Bound,
+    Collocation,
+    Homotopy,
+    Horizon,
+    OcpSpec,
+    SolverOptions,
+    Term,
+    Waypoint,
+)
+from .terms import TERMS
+
+GUESS_SOURCES = ("simulation", "equilibrium")
+
+
+@dataclass(frozen=True)
+class GuessSetup:
+    """Where the cold start comes from.
+
+    ``source`` ``"simulation"``: the problem's law is flown from its initial state and
+    the window ``[start, start + horizon guess]`` (tau) is sampled; ``"equilibrium"``:
+    the equilibrium state at every node.
+    """
+
+    source: str = "simulation"
+    start_tau: float = 0.0
+
+
+@dataclass(frozen=True)
+class OcpSetup:
+    """An optimal-control problem read from a problem file.
+
+    ``phase_from_guess``: the phase-fixing value is taken from the guess at t = 0.
+    """
+
+    spec: OcpSpec
+    guess: GuessSetup = field(default_factory=GuessSetup)
+    horizon_guess_tau: float = 1.0
+    phase_from_guess: bool = False
+    expected: dict[str, Any] = field(default_factory=dict)
+
+    def with_grid(self, intervals: int | None = None, degree: int | None = None) -> OcpSetup:
+        """Same problem on another collocation grid."""
+        c = self.spec.collocation
+        col = Collocation(
+            intervals=intervals or c.intervals, degree=degree or c.degree, scheme=c.scheme, grid=None
+        )
+        return replace(self, spec=replace(self.spec, collocation=col))
+
+
+def _allowed_units(q: str) -> dict[str, float]:
+    unit = quantity(q).unit
+    return UNIT_ALTERNATIVES.get(unit, {unit: 1.0})
+
+
+def _si(r: Reader, k: str, q: str, default: float) -> float:
+    """A value with unit for quantity ``q``, in SI (bare numbers only if dimensionless)."""
+    if k not in r.data:
+        r.used.add(k)
+        return default
+    v = r.get(k, (dict, int, float))
+    allowed = _allowed_units(q)
+    if not isinstance(v, dict):
+        if quantity(q).unit == "-":
+            return float(v)
+        raise ProblemError(
+            f'give a value with its unit, e.g. {{ value = {v}, unit = "{quantity(q).unit}" }}; '
+            f"allowed units: {', '.join(allowed)}",
+            file=r.file,
+            key=r.key(k),
+        )
+    sub = Reader(v, r.file, r.key(k))
+    val = sub.get("value", (int, float))
+    unit = sub.get("unit", str, choices=tuple(allowed))
+    sub.finish()
+    return float(val) * allowed[unit]
+
+
+def _tau(r: Reader, k: str, time_scale: float, default: Any = ...) -> Any:
+    if k not in r.data and default is not ...:
+        r.used.add(k)
+        return default
+    sub = r.sub(k)
+    val = sub.number("value", minimum=0.0)
+    unit = sub.get("unit", str, choices=TIME_UNITS)
+    sub.finish()
+    return val if unit == "tau" else val / time_scale
+
+
+def _variable_quantity(model: Model, chains: ControlChains, name: str, where: str, r: Reader) -> str:
+    if name in model.state_names:
+        return model.states[model.state_index(name)].quantity
+    if name in model.control_names or name in dict(chains.extra_quantities):
+        return chains.quantity(name)
+    if name in model.output_names:
+        return model.output(name).quantity
+    raise ProblemError(
+        f"unknown variable '{name}' in {where}; states: {', '.join(model.state_names)}; "
+        f"controls: {', '.join(model.control_names)}; outputs: see `laksa-ocp info {model.name}`",
+        file=r.file,
+        key=r.key("name"),
+    )
+
+
+def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
+    """Read and validate an ``[ocp]`` table (errors name file and key)."""
+    extra = int(r.number("extra_derivatives", 0, minimum=0))
+    chains = ControlChains.of(model, extra)
+    base = [ch[0] for ch in chains.chains]
+    periodic = r.get("periodic", bool, True)
+    free = r.get("free_controls", list, [])
+    for c in free:
+        if c not in base:
+            raise ProblemError(
+                f"'{c}' is not a base control; choose from {', '.join(base)}",
+                file=r.file,
+                key=r.key("free_controls"),
+            )
+    fr = r.sub("fixed_controls", {})
+    fixed = {}
+    for c in list(fr.data):
+        if c not in base:
+            raise ProblemError(
+                f"not a base control; choose from {', '.join(base)}", file=r.file, key=fr.key(c)
+            )
+        fixed[c] = _si(fr, c, chains.quantity(c), 0.0)
+    fr.finish()
+
+    hr = r.sub("horizon")
+    fixed_T = _tau(hr, "fixed", time_scale, None)
+    if fixed_T is not None:
+        horizon = Horizon(fixed=fixed_T * time_scale)
+        T_guess = fixed_T
+    else:
+        T_guess = _tau(hr, "guess", time_scale)
+        lo = _tau(hr, "lower", time_scale, 0.0)
+        hi = _tau(hr, "upper", time_scale, math.inf)
+        if not lo <= T_guess <= hi:
+            raise ProblemError("guess outside [lower, upper]", file=r.file, key=hr.key("guess"))
+        horizon = Horizon(lower=lo * time_scale, upper=hi * time_scale, guess=T_guess * time_scale)
+    hr.finish()
+
+    phase_fix, phase_from_guess = None, False
+    if "phase_fix" in r.data:
+        pr = r.sub("phase_fix")
+        state = pr.get("state", str, choices=tuple(model.state_names + chains.state_names))
+        q = (
+            model.states[model.state_index(state)].quantity
+            if state in model.state_names
+            else chains.quantity(state)
+        )
+        if pr.data.get("value") == "guess":
+            pr.used.add("value")
+            phase_fix, phase_from_guess = (state, 0.0), True
+        else:
+            phase_fix = (state, _si(pr, "value", q, 0.0))
+        pr.finish()
+
+    gr = r.sub("guess", {})
+    guess = GuessSetup(
+        source=gr.get("from", str, "simulation", choices=GUESS_SOURCES),
+        start_tau=_tau(gr, "start", time_scale, 0.0),
+    )
+    gr.finish()
+
+    terms = []
+    for k, entry in enumerate(r.get("objective", list)):
+        tr = Reader(entry, r.file, r.key(f"objective[{k}]"))
+        kind = tr.get("term", str, choices=tuple(sorted(TERMS)))
+        weight = tr.number("weight", 1.0)
+        sense = tr.get("sense", str, "min", choices=("min", "max"))
+        options = {key: val for key, val in entry.items() if key not in ("term", "weight", "sense")}
+        for key in ("output", "first", "second"):
+            if key in options and options[key] not in model.output_names:
+                raise ProblemError(
+                    f"unknown output '{options[key]}'; outputs: {', '.join(model.output_names)}",
+                    file=r.file,
+                    key=tr.key(key),
+                )
+        terms.append(Term(kind, weight=weight, sense=sense, options=options))
+    if not terms:
+        raise ProblemError("at least one objective term is needed", file=r.file, key=r.key("objective"))
+
+    bounds = []
+    for k, entry in enumerate(r.get("bounds", list, [])):
+        br = Reader(entry, r.file, r.key(f"bounds[{k}]"))
+        name = br.get("name", str)
+        q = _variable_quantity(model, chains, name, "a bound", br)
+        comp = br.get("component", int, None)
+        lo, hi = _si(br, "lower", q, -math.inf), _si(br, "upper", q, math.inf)
+        br.finish()
+        if lo > hi:
+            raise ProblemError("lower > upper", file=r.file, key=br.key("lower"))
+        bounds.append(Bound(name, lo, hi, comp))
+
+    waypoints = []
+    for k, entry in enumerate(r.get("waypoints", list, [])):
+        wr = Reader(entry, r.file, r.key(f"waypoints[{k}]"))
+        name = wr.get("name", str, choices=tuple(model.state_names))
+        frac = wr.number("fraction", minimum=0.0)
+        q = model.states[model.state_index(name)].quantity
+        lo, hi = _si(wr, "lower", q, -math.inf), _si(wr, "upper", q, math.inf)
+        wr.finish()
+        if frac > 1.0 or lo > hi:
+            raise ProblemError(
+                "need fraction in [0, 1] and lower <= upper", file=r.file, key=wr.key("fraction")
+            )
+        waypoints.append(Waypoint(frac, name, lo, hi))
+
+    cr = r.sub("collocation", {})
+    try:
+        collocation = Collocation(
+            intervals=int(cr.number("intervals", 40, minimum=1)),
+            degree=int(cr.number("degree", 3, minimum=1)),
+            scheme=cr.get("scheme", str, "radau", choices=SCHEMES),
+        )
+    except ValueError as exc:
+        raise ProblemError(str(exc), file=r.file, key=cr.key("degree")) from None
+    cr.finish()
+
+    sr = r.sub("solver", {})
+    solver = SolverOptions(
+        linear_solver=sr.get("linear_solver", str, "mumps"),
+        max_iter=int(sr.number("max_iter", 1000, minimum=1)),
+        tol=sr.number("tol", 1e-8, positive=True, minimum=0.0),
+        acceptable_tol=sr.number("acceptable_tol", 1e-6, positive=True, minimum=0.0),
+        print_level=int(sr.number("print_level", 0, minimum=0)),
+    )
+    sr.finish()
+
+    hmr = r.sub("homotopy", {})
+    stages = hmr.get("stages", list, [])
+    try:
+        homotopy = Homotopy(
+            stages=tuple(float(s) for s in stages),
+            tracking_weight=hmr.number("tracking_weight", 1.0, minimum=0.0),
+        )
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(str(exc), file=r.file, key=hmr.key("stages")) from None
+    hmr.finish()
+
+    expected = dict(r.get("expected", dict, {}))
+    r.finish()
+    spec = OcpSpec(
+        horizon=horizon,
+        objective=tuple(terms),
+        periodic=periodic,
+        phase_fix=phase_fix,
+        bounds=tuple(bounds),
+        waypoints=tuple(waypoints),
+        free_controls=tuple(free),
+        fixed_controls=fixed,
+        collocation=collocation,
+        solver=solver,
+        homotopy=homotopy,
+        extra_derivatives=extra,
+    )
+    return OcpSetup(
+        spec=spec,
+        guess=guess,
+        horizon_guess_tau=T_guess,
+        phase_from_guess=phase_from_guess,
+        expected=expected,
+    )
+
+
+def sampled_guess(problem: Any, setup: OcpSetup):
+    """``sample(tau) -> (x, v)`` over the guess window, and the window's start state.
+
+    ``x`` is the augmented OCP state (model states, then control-chain states) and ``v``
+    the chain decisions, both from the problem's law.
+    """
+    model, p, system = problem.model, problem.p, problem.system
+    chains = ControlChains.of(model, setup.spec.extra_derivatives, free=setup.spec.free_controls)
+    T = setup.horizon_guess_tau
+    iu = {n: i for i, n in enumerate(model.control_names)}
+
+    def pick(u: np.ndarray, names: list[str]) -> np.ndarray:
+        # levels beyond the model's controls start at zero
+        return np.array([u[iu[n]] if n in iu else 0.0 for n in names])
+
+    if setup.guess.source == "equilibrium":
+        eq = problem.equilibrium()
+        u = problem.equilibrium_controls()
+        z, v = pick(u, chains.state_names), pick(u, chains.decision_names)
+        x = np.concatenate([eq.y, z])
+        return (lambda s: (x, v)), x
+    start = setup.guess.start_tau
+    steps = max(400, int(40 * T))
+    tau = start + np.linspace(0.0, T, steps + 1)
+    grid_step = T / steps
+    traj = problem.simulate(end=start + T + 1e-12, step=grid_step)
+    if traj.status != "completed":
+        raise ProblemError(
+            f"the guess simulation stopped at tau = {traj.tau[-1]:.4g}: {traj.message}",
+            file=problem.file,
+            key="ocp.guess",
+        )
+    Y = np.array([np.interp(tau, traj.tau, traj.y[:, j]) for j in range(traj.y.shape[1])]).T
+    U = np.array([np.asarray(system.controls(t, y, p)).ravel() for t, y in zip(tau, Y, strict=True)])
+    t_rel = tau - start
+    ny = model.n_states
+
+    def sample(s: float):
+        s = float(np.clip(s, 0.0, T))
+        y = np.array([np.interp(s, t_rel, Y[:, j]) for j in range(ny)])
+        u = np.array([np.interp(s, t_rel, U[:, j]) for j in range(U.shape[1])])
+        return np.concatenate([y, pick(u, chains.state_names)]), pick(u, chains.decision_names)
+
+    return sample, sample(0.0)[0]
+
+
+def solve_problem(
+    problem: Any,
+    setup: OcpSetup | None = None,
+    *,
+    intervals: int | None = None,
+    degree: int | None = None,
+    print_level: int | None = None,
+):
+    """Build the problem's optimal-control NLP, cold-start it and solve.
+
+    Parameters
+    ----------
+    problem
+        A :class:`~laksa_ocp.problems.Problem` (its model, parameters and law; the law
+        provides the cold start).
+    setup
+        The OCP (default: the problem's ``[ocp]`` section).
+    intervals, degree
+        Override the collocation grid.
+    print_level
+        IPOPT verbosity (0 silent, 5 per iteration).
+
+    Returns
+    -------
+    OcpSolution
+        Never raises on a failed solve: ``success`` is false, the last iterate and the
+        worst violations are kept.
+    """
+    from .collocation import Transcription, guess_from_samples
+    from .solve import solve
+
+    setup = setup or problem.ocp
+    if setup is None:
+        raise ProblemError("this problem has no [ocp] section", file=problem.file, key="ocp")
+    if intervals or degree:
+        setup = setup.with_grid(intervals, degree)
+    spec = setup.spec
+    if print_level is not None:
+        spec = replace(spec, solver=replace(spec.solver, print_level=print_level))
+    sample, x_start = sampled_guess(problem, setup)
+    tr = Transcription(problem.model, problem.p, spec)
+    if setup.phase_from_guess and spec.phase_fix is not None:
+        name = spec.phase_fix[0]
+        i = tr.state_names.index(name)
+        value = float(x_start[i] * tr.si(tr.state_quantity(name)))
+        spec = replace(spec, phase_fix=(name, value))
+        tr = Transcription(problem.model, problem.p, spec)
+    guess = guess_from_samples(tr, setup.horizon_guess_tau, sample)
+    sol = solve(tr, guess)
+    sol.problem = problem.name
+    sol.transcription = tr
+    return sol

@@ -1,0 +1,140 @@
+"""Bundled optimal-control problems solved from their cold starts.
+
+Each solve must converge with MUMPS, satisfy every declared bound at the collocation
+points, close its period, and agree with a CVODES re-integration interval by interval
+(the discretisation check; an unstable orbit cannot be flown open loop over a whole
+period, so that figure is reported, not asserted).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import laksa_ocp as lk
+from laksa_ocp.cli import main
+from laksa_ocp.exceptions import ProblemError
+from laksa_ocp.ocp import load_solution
+
+
+@pytest.fixture(scope="module")
+def steering():
+    prob = lk.load_problem("kite_surf/optimal_steering")
+    return prob, prob.solve()
+
+
+def _signal(traj, name, component):
+    s = np.asarray(traj.signals[name])
+    return s if component is None else s[:, component]
+
+
+def test_optimal_steering_converges_and_respects_bounds(steering):
+    prob, sol = steering
+    assert sol.success, sol.summary()
+    # interval-wise re-integration: 20 cubic Radau intervals over 19.6 s resolve the
+    # motion to ~1e-4 of each quantity's scale (measured 7.8e-5)
+    assert sol.resimulation_error < 5e-4, sol.summary()
+    tj = sol.trajectory
+    # bounds are enforced at the collocation points (node j = 1..d of every interval);
+    # IPOPT's constraint tolerance allows ~1e-8 relative violations
+    colloc = np.ones(len(tj.tau), bool)
+    colloc[:: prob.ocp.spec.collocation.degree + 1] = False  # interval starts
+    colloc[-1] = False
+    for b in prob.ocp.spec.bounds:
+        v = _signal(tj, b.name, b.component)
+        v = v[colloc] if b.name in prob.model.output_names else v
+        slack = 1e-6 * max(1.0, np.max(np.abs(v)))
+        assert np.all(v >= b.lower - slack) and np.all(v <= b.upper + slack), b
+
+
+def test_optimal_steering_is_periodic_and_beats_its_cold_start(steering):
+    prob, sol = steering
+    X0, XN = sol.nodes.X[0, :, 0], sol.nodes.XN
+    assert np.max(np.abs(X0 - XN)) < 1e-8
+    # the waypoint: the sweep reaches the mirror azimuth at half period
+    i_half = sol.nodes.X.shape[0] // 2
+    assert sol.nodes.X[i_half, 0, 0] <= -0.2327 + 1e-8
+    # cold start: LAKSA's PID steering orbit, mean downwind pull ~48.5 N at u_p = 0.5;
+    # the optimum flies near full power (u_p ~ 0.88) at the stall limit of alpha
+    assert sol.objective > 2.0 * 48.5
+    alpha = np.degrees(sol.trajectory.signals["alpha"])
+    assert alpha.max() == pytest.approx(25.0, abs=1e-4)
+    expected = prob.ocp.expected
+    assert sol.objective == pytest.approx(expected["objective"], rel=expected["rel_tol"])
+
+
+def test_solution_saves_and_loads(steering, tmp_path):
+    _, sol = steering
+    folder = sol.save(tmp_path / "sol")
+    back = load_solution(folder)
+    assert back.problem == "kite_surf/optimal_steering"
+    np.testing.assert_array_equal(back.nodes.X, sol.nodes.X)
+    np.testing.assert_array_equal(back.nodes.V, sol.nodes.V)
+    assert back.summary["objective"] == pytest.approx(sol.objective, rel=1e-15)
+    assert back.grid["degree"] == 3 and len(back.grid["fractions"]) == 20
+    np.testing.assert_allclose(back.trajectory.signals["bar_angle"], sol.trajectory.signals["bar_angle"])
+
+
+def test_cli_optimize_writes_solution(tmp_path, capsys):
+    rc = main(["optimize", "kite_surf/optimal_steering", "--intervals", "12", "--out", str(tmp_path), "--no-plots"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "converged" in out and "homotopy s = 0" in out
+    assert (tmp_path / "nodes.npz").exists() and (tmp_path / "summary.json").exists()
+
+
+def _write_problem(tmp_path, ocp_text: str):
+    src = lk.load_problem("kite_surf/optimal_steering").file
+    text = Path(src).read_text()
+    text = text[: text.index("[ocp]")] + ocp_text
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    return path
+
+
+BASE = """[ocp]
+free_controls = ["bar_angle"]
+horizon = { fixed = { value = 12.0, unit = "tau" } }
+[[ocp.objective]]
+term = "mean_output"
+output = "line_pull"
+component = 0
+"""
+
+
+@pytest.mark.parametrize(
+    "extra, key, words",
+    [
+        ('[[ocp.bounds]]\nname = "no_such"\nlower = 0.0\n', "ocp.bounds[0].name", "unknown variable"),
+        ('[[ocp.bounds]]\nname = "alpha"\nlower = 0.3\n', "ocp.bounds[0].lower", "unit"),
+        (
+            '[[ocp.waypoints]]\nname = "varphi"\nfraction = 1.5\nupper = { value = 0, unit = "rad" }\n',
+            "ocp.waypoints[0].fraction",
+            "fraction",
+        ),
+        ("[ocp.homotopy]\nstages = [0.0, 0.5]\n", "ocp.homotopy.stages", "last homotopy stage"),
+    ],
+)
+def test_bad_ocp_section_names_file_and_key(tmp_path, extra, key, words):
+    path = _write_problem(tmp_path, BASE + extra)
+    with pytest.raises(ProblemError) as err:
+        lk.load_problem(path)
+    msg = str(err.value)
+    assert str(path) in msg and key in msg and words in msg, msg
+
+
+def test_unknown_objective_output_is_reported(tmp_path):
+    path = _write_problem(tmp_path, BASE.replace('output = "line_pull"', 'output = "line_pul"'))
+    with pytest.raises(ProblemError, match="unknown output 'line_pul'"):
+        lk.load_problem(path)
+
+
+def test_problem_without_ocp_section_says_so():
+    prob = lk.load_problem("kite_surf/pull_up")
+    assert prob.ocp is None
+    with pytest.raises(ProblemError, match=r"no \[ocp\] section"):
+        prob.solve()
+    assert math.isfinite(prob.time_scale)
