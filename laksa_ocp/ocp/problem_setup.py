@@ -23,7 +23,8 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
     fraction = 0.5; name = "varphi"; upper = { value = -0.2, unit = "rad" }
     [ocp.collocation]            intervals, degree, scheme
     [ocp.solver]                 max_iter, tol, acceptable_tol, print_level, linear_solver
-    [ocp.homotopy]               stages = [0.0, 1.0], tracking_weight = 1.0
+    [ocp.homotopy]               stages = [0.0, 1.0], tracking_weight = 1.0,
+                                 release_horizon = true (hold a free horizon, then free it)
     [ocp.expected]               objective = 139.4, rel_tol = 0.01 (regression tests)
 """
 
@@ -278,6 +279,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         homotopy = Homotopy(
             stages=tuple(float(s) for s in stages),
             tracking_weight=hmr.number("tracking_weight", 1.0, minimum=0.0),
+            release_horizon=hmr.get("release_horizon", bool, False),
         )
     except (TypeError, ValueError) as exc:
         raise ProblemError(str(exc), file=r.file, key=hmr.key("stages")) from None

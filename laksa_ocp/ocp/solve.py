@@ -40,12 +40,13 @@ class OcpSolution:
     trajectory
         States, controls and outputs at every node, SI, as a :class:`Trajectory`.
     resimulation_error
-        Discretisation check: max relative state mismatch at the interval ends when each
-        interval is re-integrated with CVODES from its node with the optimal decisions
-        (``nan`` if not run).
-    open_loop_drift
-        Max relative mismatch when the whole horizon is flown open loop from the optimal
-        initial state (large on an unstable orbit).
+        Max relative state mismatch over the horizon when the optimal controls are
+        re-integrated with CVODES open loop from the optimal initial state (``nan`` if
+        not run). On an unstable orbit this grows with the orbit's largest Floquet
+        multiplier whatever the discretisation; see ``interval_error``.
+    interval_error
+        Discretisation check: the same mismatch when every interval is re-integrated
+        from its own node, so errors cannot accumulate (``nan`` if not run).
     violations
         Worst-violated constraints by name at the returned iterate.
     stats
@@ -65,7 +66,7 @@ class OcpSolution:
     nodes: Guess
     trajectory: Trajectory
     resimulation_error: float = float("nan")
-    open_loop_drift: float = float("nan")
+    interval_error: float = float("nan")
     violations: list[tuple[str, float]] = field(default_factory=list)
     stats: dict[str, Any] = field(default_factory=dict)
     problem: str = ""
@@ -78,8 +79,8 @@ class OcpSolution:
             f"  NLP {self.stats.get('variables')} variables, {self.stats.get('constraints')} constraints; "
             f"{self.stats.get('iterations')} iterations; build {self.stats.get('build_s', 0):.2f} s, "
             f"solve {self.stats.get('solve_s', 0):.2f} s",
-            f"  re-simulation mismatch per interval {self.resimulation_error:.2e}, "
-            f"open loop over the horizon {self.open_loop_drift:.2e}",
+            f"  re-simulation mismatch over the horizon {self.resimulation_error:.2e}, "
+            f"interval by interval {self.interval_error:.2e}",
         ]
         if self.violations:
             lines.append("  worst violations: " + "; ".join(f"{n} {v:.2e}" for n, v in self.violations))
@@ -121,7 +122,7 @@ class OcpSolution:
             "terms": self.terms,
             "period_s": self.period,
             "resimulation_error": self.resimulation_error,
-            "open_loop_drift": self.open_loop_drift,
+            "interval_error": self.interval_error,
             "violations": self.violations,
             "stats": self.stats,
         }
@@ -193,11 +194,17 @@ def build_solver(tr: Transcription, solver: SolverOptions | None = None) -> tupl
 
 
 def run_stage(
-    tr: Transcription, solver_fn: ca.Function, w0: np.ndarray, params: np.ndarray
+    tr: Transcription,
+    solver_fn: ca.Function,
+    w0: np.ndarray,
+    params: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
-    """One IPOPT run from ``w0`` with NLP parameters ``params``."""
+    """One IPOPT run from ``w0`` with NLP parameters ``params`` (and optionally other
+    variable bounds than the transcription's)."""
+    lbw, ubw = bounds if bounds is not None else (tr.lbw, tr.ubw)
     t0 = time.perf_counter()
-    res = solver_fn(x0=np.clip(w0, tr.lbw, tr.ubw), p=params, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+    res = solver_fn(x0=np.clip(w0, lbw, ubw), p=params, lbx=lbw, ubx=ubw, lbg=tr.lbg, ubg=tr.ubg)
     stats = dict(solver_fn.stats())
     stats["solve_s"] = time.perf_counter() - t0
     stats["g"] = np.asarray(res["g"]).ravel()
@@ -211,19 +218,30 @@ def solve_transcription(
     """Run IPOPT from ``guess`` through the spec's homotopy stages; returns the last
     iterate, its stats (with ``stages``: one summary per stage) and the build time.
 
-    A failed intermediate stage stops the continuation; its iterate is returned.
+    With ``homotopy.release_horizon`` and a free horizon, the stages run with the
+    horizon held at its guess and one more stage frees it. A failed intermediate stage
+    stops the continuation; its iterate is returned.
     """
     solver_fn, build = build_solver(tr, solver)
     w_guess = tr.pack(guess)
     hom = tr.spec.homotopy
-    stages = hom.stages or (1.0,)
+    plan: list[tuple[float, bool]] = [(s, False) for s in (hom.stages or (1.0,))]
+    hold = tr.T_index is not None and hom.release_horizon
+    if hold:
+        plan = [(s, True) for s, _ in plan] + [(1.0, False)]
+    held = (tr.lbw.copy(), tr.ubw.copy())
+    if hold:
+        held[0][tr.T_index] = held[1][tr.T_index] = w_guess[tr.T_index]
     w, stats, summaries = w_guess, {}, []
-    for s in stages:
-        w, stats = run_stage(tr, solver_fn, w, tr.parameters(s, hom.tracking_weight, w_guess))
+    for s, fixed_T in plan:
+        w, stats = run_stage(
+            tr, solver_fn, w, tr.parameters(s, hom.tracking_weight, w_guess), held if fixed_T else None
+        )
         status = str(stats.get("return_status", "unknown"))
         summaries.append(
             {
                 "s": s,
+                "horizon": "held" if fixed_T else ("free" if tr.T_index is not None else "fixed"),
                 "status": status,
                 "iterations": int(stats.get("iter_count", -1)),
                 "solve_s": stats["solve_s"],
@@ -235,8 +253,11 @@ def solve_transcription(
     stats["stages"] = summaries
     stats["solve_s"] = sum(x["solve_s"] for x in summaries)
     stats["iter_count"] = sum(x["iterations"] for x in summaries)
-    if summaries[-1]["s"] != 1.0:
-        stats["return_status"] = f"homotopy stopped at s = {summaries[-1]['s']}: {summaries[-1]['status']}"
+    if len(summaries) < len(plan):
+        last = summaries[-1]
+        stats["return_status"] = (
+            f"homotopy stopped at stage {len(summaries)} (s = {last['s']}): {last['status']}"
+        )
         stats["success"] = False
     return w, stats, build
 
@@ -350,13 +371,13 @@ def solve(tr: Transcription, guess: Guess, *, resimulation: bool = True) -> OcpS
         success = False
     terms = np.asarray(tr.term_function(w)).ravel().tolist()
     viol = tr.violations(stats["g"])
-    err = drift = float("nan")
+    err = local = float("nan")
     if resimulation:
         try:
-            err, _ = resimulate(tr, nodes, restart=True)
-            drift, _ = resimulate(tr, nodes)
+            local, _ = resimulate(tr, nodes, restart=True)
+            err, _ = resimulate(tr, nodes)
         except RuntimeError:
-            err = drift = float("inf")
+            err = local = float("inf")
     info = {
         **tr.size,
         "iterations": int(stats.get("iter_count", -1)),
@@ -375,7 +396,7 @@ def solve(tr: Transcription, guess: Guess, *, resimulation: bool = True) -> OcpS
         nodes=nodes,
         trajectory=node_trajectory(tr, nodes),
         resimulation_error=err,
-        open_loop_drift=drift,
+        interval_error=local,
         violations=viol,
         stats=info,
     )

@@ -151,6 +151,8 @@ class Homotopy:
 
     stages: tuple[float, ...] = ()
     tracking_weight: float = 1.0
+    #: hold a free horizon at its guess through the stages, then free it in a last stage
+    release_horizon: bool = False
 
     def __post_init__(self) -> None:
         if any(not 0.0 <= s <= 1.0 for s in self.stages):

@@ -347,6 +347,48 @@ def test_energy_conserved_without_forces_or_reeling(problems):
     assert np.ptp(traj["kinetic_energy"]) > 1e-3 * size  # energy is exchanged, not trivially constant
 
 
+def test_jacobi_energy_balance_with_reeling(problems):
+    """No air, the tether reeled sinusoidally (control type 1): LAKSA's Jacobi energy
+    is no longer constant; its rate is minus the explicit time derivative of the
+    Lagrangian, dH/dtau = -(dL/dc c' + dL/dc' c''), spec 4.3. Here that derivative is
+    taken by AD from the model's energies with respect to the control levels, and its
+    integral along a CVODES run (Simpson on a 1e-3 grid, rtol 1e-12) must match the
+    change of H to 1e-9 of |T| + |U|."""
+    import casadi as ca
+
+    pr = problems["ground_gen"]
+    m = pr.model
+    p = pr.parameters.replace({"environment.air_density": 0.0}).vector()
+    law = dataclasses.replace(pr.law, type=1, eps_lt=0.05, ome_lt=3.0)
+    system = System(m, law)
+    y0 = np.asarray(pr.initial_state()[: m.n_states]) + 0.005
+    tau = np.linspace(0.0, 0.5, 501)
+    traj = simulate(system, p, y0, tau, SimulationOptions(rtol=1e-12, atol=1e-12))
+    assert traj.completed
+    t, y, u = ca.SX.sym("t"), ca.SX.sym("y", m.n_states), ca.SX.sym("u", m.n_controls)
+    T_kin, U_pot = m.energy(t, y, u, p)
+    dL_du = ca.Function("dL_du", [t, y, u], [ca.gradient(T_kin - U_pot, u)])
+    # rate of each control level: the next level of its chain (the top level is absent
+    # from L, which the assertion below checks)
+    rate_of = {c.derivative_of: i for i, c in enumerate(m.controls) if c.derivative_of}
+    rates = []
+    for tk, yk in zip(traj.tau, traj.y, strict=True):
+        uk = np.asarray(system.controls(tk, yk, p)).ravel()
+        g = np.asarray(dL_du(tk, yk[: m.n_states], uk)).ravel()
+        udot = np.array([uk[rate_of[c.name]] if c.name in rate_of else 0.0 for c in m.controls])
+        tops = [i for i, c in enumerate(m.controls) if c.name not in rate_of and c.derivative_of]
+        assert np.all(g[tops] == 0.0)
+        rates.append(-float(g @ udot))
+    rates = np.asarray(rates)
+    h = tau[1] - tau[0]
+    simpson = h / 3 * (rates[0:-1:2] + 4 * rates[1::2] + rates[2::2])
+    predicted = np.concatenate([[0.0], np.cumsum(simpson)]) * m.si_factor("energy", p)
+    H = traj["jacobi_energy"][::2]  # SI
+    size = abs(traj["kinetic_energy"][0]) + abs(traj["potential_energy"][0])
+    assert np.ptp(H) > 1e-3 * size  # reeling really changes H
+    assert np.max(np.abs(H - H[0] - predicted)) <= 1e-9 * size
+
+
 def test_mirror_symmetry_ground_gen(problems):
     """Left-right mirror (varphi, psi, phi, eta and rates -> -) maps the vector field onto
     itself for N_G = 0 (spec 18.7); 1e-12 relative."""

@@ -3,7 +3,7 @@
 Each solve must converge with MUMPS, satisfy every declared bound at the collocation
 points, close its period, and agree with a CVODES re-integration interval by interval
 (the discretisation check; an unstable orbit cannot be flown open loop over a whole
-period, so that figure is reported, not asserted).
+period without feedback, so that figure is asserted only for open-loop stable orbits).
 """
 
 from __future__ import annotations
@@ -35,8 +35,10 @@ def test_optimal_steering_converges_and_respects_bounds(steering):
     prob, sol = steering
     assert sol.success, sol.summary()
     # interval-wise re-integration: 20 cubic Radau intervals over 19.6 s resolve the
-    # motion to ~1e-4 of each quantity's scale (measured 7.8e-5)
-    assert sol.resimulation_error < 5e-4, sol.summary()
+    # motion to 1e-4 of each quantity's scale (measured 7.8e-5). Flown open loop over the
+    # whole period the mismatch is O(1): the orbit is unstable (lateral mode), so it is
+    # reported, not asserted here
+    assert sol.interval_error < 1e-4, sol.summary()
     tj = sol.trajectory
     # bounds are enforced at the collocation points (node j = 1..d of every interval);
     # IPOPT's constraint tolerance allows ~1e-8 relative violations
@@ -79,7 +81,8 @@ def test_solution_saves_and_loads(steering, tmp_path):
 
 
 def test_cli_optimize_writes_solution(tmp_path, capsys):
-    rc = main(["optimize", "kite_surf/optimal_steering", "--intervals", "12", "--out", str(tmp_path), "--no-plots"])
+    args = ["optimize", "kite_surf/optimal_steering", "--intervals", "12", "--out", str(tmp_path)]
+    rc = main([*args, "--no-plots"])
     out = capsys.readouterr().out
     assert rc == 0, out
     assert "converged" in out and "homotopy s = 0" in out
@@ -138,3 +141,64 @@ def test_problem_without_ocp_section_says_so():
     with pytest.raises(ProblemError, match=r"no \[ocp\] section"):
         prob.solve()
     assert math.isfinite(prob.time_scale)
+
+
+@pytest.fixture(scope="module")
+def pumping():
+    prob = lk.load_problem("kite_flex/pumping_cycle")
+    return prob, prob.solve()
+
+
+def test_pumping_cycle_converges_closes_and_respects_bounds(pumping):
+    prob, sol = pumping
+    assert sol.success, sol.summary()
+    assert np.max(np.abs(sol.nodes.X[0, :, 0] - sol.nodes.XN)) < 1e-8
+    tj = sol.trajectory
+    colloc = np.ones(len(tj.tau), bool)
+    colloc[:: prob.ocp.spec.collocation.degree + 1] = False
+    colloc[-1] = False
+    for b in prob.ocp.spec.bounds:
+        v = _signal(tj, b.name, b.component)
+        v = v[colloc] if b.name in prob.model.output_names else v
+        slack = 1e-6 * max(1.0, np.max(np.abs(v)))
+        assert np.all(v >= b.lower - slack) and np.all(v <= b.upper + slack), b
+    # the cycle really pumps: reel-out under higher tension than reel-in
+    v, T = tj.signals["reel_speed"], tj.signals["tension_ground"]
+    assert v.max() > 1.0 and v.min() < -1.0
+    assert T[v > 0.5].mean() > 1.5 * T[v < -0.5].mean()
+
+
+def test_pumping_cycle_resimulates(pumping):
+    _, sol = pumping
+    # measured on the default 80 x 3 Radau grid: 1.4e-4 both interval by interval and
+    # over the whole period (this orbit is open-loop stable, errors do not grow); the
+    # 1e-4 target of the issue is met from 120 intervals (slow test below). The error
+    # sits in the pitch rate, whose fast mode (-330 per tau) the bridle drives.
+    assert sol.interval_error < 2e-4, sol.summary()
+    assert sol.resimulation_error < 2e-4, sol.summary()
+
+
+@pytest.mark.slow
+def test_pumping_cycle_fine_grid_resimulates_within_1e_4():
+    sol = lk.load_problem("kite_flex/pumping_cycle").solve(intervals=120)
+    assert sol.success
+    assert sol.resimulation_error < 1e-4, sol.summary()  # measured 4.3e-5
+
+
+def test_pumping_power_is_positive_and_below_loyd_limit(pumping):
+    prob, sol = pumping
+    P = sol.objective
+    assert P > 0.0
+    assert P == pytest.approx(prob.ocp.expected["objective"], rel=prob.ocp.expected["rel_tol"])
+    # Loyd's crosswind limit (2/27) rho S C_L (C_L/C_D)^2 v_w^3 with the model's own
+    # linear aerodynamics (body axes, x forward, z down) at the cycle's mean alpha
+    ps = prob.parameters
+    alpha = float(np.mean(sol.trajectory.signals["alpha"]))
+    cx = ps["aero.Cx0"] + ps["aero.Cxalpha"] * alpha
+    cz = ps["aero.Cz0"] + ps["aero.Czalpha"] * alpha
+    cl = -cz * np.cos(alpha) + cx * np.sin(alpha)
+    cd = -cx * np.cos(alpha) - cz * np.sin(alpha)
+    assert cl > 0 and cd > 0
+    loyd = 2 / 27 * ps["environment.air_density"] * ps["kite.area"] * cl * (cl / cd) ** 2
+    loyd *= ps["environment.wind_speed"] ** 3
+    assert P < loyd
