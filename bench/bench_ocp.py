@@ -1,0 +1,84 @@
+"""Cost of the bundled optimal-control problems.
+
+For each problem (default: every bundled problem with an ``[ocp]`` section) prints the
+NLP size, the time to build the NLP and its derivatives, the guess simulation, IPOPT
+iterations and solve time per homotopy stage, the objective, the period, the
+re-simulation errors and the peak resident memory of the process.
+
+Run: ``python bench/bench_ocp.py [problem ...] [--intervals N]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import laksa_ocp as lk
+from laksa_ocp.resources import bundled_problems
+
+
+def ocp_problems() -> list[str]:
+    return [name for name in bundled_problems() if lk.load_problem(name).ocp is not None]
+
+
+def bench(name: str, intervals: int | None) -> dict:
+    prob = lk.load_problem(name)
+    t0 = time.perf_counter()
+    cpu0 = time.process_time()
+    sol = prob.solve(intervals=intervals)
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0
+    st = sol.stats
+    return {
+        "problem": name,
+        "success": sol.success,
+        "variables": st["variables"],
+        "constraints": st["constraints"],
+        "build_s": st["build_s"],
+        "iterations": st["iterations"],
+        "solve_s": st["solve_s"],
+        "stages": st.get("stages", []),
+        "total_wall_s": wall,
+        "total_cpu_s": cpu,
+        "objective": sol.objective,
+        "period_s": sol.period,
+        "interval_error": sol.interval_error,
+        "resimulation_error": sol.resimulation_error,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("problems", nargs="*")
+    ap.add_argument("--intervals", type=int)
+    args = ap.parse_args()
+    names = args.problems or ocp_problems()
+    print(
+        f"{'problem':32s} {'ok':3s} {'vars':>6s} {'cons':>6s} {'build s':>8s} {'iter':>5s} "
+        f"{'solve s':>8s} {'total s':>8s} {'cpu s':>7s} {'objective':>11s} {'period s':>9s} "
+        f"{'interval':>9s} {'horizon':>9s} {'RSS MB':>7s}"
+    )
+    for name in names:
+        r = bench(name, args.intervals)
+        print(
+            f"{r['problem']:32s} {'yes' if r['success'] else 'NO':3s} {r['variables']:6d} "
+            f"{r['constraints']:6d} {r['build_s']:8.2f} {r['iterations']:5d} {r['solve_s']:8.2f} "
+            f"{r['total_wall_s']:8.2f} {r['total_cpu_s']:7.2f} {r['objective']:11.5g} "
+            f"{r['period_s']:9.3f} {r['interval_error']:9.2e} {r['resimulation_error']:9.2e} "
+            f"{r['peak_rss_mb']:7.0f}"
+        )
+        for s in r["stages"]:
+            print(
+                f"    stage s={s['s']:g} ({s['horizon']}): {s['status']}, "
+                f"{s['iterations']} it, {s['solve_s']:.2f} s"
+            )
+    print(
+        "interval: max relative mismatch re-integrating each interval from its node; "
+        "horizon: flying the whole period open loop"
+    )
+
+
+if __name__ == "__main__":
+    main()
