@@ -291,6 +291,41 @@ class Transcription:
         ref = np.zeros(self.n_w) if reference is None else np.asarray(reference, float)
         return np.concatenate([[s, rho], ref])
 
+    def _point_maps(self) -> list[np.ndarray]:
+        """Constant matrices ``P_j`` with ``(x_j, v, x'_j[, T]) = P_j (vec X, V[, T])``:
+        each collocation point sees its node, the decisions, the polynomial's derivative
+        (a fixed combination of the nodes) and the horizon, all linear in the interval's
+        variables."""
+        nx, nv, d = self.nx, self.nv, self.d
+        free_T = self.T_index is not None
+        n_loc = nx * (d + 1) + nv + (1 if free_T else 0)
+        n_pt = 2 * nx + nv + (1 if free_T else 0)
+        maps = []
+        for j in range(1, d + 1):
+            P = np.zeros((n_pt, n_loc))
+            P[:nx, j * nx : (j + 1) * nx] = np.eye(nx)  # vec(X) is column-major: column j
+            P[nx : nx + nv, nx * (d + 1) : nx * (d + 1) + nv] = np.eye(nv)
+            for r in range(d + 1):
+                P[nx + nv : 2 * nx + nv, r * nx : (r + 1) * nx] = self.scheme.C[r, j] * np.eye(nx)
+            if free_T:
+                P[-1, -1] = 1.0
+            maps.append(P)
+        return maps
+
+    def _point_pieces(self):
+        """Symbols of one collocation point and its residual, bounds and integrands as
+        functions of ``z = (x, v, x'[, T])``, with the interval data as parameters."""
+        nx, nv = self.nx, self.nv
+        free_T = self.T_index is not None
+        x, v, xp = ca.SX.sym("x", nx), ca.SX.sym("v", nv), ca.SX.sym("xp", nx)
+        T = ca.SX.sym("T") if free_T else ca.SX(self.spec.horizon.fixed / self.time_scale)
+        frac, cum, tj = ca.SX.sym("frac"), ca.SX.sym("cum"), ca.SX.sym("tj")
+        h = frac * T
+        E, f, b, q = self.point(cum * T + h * tj, x, v, xp / h)
+        res = E @ xp - h * f
+        z = ca.vertcat(x, v, xp, T) if free_T else ca.vertcat(x, v, xp)
+        return z, [x, v, xp] + ([T] if free_T else []), (frac, cum, tj), res, b, q
+
     def structured_hessian(self) -> ca.Function | None:
         """Exact Hessian of the Lagrangian assembled interval by interval.
 
@@ -305,22 +340,46 @@ class Transcription:
             return None
         nx, nv, d, N = self.nx, self.nv, self.d, self.N
         free_T = self.T_index is not None
-        X = ca.SX.sym("X", nx, d + 1)
-        V = ca.SX.sym("V", nv)
-        T = ca.SX.sym("T") if free_T else ca.SX(self.spec.horizon.fixed / self.time_scale)
-        frac, cum = ca.SX.sym("frac"), ca.SX.sym("cum")
-        lam_res = ca.SX.sym("lam_res", nx * d)
-        lam_b = ca.SX.sym("lam_b", self.n_bounded * d)
-        coef = ca.SX.sym("coef", self.n_terms)
-        track = ca.SX.sym("track")  # lam_f * (1 - s) * rho
-        res, _, bnd, quad = self.interval(X, V, frac * T, cum * T)
-        L = ca.dot(lam_res, res) + frac * ca.dot(coef, quad) + track * ca.sumsqr(X)
-        if self.n_bounded:
-            L += ca.dot(lam_b, bnd)
+        nb = self.n_bounded
+        # Hessian of one point's Lagrangian in its own variables z (small), then mapped
+        # to the interval's variables through the constant P_j: H = sum P_j' H_j P_j
+        z, z_parts, (frac, cum, tj), res, b, q = self._point_pieces()
+        lr, lb, c = ca.SX.sym("lr", nx), ca.SX.sym("lb", nb), ca.SX.sym("c", self.n_terms)
+        ell = ca.dot(lr, res) + ca.dot(c, q) + (ca.dot(lb, b) if nb else 0)
+        Hz = ca.Function(
+            "point_hessian", [z, frac, cum, tj, lr, lb, c], [ca.hessian(ell, z)[0]], {"cse": True}
+        )
+        # the interval function is MX calling the point function (no re-expansion)
+        X = ca.MX.sym("X", nx, d + 1)
+        V = ca.MX.sym("V", nv)
+        T = ca.MX.sym("T") if free_T else None
+        frac_k, cum_k = ca.MX.sym("frac"), ca.MX.sym("cum")
+        lam_res = ca.MX.sym("lam_res", nx * d)
+        lam_b = ca.MX.sym("lam_b", nb * d)
+        coef = ca.MX.sym("coef", self.n_terms)
+        track = ca.MX.sym("track")  # lam_f * (1 - s) * rho
         xi = ca.vertcat(ca.vec(X), V, T) if free_T else ca.vertcat(ca.vec(X), V)
-        H = ca.triu(ca.hessian(L, xi)[0])
-        ins = [X, V] + ([T] if free_T else []) + [frac, cum, lam_res, lam_b, coef, track]
-        Hk = ca.Function("interval_hessian", ins, [H], {"cse": True})
+        H = ca.MX(xi.numel(), xi.numel())
+        S = self.scheme
+        for j, P in zip(range(1, d + 1), self._point_maps(), strict=True):
+            Pd = ca.DM(ca.sparsify(ca.DM(P)))
+            zj = Pd @ xi
+            Hj = Hz(
+                zj,
+                frac_k,
+                cum_k,
+                S.points[j],
+                lam_res[(j - 1) * nx : j * nx],
+                lam_b[(j - 1) * nb : j * nb],
+                frac_k * S.W[j - 1] * coef,
+            )
+            H += Pd.T @ Hj @ Pd
+        nX = nx * (d + 1)
+        eye_X = ca.DM(ca.Sparsity.diag(nX, xi.numel()), 1.0)
+        H += 2 * track * (eye_X.T @ eye_X)
+        H = ca.triu(H)
+        ins = [X, V] + ([T] if free_T else []) + [frac_k, cum_k, lam_res, lam_b, coef, track]
+        Hk = ca.Function("interval_hessian", ins, [H])
         sp_local = H.sparsity()
         r_loc, c_loc = (np.asarray(a) for a in sp_local.get_triplet())
         # global index of each local variable, per interval
@@ -377,15 +436,29 @@ class Transcription:
         """
         nx, nv, d, N = self.nx, self.nv, self.d, self.N
         free_T = self.T_index is not None
-        X = ca.SX.sym("X", nx, d + 1)
-        V = ca.SX.sym("V", nv)
-        T = ca.SX.sym("T") if free_T else ca.SX(self.spec.horizon.fixed / self.time_scale)
-        frac, cum = ca.SX.sym("frac"), ca.SX.sym("cum")
-        res, _, bnd, _ = self.interval(X, V, frac * T, cum * T)
+        # Jacobian of one point's residual and bounds in its own variables z, mapped to
+        # the interval's variables through the constant P_j
+        z, _, (frac, cum, tj), res_z, b_z, _ = self._point_pieces()
+        Jz = ca.Function(
+            "point_jacobian",
+            [z, frac, cum, tj],
+            [ca.jacobian(res_z, z), ca.jacobian(b_z, z) if self.n_bounded else ca.SX(0, z.numel())],
+            {"cse": True},
+        )
+        X = ca.MX.sym("X", nx, d + 1)
+        V = ca.MX.sym("V", nv)
+        T = ca.MX.sym("T") if free_T else None
+        frac_k, cum_k = ca.MX.sym("frac"), ca.MX.sym("cum")
         xi = ca.vertcat(ca.vec(X), V, T) if free_T else ca.vertcat(ca.vec(X), V)
-        Jloc = ca.jacobian(ca.vertcat(res, bnd), xi)
-        ins = [X, V] + ([T] if free_T else []) + [frac, cum]
-        Jk = ca.Function("interval_jacobian", ins, [Jloc], {"cse": True})
+        rows_r, rows_b = [], []
+        for j, P in zip(range(1, d + 1), self._point_maps(), strict=True):
+            Pd = ca.DM(ca.sparsify(ca.DM(P)))
+            Jr, Jb = Jz(Pd @ xi, frac_k, cum_k, self.scheme.points[j])
+            rows_r.append(Jr @ Pd)
+            rows_b.append(Jb @ Pd)
+        Jloc = ca.vertcat(*rows_r, *rows_b)
+        ins = [X, V] + ([T] if free_T else []) + [frac_k, cum_k]
+        Jk = ca.Function("interval_jacobian", ins, [Jloc])
         r_loc, c_loc = (np.asarray(a) for a in Jloc.sparsity().get_triplet())
         blk = {b.name: b for b in self.blocks}
         nres, nb = nx * d, self.n_bounded * d
