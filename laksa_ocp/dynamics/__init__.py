@@ -10,7 +10,7 @@ from typing import Any
 
 from ..model import Model
 from ..parameters import ParameterSet, ParameterSpec, load_parameters
-from . import kite_elastic_config
+from . import kite_elastic_config, kite_flex_params
 from .kite_acrobat import KiteAcrobatOptions, kite_acrobat
 from .kite_elastic import KiteElasticOptions, kite_elastic
 from .kite_flex import KiteFlexOptions, kite_flex
@@ -55,6 +55,11 @@ PARAMETER_FORMATS: dict[str, ParameterFormat] = {
         default_file="train_10",
         structure_options=kite_elastic_config.structure_options,
         read=kite_elastic_config.read_parameters,
+    ),
+    # flat tables, plus an optional [aero_polynomial] table that implies aero = "polynomial"
+    "kite_flex": ParameterFormat(
+        structure_options=kite_flex_params.structure_options,
+        read=kite_flex_params.read_parameters,
     ),
 }
 

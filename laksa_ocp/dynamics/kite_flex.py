@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass
 import casadi as ca
 
 from ..mechanics import aero as aero_mod
+from ..mechanics import aero_polynomial as aero_poly
 from ..mechanics.lagrange import generalized_forces, lagrange_equations
 from ..mechanics.rotations import euler_321, rot_x, rot_y, rot_z
 from ..mechanics.wind import WIND_TYPES, wind_velocity
@@ -124,6 +125,30 @@ def parameter_specs(n_rotors: int) -> tuple[ParameterSpec, ...]:
     return BASE_PARAMETERS + ROTOR_PARAMETERS + tuple(per_rotor)
 
 
+#: LAKSA aero parameters the polynomial model replaces (the tail-volume geometry included)
+_LAKSA_AERO_ONLY = ("tail.", "aero.C", "aero.stall_angle", "aero.max_sideslip")
+
+
+def model_parameter_specs(options: KiteFlexOptions) -> tuple[ParameterSpec, ...]:
+    """The parameter schema of a build with ``options``.
+
+    ``aero = "laksa"``: :func:`parameter_specs`. ``aero = "polynomial"``: the same without
+    LAKSA's derivatives and tail geometry (and without ``aero.reference_speed`` when the
+    rates are normalised with the airspeed), plus the polynomial table of
+    :mod:`laksa_ocp.mechanics.aero_polynomial`.
+    """
+    specs = parameter_specs(options.rotors)
+    if options.aero == "laksa":
+        return specs
+    keep = tuple(
+        s
+        for s in specs
+        if not s.name.startswith(_LAKSA_AERO_ONLY)
+        and not (options.aero_full and s.name == "aero.reference_speed")
+    )
+    return keep + aero_poly.parameter_specs(options.aero_degree)
+
+
 @dataclass(frozen=True)
 class KiteFlexOptions:
     """Build options of :func:`kite_flex` (structural choices and LAKSA quirk switches).
@@ -156,6 +181,30 @@ class KiteFlexOptions:
     linear_solve
         ``"cholesky"`` (default): Jacobi-scaled symbolic Cholesky (:func:`spd_solve`);
         ``"casadi"``: CasADi's generic symbolic ``solve`` (loses digits, kept for comparison).
+    aero
+        ``"laksa"`` (default): LAKSA's constant stability derivatives; ``"polynomial"``:
+        coefficient polynomials in alpha given as data (``[aero_polynomial]`` table,
+        :mod:`laksa_ocp.mechanics.aero_polynomial`); with it ``aero_full`` selects the
+        airspeed rate normalisation.
+    aero_angles
+        Polynomial model only: ``"laksa"`` (``atan(w/u)``, ``asin(v/V)``) or ``"ratio"``
+        (``w/u``, ``v/u``), the definition the data were made with.
+    aero_degree
+        Polynomial model only: highest power of alpha in every group.
+    atmosphere
+        ``"constant"`` (LAKSA): ``environment.air_density`` everywhere; ``"isa"``: ISA
+        troposphere, ``rho(z) = rho_0 (1 - 0.0065 z/288.15)**(g/(0.0065 * 287.053) - 1)``
+        with ``rho_0 = environment.air_density`` at the anchor altitude, at the kite (aero)
+        and at each rod centre (drag).
+    drag_points
+        Points per rod at which the cross-flow drag is evaluated and applied (midpoints of
+        equal pieces, each with its own velocity and wind). 1 (LAKSA): the rod centre. With
+        one rod in crosswind rotation the centre point gives half the drag moment about the
+        anchor (1/8 instead of 1/4 of ``Xi l**2 |v_kite|**2``); 5 points give 0.245.
+    deflection_rates
+        Append the controls ``aileron_rate``, ``rudder_rate``, ``elevator_rate``
+        (``derivative_of`` the deflections; no equation reads them) so an optimal-control
+        problem makes the deflections states and bounds their rates.
     """
 
     n_rods: int = 3
@@ -168,6 +217,12 @@ class KiteFlexOptions:
     min_altitude: float | None = None
     solve: str = "schur"
     linear_solve: str = "cholesky"
+    aero: str = "laksa"
+    aero_angles: str = "laksa"
+    aero_degree: int = 2
+    atmosphere: str = "constant"
+    deflection_rates: bool = False
+    drag_points: int = 1
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_rods, int) or self.n_rods < 1:
@@ -180,6 +235,20 @@ class KiteFlexOptions:
             raise ValueError("solve must be 'schur' or 'direct'")
         if self.linear_solve not in ("cholesky", "casadi"):
             raise ValueError("linear_solve must be 'cholesky' or 'casadi'")
+        if self.aero not in ("laksa", "polynomial"):
+            raise ValueError(f"aero must be 'laksa' or 'polynomial', got {self.aero!r}")
+        if self.aero_angles not in aero_poly.ANGLE_DEFINITIONS:
+            raise ValueError(
+                f"aero_angles must be one of {aero_poly.ANGLE_DEFINITIONS}, got {self.aero_angles!r}"
+            )
+        if self.aero == "laksa" and self.aero_angles != "laksa":
+            raise ValueError("aero_angles applies to aero = 'polynomial' only (LAKSA's model uses atan/asin)")
+        if not isinstance(self.aero_degree, int) or not 0 <= self.aero_degree <= 6:
+            raise ValueError(f"aero_degree must be an integer in [0, 6], got {self.aero_degree!r}")
+        if not isinstance(self.drag_points, int) or self.drag_points < 1:
+            raise ValueError(f"drag_points must be an integer >= 1, got {self.drag_points!r}")
+        if self.atmosphere not in ("constant", "isa"):
+            raise ValueError(f"atmosphere must be 'constant' or 'isa', got {self.atmosphere!r}")
 
 
 def dimensionless_groups(p: dict[str, ca.SX], n_rotors: int) -> dict[str, ca.SX]:
@@ -257,6 +326,33 @@ def _aero_table(p: dict[str, ca.SX], d: dict[str, ca.SX], options: KiteFlexOptio
     )
 
 
+def _polynomial_groups(p: dict[str, ca.SX], n_rotors: int) -> dict[str, ca.SX]:
+    """:func:`dimensionless_groups` of a polynomial-aero build (no LAKSA derivatives)."""
+    filler = {s.name: 0.0 for s in parameter_specs(n_rotors) if s.name not in p}
+    d = dimensionless_groups({**p, **filler}, n_rotors)
+    for k in ("Cmdelta_e", "Cydelta_r", "Cldelta_r", "Cndelta_r", "Cldelta_a"):
+        d.pop(k)
+    if "aero.reference_speed" not in p:
+        d.pop("vt")
+    return d
+
+
+#: ISA troposphere: sea-level temperature (K), lapse rate (K/m), gas constant of air (J/kg/K)
+ISA_T0, ISA_LAPSE, ISA_R = 288.15, 0.0065, 287.053
+
+
+def isa_density_ratio(altitude: ca.SX, gravity: ca.SX) -> ca.SX:
+    """``rho(z)/rho(0)`` of the ISA troposphere at ``altitude`` (m) above the anchor."""
+    return (1 - ISA_LAPSE * altitude / ISA_T0) ** (gravity / (ISA_LAPSE * ISA_R) - 1)
+
+
+_ALPHA_TEXT = {
+    ("laksa", "laksa"): "angle of attack (LAKSA atan)",
+    ("polynomial", "laksa"): "angle of attack atan(w/u) (as fed to the aero polynomials)",
+    ("polynomial", "ratio"): "angle-of-attack ratio w/u (as fed to the aero polynomials)",
+}
+
+
 #: names of the four kinematic (rheonomic) controls, their quantities and their rates'
 KINEMATIC_CONTROLS = (
     ("reel_out", "length", "velocity", "acceleration", "tether length minus L0 (all rods stretch equally)"),
@@ -302,7 +398,7 @@ def _states(n_rods: int, n_rotors: int) -> tuple[Variable, ...]:
     return tuple(out)
 
 
-def _controls(n_rotors: int) -> tuple[Variable, ...]:
+def _controls(n_rotors: int, deflection_rates: bool = False) -> tuple[Variable, ...]:
     out = [Variable(n, qv, desc) for n, qv, _, _, desc in KINEMATIC_CONTROLS]
     out += [Variable(f"{n}_rate", qr, f"d/dt {n}", derivative_of=n) for n, _, qr, _, _ in KINEMATIC_CONTROLS]
     out += [
@@ -318,6 +414,11 @@ def _controls(n_rotors: int) -> tuple[Variable, ...]:
         Variable("rudder", "angle", "rudder deflection delta_r"),
         Variable("elevator", "angle", "elevator deflection delta_e"),
     ]
+    if deflection_rates:
+        out += [
+            Variable(f"{n}_rate", "angular_velocity", f"d/dt {n} (read by no equation)", derivative_of=n)
+            for n in ("aileron", "rudder", "elevator")
+        ]
     return tuple(out)
 
 
@@ -377,8 +478,8 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
         options = KiteFlexOptions(**{**asdict(options), **kwargs})
     N, NG = options.n_rods, options.rotors
     nq, nu = 2 * N + 3, 2 * N + 3 + NG
-    specs = parameter_specs(NG)
-    controls = _controls(NG)
+    specs = model_parameter_specs(options)
+    controls = _controls(NG, options.deflection_rates)
     n_controls = len(controls)
 
     t = ca.SX.sym("tau")
@@ -386,7 +487,7 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
     uc = ca.SX.sym("u", n_controls)
     pvec = ca.SX.sym("p", len(specs))
     p = {s.name: pvec[i] for i, s in enumerate(specs)}
-    d = dimensionless_groups(p, NG)
+    d = dimensionless_groups(p, NG) if options.aero == "laksa" else _polynomial_groups(p, NG)
     q, w = y[:nq], y[nq:]
     wq = w[:nq]
     gam, vphi = q[:N], q[N : 2 * N]
@@ -477,20 +578,41 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
             min_altitude=options.min_altitude,
         )
 
+    def at_density(value: ca.SX, r: ca.SX) -> ca.SX:
+        """``value`` (proportional to the air density) at the altitude of point ``r``."""
+        if options.atmosphere == "constant":
+            return value
+        return value * isa_density_ratio(-r[2] * p["tether.length"], p["environment.gravity"])
+
     vw_K = wind_at(r_K)
     v_air = R_KE @ (v_K - vw_K)
-    aero = aero_mod.aerodynamics(
-        _aero_table(p, d, options),
-        v_air,
-        omega_K,
-        mu=d["mu"],
-        span=d["b"],
-        chord=d["c"],
-        reference_speed=d["vt"],
-        deflections=defl,
-        full=options.aero_full,
-        atan2_alpha=options.atan2_alpha,
-    )
+    if options.aero == "laksa":
+        aero = aero_mod.aerodynamics(
+            _aero_table(p, d, options),
+            v_air,
+            omega_K,
+            mu=at_density(d["mu"], r_K),
+            span=d["b"],
+            chord=d["c"],
+            reference_speed=d["vt"],
+            deflections=defl,
+            full=options.aero_full,
+            atan2_alpha=options.atan2_alpha,
+        )
+    else:
+        aero = aero_poly.polynomial_aerodynamics(
+            aero_poly.PolynomialTable.from_parameters(p, options.aero_degree),
+            v_air,
+            omega_K,
+            mu=at_density(d["mu"], r_K),
+            span=d["b"],
+            chord=d["c"],
+            reference_speed=d.get("vt"),
+            deflections={"aileron": defl["delta_a"], "elevator": defl["delta_e"], "rudder": defl["delta_r"]},
+            angles=options.aero_angles,
+            rates="airspeed" if options.aero_full else "reference_speed",
+            atan2_alpha=options.atan2_alpha,
+        )
     m_MC = ca.SX.zeros(3)
     for i in range(NG):
         m_MC += xi[i] * axes[i]
@@ -498,13 +620,22 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
     moments = [(aero.moment + m_MC, omega_K)]
     eps2 = options.drag_regularization**2
     rod_drag = []
+    K = options.drag_points
     for j in range(N):
-        v_a = v_R[j] - wind_at(centres[j])
         tj = -e[j]
-        v_n = v_a - ca.dot(v_a, tj) * tj
-        f = -d["Xi"] * cs[0] * ca.sqrt(ca.dot(v_n, v_n) + eps2) * v_n
-        rod_drag.append(f)
-        forces.append((f, v_R[j]))
+        if K == 1:
+            points, piece = [(centres[j], v_R[j])], cs[0]
+        else:  # midpoints of K equal pieces, each with its own (stretching) velocity and wind
+            points = [(nodes[j] - (k + 0.5) / K * cs[0] * e[j], None) for k in range(K)]
+            points, piece = [(r, vel(r)) for r, _ in points], cs[0] / K
+        pieces = []
+        for r, v in points:
+            v_a = v - wind_at(r)
+            v_n = v_a - ca.dot(v_a, tj) * tj
+            f = -at_density(d["Xi"], r) * piece * ca.sqrt(ca.dot(v_n, v_n) + eps2) * v_n
+            pieces.append(f)
+            forces.append((f, v))
+        rod_drag.append(pieces[0] if K == 1 else sum(pieces[1:], pieces[0]))
     rotor_thrust, rotor_torque = [], []
     for i in range(NG):
         a = axes[i]
@@ -631,7 +762,7 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
             omega_K_dot,
             3,
         ),
-        o("alpha", "angle", "angle of attack (LAKSA atan)", (aero.alpha)),
+        o("alpha", "angle", _ALPHA_TEXT[(options.aero, options.aero_angles)], (aero.alpha)),
         o("beta", "angle", "sideslip angle", (aero.beta)),
         o("airspeed", "velocity", "airspeed |v_A| at G", (V)),
         o("aero_force_body", "force", "kite aerodynamic force, kite axes (LAKSA FA_K)", (aero.force), 3),
@@ -670,6 +801,16 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
             moment_error,
         ),
     ]
+    if options.aero == "polynomial":
+        outputs.append(
+            o(
+                "aero_coefficients",
+                "dimensionless",
+                "CX, CY, CZ, Cl, Cm, Cn of the polynomial model (body FRD axes)",
+                aero.coefficients,
+                6,
+            )
+        )
     if NG:
         outputs += [
             o("rotor_speeds", "angular_velocity", "rotor spin rates relative to the kite", lam_d, NG),
