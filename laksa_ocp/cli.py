@@ -1,10 +1,12 @@
-"""Command line: ``laksa-ocp {list,info,trim,stability,simulate,periodic,optimize}``.
+"""Command line: ``laksa-ocp {list,info,trim,stability,simulate,periodic,optimize,floquet}``.
 
 Examples::
 
     laksa-ocp trim kite_surf
     laksa-ocp simulate kite_surf/pull_up --out results/pull_up
     laksa-ocp optimize kite_surf/optimal_steering --out results/steering
+    laksa-ocp simulate kite_surf/optimal_steering --law results/steering --feedback lqr --periods 10
+    laksa-ocp floquet results/steering
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .cli_law import add_floquet_parser, add_law_arguments
 from .exceptions import LaksaError
 from .plotting import default_panels, save_panels
 from .problems import Problem, load_problem
@@ -104,6 +107,10 @@ def cmd_trim(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    if getattr(args, "law", None):
+        from .cli_law import simulate_law
+
+        return simulate_law(args)
     prob = _apply_sets(load_problem(args.target), args.set)
     out = Path(args.out or Path("laksa_output") / prob.name.replace("/", "_"))
     out.mkdir(parents=True, exist_ok=True)
@@ -225,7 +232,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--end", type=float, help="end time (dimensionless tau), overrides the problem")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--no-plots", action="store_true")
+    add_law_arguments(p)
     p.set_defaults(func=cmd_simulate)
+    add_floquet_parser(sub)
     p = sub.add_parser("periodic", help="periodic orbit (Newton shooting) and its Floquet multipliers")
     p.add_argument("target", help="bundled problem (e.g. kite_flex/steering) or TOML path")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")

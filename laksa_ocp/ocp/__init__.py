@@ -1,9 +1,12 @@
 """Optimal control by direct collocation and IPOPT, written once for any model."""
 
 from .collocation import Guess, Transcription, guess_from_samples
+from .optimal_law import OptimalControlLaw
+from .reference import OptimalOrbit
 from .solve import OcpSolution, SavedSolution, load_solution, resimulate, solve
 from .spec import Bound, Collocation, Homotopy, Horizon, OcpSpec, SolverOptions, Term, Waypoint
 from .terms import TERMS, register_term
+from .tvlqr import LqrOptions, PeriodicGains, periodic_lqr
 
 __all__ = [
     "Bound",
@@ -11,8 +14,12 @@ __all__ = [
     "Guess",
     "Homotopy",
     "Horizon",
+    "LqrOptions",
     "OcpSolution",
     "OcpSpec",
+    "OptimalControlLaw",
+    "OptimalOrbit",
+    "PeriodicGains",
     "SavedSolution",
     "SolverOptions",
     "TERMS",
@@ -22,6 +29,7 @@ __all__ = [
     "guess_from_samples",
     "register_term",
     "load_solution",
+    "periodic_lqr",
     "resimulate",
     "solve",
 ]

@@ -69,6 +69,19 @@ class ControlChains:
                 chains.append(tuple(levels))
         return cls(model, tuple(chains), tuple(extra_q), tuple(bases), tuple(fixed.items()))
 
+    @classmethod
+    def for_spec(cls, model: Model, p, spec) -> ControlChains:
+        """The chains of an :class:`~laksa_ocp.ocp.spec.OcpSpec`: its free controls,
+        its extra derivative levels, the others held at ``fixed_controls`` (SI) or their
+        nominal values."""
+        free = tuple(spec.free_controls)
+        constants = {}
+        for c in model.controls:
+            if c.derivative_of is None and c.name not in free:
+                value = spec.fixed_controls.get(c.name, model.nominal_controls.get(c.name, 0.0))
+                constants[c.name] = value / model.si_factor(c.quantity, p)
+        return cls.of(model, spec.extra_derivatives, free=free, constants=constants)
+
     @property
     def state_names(self) -> list[str]:
         """Chain levels that are states (all but the highest of each chain)."""

@@ -1,0 +1,193 @@
+"""Command-line pieces that fly a saved optimal-control solution.
+
+``laksa-ocp simulate <problem> --law <solution folder> [--feedback lqr] [--periods M]``
+replays the optimal law (open loop, or with periodic TV-LQR feedback) on the problem's
+model; ``--set`` and ``--wind`` then change the plant only (the controller keeps the
+nominal model the solution was computed with). ``laksa-ocp floquet <solution folder>``
+prints the Floquet multipliers of the optimal orbit, open and closed loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .exceptions import LaksaError
+from .mechanics.wind import WIND_TYPES
+
+FEEDBACKS = ("none", "lqr")
+
+
+def add_law_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``simulate`` that fly a saved optimal law."""
+    g = p.add_argument_group("flying a saved optimal law")
+    g.add_argument("--law", metavar="FOLDER", help="solution folder written by `laksa-ocp optimize`")
+    g.add_argument("--feedback", choices=FEEDBACKS, default="none", help="none: open loop; lqr: TV-LQR")
+    g.add_argument("--periods", type=float, default=None, help="periods to fly (default 1; --end overrides)")
+    g.add_argument("--wind", choices=WIND_TYPES, help="plant wind model (default: the problem's)")
+    _add_weights(g)
+
+
+def _add_weights(g) -> None:
+    g.add_argument("--state-weight", type=float, default=None, help="TV-LQR state weight q (scaled states)")
+    g.add_argument("--input-weight", type=float, default=None, help="TV-LQR decision weight r")
+
+
+def add_floquet_parser(sub) -> None:
+    """The ``floquet`` subcommand."""
+    p = sub.add_parser("floquet", help="Floquet multipliers of a saved optimal orbit, open and closed loop")
+    p.add_argument("folder", help="solution folder written by `laksa-ocp optimize`")
+    p.add_argument("--problem", help="problem it solves (default: the one recorded in the folder)")
+    p.add_argument("--feedback", choices=FEEDBACKS, default="lqr", help="closed loop law (none: skip)")
+    p.add_argument("--rtol", type=float, default=1e-8, help="CVODES relative tolerance of the monodromy")
+    p.add_argument("--json", help="also write the multipliers to this JSON file")
+    _add_weights(p)
+    p.set_defaults(func=cmd_floquet)
+
+
+def _orbit(folder: str, problem_name: str | None):
+    from .ocp.reference import OptimalOrbit
+    from .ocp.solve import load_solution
+    from .problems import load_problem
+
+    try:
+        saved = load_solution(folder)
+    except FileNotFoundError as exc:
+        raise LaksaError(str(exc)) from None
+    name = problem_name or saved.problem
+    if not name:
+        raise LaksaError(f"{folder}: no problem recorded; give it with --problem")
+    prob = load_problem(name)
+    try:
+        return prob, OptimalOrbit.from_saved(saved, prob)
+    except ValueError as exc:
+        raise LaksaError(f"{folder}: {exc}") from None
+
+
+def _gains(orbit, args):
+    from .ocp.tvlqr import LqrOptions, periodic_lqr
+
+    kw = {}
+    if args.state_weight is not None:
+        kw["state_weight"] = args.state_weight
+    if args.input_weight is not None:
+        kw["input_weight"] = args.input_weight
+    try:
+        opts = LqrOptions(**kw)
+    except ValueError as exc:
+        raise LaksaError(f"TV-LQR options: {exc}") from None
+    g = periodic_lqr(orbit, opts)
+    state = "periodic" if g.converged else "NOT periodic"
+    print(
+        f"  TV-LQR: {g.periods} backward period(s), P(0) {state} to {g.periodicity:.1e}; "
+        f"built in {g.build_s:.2f} s"
+    )
+    return g
+
+
+def simulate_law(args: argparse.Namespace) -> int:
+    """``simulate --law``: fly the saved law, write trajectory, summary and plots."""
+    from .cli import _apply_sets
+    from .ocp.flight import FlightOptions, tracking_run
+    from .ocp.optimal_law import OptimalControlLaw
+    from .plotting import default_panels, save_panels
+
+    prob, orbit = _orbit(args.law, args.target)
+    plant = _apply_sets(prob, args.set) if args.set else None
+    changes = {}
+    if plant is not None:
+        nominal = dict(zip(orbit.model.parameter_names, orbit.p.tolist(), strict=True))
+        changes = {
+            k: v
+            for k, v in zip(orbit.model.parameter_names, plant.p.tolist(), strict=True)
+            if v != nominal[k]
+        }
+    T = orbit.period
+    end = args.end if args.end is not None else (args.periods or 1.0) * T
+    periods = end / T
+    out = Path(args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_law"))
+    out.mkdir(parents=True, exist_ok=True)
+    print(
+        f"Flying the optimal law of {args.law} on {prob.name} for {periods:.3g} period(s) "
+        f"({end * orbit.time_scale:.3g} s), feedback: {args.feedback}"
+    )
+    gains = _gains(orbit, args) if args.feedback == "lqr" else None
+    law = OptimalControlLaw(orbit, gains)
+    opts = FlightOptions(rtol=prob.sim_options.rtol, atol=prob.sim_options.atol)
+    t0 = time.perf_counter()
+    rep = tracking_run(
+        law, periods=math.ceil(periods), wind=args.wind, parameters=changes, options=opts, end=end
+    )
+    wall = time.perf_counter() - t0
+    traj = rep.flight.trajectory
+    traj.save(out / "trajectory.npz")
+    summary = {
+        "problem": prob.name,
+        "law": str(Path(args.law).resolve()),
+        "feedback": args.feedback,
+        "plant": rep.perturbation,
+        "status": traj.status,
+        "message": traj.message,
+        "t_end_s": float(traj.t[-1]),
+        "tau_end": float(traj.tau[-1]),
+        "periods": rep.periods,
+        "samples": len(traj),
+        "wall_time_s": wall,
+        "real_time_factor": float(traj.t[-1] - traj.t[0]) / wall,
+        "rms_tracking_error": rep.rms_error,
+        "max_tracking_error": rep.max_error,
+        "rms_by_state": rep.rms_by_state,
+        "mean_objective": rep.mean_objective,
+        "ocp_objective": rep.ocp_objective,
+        "lqr_build_s": None if gains is None else gains.build_s,
+        "final_state": dict(zip(traj.state_names, traj.y[-1].tolist(), strict=True)),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+    print(rep.summary())
+    if not args.no_plots:
+        panels = prob.plots or default_panels(traj)
+        for p in save_panels(traj, panels, out):
+            print(f"  plot {p}")
+    print(f"Results written to {out.resolve()} (trajectory.npz: SI signals, named; summary.json)")
+    return 0 if traj.completed else 3
+
+
+def cmd_floquet(args: argparse.Namespace) -> int:
+    """``floquet``: multipliers of the saved orbit, open loop and with the feedback law."""
+    from .ocp.flight import FlightOptions, orbit_multipliers
+    from .ocp.optimal_law import OptimalControlLaw
+
+    prob, orbit = _orbit(args.folder, args.problem)
+    opts = FlightOptions(rtol=args.rtol, atol=args.rtol * 1e-2)
+    print(f"Floquet multipliers of the optimal orbit {args.folder} ({prob.name}), T = {orbit.period:.6g} tau")
+    result = {}
+    t0 = time.perf_counter()
+    fl = orbit_multipliers(OptimalControlLaw(orbit), options=opts)
+    print(f"Open loop (optimal decisions replayed), {time.perf_counter() - t0:.1f} s:")
+    print(fl.summary())
+    result["open_loop"] = fl
+    if args.feedback == "lqr":
+        law = OptimalControlLaw(orbit, _gains(orbit, args))
+        t0 = time.perf_counter()
+        fl = orbit_multipliers(law, options=opts)
+        print(f"Closed loop (periodic TV-LQR), {time.perf_counter() - t0:.1f} s:")
+        print(fl.summary())
+        result["closed_loop"] = fl
+    if args.json:
+        data = {
+            k: {
+                "multipliers_re": np.real(v.multipliers).tolist(),
+                "multipliers_im": np.imag(v.multipliers).tolist(),
+                "spectral_radius": v.spectral_radius,
+                "stable": v.stable,
+            }
+            for k, v in result.items()
+        }
+        Path(args.json).write_text(json.dumps({"problem": prob.name, **data}, indent=1))
+        print(f"wrote {args.json}")
+    return 0

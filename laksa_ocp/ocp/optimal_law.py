@@ -1,0 +1,134 @@
+"""Fly an optimal-control solution: the optimal law as a :class:`ControlLaw`.
+
+:class:`OptimalControlLaw` replays the optimal decisions periodically. Its states are
+the control-chain states ``z`` of the optimised controls (``u``, ``u'``, ... up to one
+below the decision), initialised from the solution and driven by the piecewise-constant
+decisions ``v*(tau mod T)``, so the model sees exactly the ``u``, ``u'``, ``u''`` the
+collocation used. Chains of controls that were not optimised are constants.
+
+With gains (a :class:`~laksa_ocp.ocp.tvlqr.PeriodicGains`), the decisions get the
+time-varying state feedback
+
+    v = v*(tau) - K(tau) (x - x*(tau)),     x = [y; z_free],
+
+with ``x*(tau)`` the collocation polynomials: the closed loop tracks the optimal orbit.
+The law is periodic (:meth:`period`) and its decisions jump at the interval boundaries
+(:meth:`breakpoints`), where integrators restart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..control_laws import ControlLaw, LawContext, LawExpressions
+from ..model import Model
+from .reference import OptimalOrbit
+
+
+@dataclass(frozen=True, eq=False)
+class OptimalControlLaw(ControlLaw):
+    """Periodic replay of an optimal solution, open loop or with TV-LQR feedback.
+
+    Parameters
+    ----------
+    orbit
+        The optimal orbit (:meth:`OptimalOrbit.from_solution` or
+        :meth:`OptimalOrbit.from_saved`).
+    gains
+        Periodic feedback gains (:func:`~laksa_ocp.ocp.tvlqr.periodic_lqr`); ``None``
+        flies the decisions open loop.
+
+    Notes
+    -----
+    The law's arithmetic uses only the orbit's numbers (``x*``, ``v*``, ``K``): flown on
+    a plant with other parameters or another wind model, the controller keeps the
+    nominal model. The plant must have the same controls as the orbit's model.
+    """
+
+    orbit: OptimalOrbit
+    gains: Any = None
+
+    @classmethod
+    def from_solution(cls, solution: Any, gains: Any = None) -> OptimalControlLaw:
+        """The law of an :class:`~laksa_ocp.ocp.solve.OcpSolution`."""
+        return cls(OptimalOrbit.from_solution(solution), gains)
+
+    @classmethod
+    def from_saved(cls, saved: Any, problem: Any, gains: Any = None) -> OptimalControlLaw:
+        """The law of a :class:`~laksa_ocp.ocp.solve.SavedSolution` of ``problem``."""
+        return cls(OptimalOrbit.from_saved(saved, problem), gains)
+
+    def with_gains(self, gains: Any) -> OptimalControlLaw:
+        """The same law with feedback ``gains`` (``None``: open loop)."""
+        return OptimalControlLaw(self.orbit, gains)
+
+    @property
+    def feedback(self) -> bool:
+        """Whether the law feeds the tracking error back."""
+        return self.gains is not None
+
+    @property
+    def state_names(self) -> tuple[str, ...]:  # type: ignore[override]
+        names = self.orbit.chains.state_names
+        return tuple(names[i] for i in self.orbit.free_chain_states)
+
+    def initial_states(self) -> list[float]:
+        """The chain states of the solution at ``tau = 0``."""
+        z0 = self.orbit.nodes.X[0, self.orbit.ny :, 0]
+        return [float(z0[i]) for i in self.orbit.free_chain_states]
+
+    def state_quantities(self, model: Model) -> list[str]:
+        return [self.orbit.chains.quantity(n) for n in self.state_names]
+
+    def frozen_controls(self, model: Model) -> dict[str, float]:
+        """Controls of the solution at ``tau = 0`` (SI)."""
+        o = self.orbit
+        z0 = ca.DM(o.nodes.X[0, o.ny :, 0])
+        u0 = np.asarray(ca.evalf(o.chains.controls(ca.SX(z0), ca.SX(ca.DM(o.nodes.V[0]))))).ravel()
+        return {
+            c.name: float(u0[i]) * model.si_factor(c.quantity, o.p) for i, c in enumerate(o.model.controls)
+        }
+
+    def period(self, model: Model, p: np.ndarray) -> float | None:
+        """The solution's horizon ``T`` (tau)."""
+        return self.orbit.period
+
+    def breakpoints(self, model: Model, p: np.ndarray, tau0: float, tau1: float) -> list[float]:
+        """Interval boundaries of the solution (the decisions jump there)."""
+        return self.orbit.v.boundaries(tau0, tau1)
+
+    def reference_decisions(self, ctx: LawContext) -> ca.SX:
+        """The decisions ``v`` the law applies (symbolic), feedback included."""
+        o = self.orbit
+        v = o.v.symbolic(ctx.tau)
+        if self.gains is None:
+            return v
+        x = ca.vertcat(ctx.y, ctx.z)
+        x_ref = o.x.symbolic(ctx.tau)[o.flown_indices]
+        K = self.gains.matrix_symbolic(ctx.tau)
+        dv = -ca.mtimes(K, x - x_ref)
+        v = ca.SX(v)
+        for j, i in enumerate(o.free_decisions):
+            v[i] = v[i] + dv[j]
+        return v
+
+    def build(self, ctx: LawContext) -> LawExpressions:
+        o = self.orbit
+        if ctx.model.control_names != o.model.control_names:
+            raise ValueError(
+                f"plant controls {ctx.model.control_names} differ from the solution's {o.model.control_names}"
+            )
+        nz = len(o.chains.state_names)
+        z_const = o.nodes.X[0, o.ny :, 0]
+        free = {i: j for j, i in enumerate(o.free_chain_states)}
+        levels = [ctx.z[free[i]] if i in free else ca.SX(float(z_const[i])) for i in range(nz)]
+        z = ca.vertcat(*levels) if levels else ca.SX(0, 1)
+        v = self.reference_decisions(ctx)
+        u = o.chains.controls(z, v)
+        zdot_all = o.chains.derivatives(z, v)
+        zdot = ca.vertcat(*[zdot_all[i] for i in o.free_chain_states]) if free else ca.SX(0, 1)
+        return LawExpressions(u=u, zdot=zdot)
