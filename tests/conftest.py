@@ -31,3 +31,22 @@ def sort_eigenvalues(lam: np.ndarray) -> np.ndarray:
 @pytest.fixture
 def reference():
     return load_reference
+
+
+def assert_ocp_bounds_hold(prob, sol) -> None:
+    """Every bound an ``[ocp]`` section declares holds on the solution.
+
+    Bounds on outputs are enforced at the collocation points (nodes 1..d of each
+    interval), bounds on states and decisions at every node; IPOPT's constraint
+    tolerance allows violations of ~1e-8 relative, the check allows 1e-6.
+    """
+    tj = sol.trajectory
+    colloc = np.ones(len(tj.tau), bool)
+    colloc[:: prob.ocp.spec.collocation.degree + 1] = False  # interval starts
+    colloc[-1] = False
+    for b in prob.ocp.spec.bounds:
+        v = np.asarray(tj.signals[b.name])
+        v = v if b.component is None else v[:, b.component]
+        v = v[colloc] if b.name in prob.model.output_names else v
+        slack = 1e-6 * max(1.0, float(np.max(np.abs(v))))
+        assert np.all(v >= b.lower - slack) and np.all(v <= b.upper + slack), b

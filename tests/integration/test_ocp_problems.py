@@ -18,17 +18,13 @@ import laksa_ocp as lk
 from laksa_ocp.cli import main
 from laksa_ocp.exceptions import ProblemError
 from laksa_ocp.ocp import load_solution
+from tests.conftest import assert_ocp_bounds_hold
 
 
 @pytest.fixture(scope="module")
 def steering():
     prob = lk.load_problem("kite_surf/optimal_steering")
     return prob, prob.solve()
-
-
-def _signal(traj, name, component):
-    s = np.asarray(traj.signals[name])
-    return s if component is None else s[:, component]
 
 
 def test_optimal_steering_converges_and_respects_bounds(steering):
@@ -39,17 +35,7 @@ def test_optimal_steering_converges_and_respects_bounds(steering):
     # whole period the mismatch is O(1): the orbit is unstable (lateral mode), so it is
     # reported, not asserted here
     assert sol.interval_error < 1e-4, sol.summary()
-    tj = sol.trajectory
-    # bounds are enforced at the collocation points (node j = 1..d of every interval);
-    # IPOPT's constraint tolerance allows ~1e-8 relative violations
-    colloc = np.ones(len(tj.tau), bool)
-    colloc[:: prob.ocp.spec.collocation.degree + 1] = False  # interval starts
-    colloc[-1] = False
-    for b in prob.ocp.spec.bounds:
-        v = _signal(tj, b.name, b.component)
-        v = v[colloc] if b.name in prob.model.output_names else v
-        slack = 1e-6 * max(1.0, np.max(np.abs(v)))
-        assert np.all(v >= b.lower - slack) and np.all(v <= b.upper + slack), b
+    assert_ocp_bounds_hold(prob, sol)
 
 
 def test_optimal_steering_is_periodic_and_beats_its_cold_start(steering):
@@ -153,15 +139,8 @@ def test_pumping_cycle_converges_closes_and_respects_bounds(pumping):
     prob, sol = pumping
     assert sol.success, sol.summary()
     assert np.max(np.abs(sol.nodes.X[0, :, 0] - sol.nodes.XN)) < 1e-8
+    assert_ocp_bounds_hold(prob, sol)
     tj = sol.trajectory
-    colloc = np.ones(len(tj.tau), bool)
-    colloc[:: prob.ocp.spec.collocation.degree + 1] = False
-    colloc[-1] = False
-    for b in prob.ocp.spec.bounds:
-        v = _signal(tj, b.name, b.component)
-        v = v[colloc] if b.name in prob.model.output_names else v
-        slack = 1e-6 * max(1.0, np.max(np.abs(v)))
-        assert np.all(v >= b.lower - slack) and np.all(v <= b.upper + slack), b
     # the cycle really pumps: reel-out under higher tension than reel-in
     v, T = tj.signals["reel_speed"], tj.signals["tension_ground"]
     assert v.max() > 1.0 and v.min() < -1.0
