@@ -335,8 +335,12 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
     hamiltonian = ca.dot(momentum, qd) - T_kin + U_pot
 
     # --- post-processing -------------------------------------------------------------
+    # written with the state derivative as an input (collocation passes its polynomial's
+    # derivative, so no mass matrix is solved inside an NLP); the explicit outputs
+    # substitute the ODE's right-hand side
+    ydot_in = ca.SX.sym("ydot", 8)
     chain_vars = [q, qd, xc, xcd]
-    chain_rates = [qd, qdd, xcd, xcdd]
+    chain_rates = [qd, ydot_in[4:], xcd, xcdd]
     a_G_E = total_derivative(v_G_E, chain_vars, chain_rates)
     omega_dot = total_derivative(omega, chain_vars, chain_rates)
     omega_E = RBE.T @ omega
@@ -392,6 +396,10 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
         (Variable("tension_A-", "force", "tension of the A- line (Newton's law; < 0: compression)"), lam_m),
         (Variable("force_A+", "force", "line force on the kite at A+, Earth axes", 3), F_Ap),
         (Variable("force_A-", "force", "line force on the kite at A-, Earth axes", 3), F_Am),
+        (
+            Variable("line_pull", "force", "pull of both lines on the ground point O_E, Earth axes", 3),
+            -(F_Ap + F_Am),
+        ),
         (Variable("moment_A+", "moment", "moment about G of the A+ line force, Earth axes", 3), M_Ap),
         (Variable("moment_A-", "moment", "moment about G of the A- line force, Earth axes", 3), M_Am),
         (Variable("line_length_A+", "length", "length of the line O_E A+"), len_p),
@@ -429,8 +437,16 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
     ode = ca.Function("kite_acrobat_ode", args, [ydot], names_in, ["ydot"])
     E = ca.diagcat(ca.SX.eye(4), eom.M)
     implicit = ca.Function("kite_acrobat_implicit", args, [E, ca.vertcat(qd, eom.F)], names_in, ["E", "f"])
+    out_names = [v.name for v, _ in outputs]
+    output_function_implicit = ca.Function(
+        "kite_acrobat_outputs_implicit",
+        [*args, ydot_in],
+        [e for _, e in outputs],
+        [*names_in, "ydot"],
+        out_names,
+    )
     output_function = ca.Function(
-        "kite_acrobat_outputs", args, [e for _, e in outputs], names_in, [v.name for v, _ in outputs]
+        "kite_acrobat_outputs", args, output_function_implicit(*args, ydot), names_in, out_names
     )
     energy = ca.Function("kite_acrobat_energy", args, [T_kin, U_pot], names_in, ["kinetic", "potential"])
     L = p["lines.length"]
@@ -453,6 +469,7 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
         output_function=output_function,
         scales=scales,
         energy=energy,
+        output_function_implicit=output_function_implicit,
         n_coordinates=4,
         nominal_controls={"median_length": options.nominal_median_length, "delta": 0.0},
         trim_guess=(0.0, math.radians(20.0), 0.0, math.radians(-10.0), 0, 0, 0, 0),

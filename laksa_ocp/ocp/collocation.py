@@ -61,13 +61,7 @@ class Transcription:
         self.p = np.asarray(self.p, float)
         self.length, self.time_scale, self.force = m.reference_scales(self.p)
         self.scheme = collocation_scheme(spec.collocation.degree, spec.collocation.scheme)
-        free = tuple(spec.free_controls)
-        constants = {}
-        for c in m.controls:
-            if c.derivative_of is None and c.name not in free:
-                value = spec.fixed_controls.get(c.name, m.nominal_controls.get(c.name, 0.0))
-                constants[c.name] = value / m.si_factor(c.quantity, self.p)
-        self.chains = ControlChains.of(m, spec.extra_derivatives, free=free, constants=constants)
+        self.chains = ControlChains.for_spec(m, self.p, spec)
         self.state_names = m.state_names + self.chains.state_names
         self.decision_names = self.chains.decision_names
         self.ny, self.nz = m.n_states, len(self.chains.state_names)
@@ -114,7 +108,10 @@ class Transcription:
         xdot = ca.SX.sym("xdot", self.nx)  # derivative of the collocation polynomial
         y, z = x[: self.ny], x[self.ny :]
         u = self.chains.controls(z, v)
-        E, f = m.implicit(tau, y, u, self.p)
+        if self.spec.dynamics == "explicit":  # the model's ODE: E = I
+            E, f = ca.SX.eye(self.ny), m.ode(tau, y, u, self.p)
+        else:
+            E, f = m.implicit(tau, y, u, self.p)
         E_aug = ca.diagcat(E, ca.SX.eye(self.nz)) if self.nz else E
         f_aug = ca.vertcat(f, self.chains.derivatives(z, v))
         if m.output_function_implicit is not None:

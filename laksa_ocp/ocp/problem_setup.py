@@ -6,6 +6,7 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
     [ocp]
     periodic = true
     extra_derivatives = 1       # the model's highest control rates become states
+    dynamics = "explicit"       # collocate the ODE instead of E(y) ydot = f (default "implicit")
     free_controls = ["power_ratio", "bar_angle"]
     fixed_controls = { power_ratio = 0.5 }          # SI values of controls not optimised
     horizon = { guess = { value = 12.566, unit = "tau" }, lower = ..., upper = ... }
@@ -43,6 +44,7 @@ from ..quantities import quantity
 from ..toml_reader import TIME_UNITS, Reader
 from .chains import ControlChains
 from .spec import (
+    DYNAMICS_FORMS,
     SCHEMES,
     Bound,
     Collocation,
@@ -150,6 +152,7 @@ def _variable_quantity(model: Model, chains: ControlChains, name: str, where: st
 def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
     """Read and validate an ``[ocp]`` table (errors name file and key)."""
     extra = int(r.number("extra_derivatives", 0, minimum=0))
+    dynamics = r.get("dynamics", str, "implicit", choices=DYNAMICS_FORMS)
     chains = ControlChains.of(model, extra)
     base = [ch[0] for ch in chains.chains]
     periodic = r.get("periodic", bool, True)
@@ -300,6 +303,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         solver=solver,
         homotopy=homotopy,
         extra_derivatives=extra,
+        dynamics=dynamics,
     )
     return OcpSetup(
         spec=spec,

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 SCHEMES = ("radau", "legendre")
+#: forms of the dynamics a transcription can collocate (see :attr:`OcpSpec.dynamics`)
+DYNAMICS_FORMS = ("implicit", "explicit")
 
 
 @dataclass(frozen=True)
@@ -197,6 +199,11 @@ class OcpSpec:
         Extra derivative levels of every control chain (see
         :mod:`laksa_ocp.ocp.chains`): 1 makes the model's highest control rate
         continuous, its derivative the decision.
+    dynamics
+        Form of the dynamics collocated: ``"implicit"`` (default) ``E(y) ydot = f``, no
+        mass matrix inverted; ``"explicit"`` the model's ODE ``ydot = f(y)``, for models
+        whose mass matrix is ill-conditioned (KiteAcrobat: cond(M) ~ 4e4), where the
+        unevenly scaled implicit residuals make IPOPT leave the feasible region.
     """
 
     horizon: Horizon
@@ -213,3 +220,8 @@ class OcpSpec:
     solver: SolverOptions = field(default_factory=SolverOptions)
     homotopy: Homotopy = field(default_factory=Homotopy)
     extra_derivatives: int = 0
+    dynamics: str = "implicit"
+
+    def __post_init__(self) -> None:
+        if self.dynamics not in DYNAMICS_FORMS:
+            raise ValueError(f"dynamics must be one of {DYNAMICS_FORMS}, got {self.dynamics!r}")
