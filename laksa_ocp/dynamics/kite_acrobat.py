@@ -42,6 +42,7 @@ from ..mechanics.rotations import body_angular_velocity, euler_321, rot_x, rot_y
 from ..mechanics.wind import WIND_TYPES, wind_velocity
 from ..model import Model, Variable
 from ..parameters import ParameterSpec
+from .common_parameters import rigid_kite_specs, stability_derivative_specs
 
 CITATION = (
     "G. Sanchez-Arriaga, M. Garcia-Villalba, R. Schmehl, Modeling and dynamics of a two-line kite, "
@@ -51,28 +52,8 @@ CITATION = (
 _P = ParameterSpec
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
-    _P("kite.chord", "m", "mean aerodynamic chord c", 0, positive=True),
-    _P("kite.span", "m", "span b", 0, positive=True),
-    _P("kite.mass", "kg", "kite mass m", 0, positive=True),
-    _P("kite.height", "m", "kite height h (drawing only)", 0),
-    _P("kite.tip_height", "m", "z-distance from G to the tips h_g (drawing only)", 0),
-    _P("kite.area", "m^2", "reference surface A", 0, positive=True),
-    _P("kite.Ix", "kg m^2", "moment of inertia about x_B", 0, positive=True),
-    _P("kite.Iy", "kg m^2", "moment of inertia about y_B", 0, positive=True),
-    _P("kite.Iz", "kg m^2", "moment of inertia about z_B", 0, positive=True),
-    _P("kite.Ixz", "kg m^2", "off-diagonal entry of the inertia tensor (LAKSA sign: +Ixz)"),
-    _P("aero.Cx0", "-", "CX at zero alpha"),
-    _P("aero.Cxalpha", "-", "dCX/dalpha (per rad)"),
-    _P("aero.Cybeta", "-", "dCY/dbeta (per rad)"),
-    _P("aero.Cz0", "-", "CZ at zero alpha"),
-    _P("aero.Czalpha", "-", "dCZ/dalpha (per rad)"),
-    _P("aero.Clbeta", "-", "dCl/dbeta (per rad)"),
-    _P("aero.Clp", "-", "dCl/dp~"),
-    _P("aero.Cm0", "-", "Cm at zero alpha"),
-    _P("aero.Cmalpha", "-", "dCm/dalpha (per rad)"),
-    _P("aero.Cmq", "-", "dCm/dq~"),
-    _P("aero.Cnbeta", "-", "dCn/dbeta (per rad)"),
-    _P("aero.Cnr", "-", "dCn/dr~"),
+    *rigid_kite_specs("kite."),
+    *stability_derivative_specs("aero."),
     _P("aero.reference_speed", "m/s", "reference speed V_ref scaling p, q, r", 0, positive=True),
     _P("aero.stall_angle", "rad", "stall angle (limit for checks and constraints)", 0),
     _P("aero.max_sideslip", "rad", "maximum sideslip (limit for constraints; unused by LAKSA)", 0),

@@ -52,6 +52,7 @@ import numpy as np
 from ..exceptions import ParameterError
 from ..parameters import ParameterSet, ParameterSpec, parse_quantity, read_toml
 from ..resources import model_file
+from .common_parameters import rigid_kite_specs, stability_derivative_specs
 
 _P = ParameterSpec
 INF = math.inf
@@ -72,28 +73,8 @@ ENVIRONMENT_PARAMETERS: tuple[ParameterSpec, ...] = (
 
 #: per-kite keys (``kite_<k>.<key>``)
 KITE_KEYS: tuple[ParameterSpec, ...] = (
-    _P("chord", "m", "mean aerodynamic chord c", 0, positive=True),
-    _P("span", "m", "span b", 0, positive=True),
-    _P("mass", "kg", "kite mass m (kite 1 sets the mass scale)", 0, positive=True),
-    _P("height", "m", "kite height h (drawing only)", 0),
-    _P("tip_height", "m", "z-distance from G to the tips h_g (drawing only)", 0),
-    _P("area", "m^2", "reference surface A", 0, positive=True),
-    _P("Ix", "kg m^2", "moment of inertia about x_B", 0, positive=True),
-    _P("Iy", "kg m^2", "moment of inertia about y_B", 0, positive=True),
-    _P("Iz", "kg m^2", "moment of inertia about z_B", 0, positive=True),
-    _P("Ixz", "kg m^2", "off-diagonal entry of the inertia tensor (LAKSA sign: +Ixz)"),
-    _P("Cx0", "-", "CX at zero alpha"),
-    _P("Cxalpha", "-", "dCX/dalpha (per rad)"),
-    _P("Cybeta", "-", "dCY/dbeta (per rad)"),
-    _P("Cz0", "-", "CZ at zero alpha"),
-    _P("Czalpha", "-", "dCZ/dalpha (per rad)"),
-    _P("Clbeta", "-", "dCl/dbeta (per rad)"),
-    _P("Clp", "-", "dCl/dp~"),
-    _P("Cm0", "-", "Cm at zero alpha"),
-    _P("Cmalpha", "-", "dCm/dalpha (per rad)"),
-    _P("Cmq", "-", "dCm/dq~"),
-    _P("Cnbeta", "-", "dCn/dbeta (per rad)"),
-    _P("Cnr", "-", "dCn/dr~"),
+    *rigid_kite_specs("", "kite mass m (kite 1 sets the mass scale)"),
+    *stability_derivative_specs(""),
     _P("Cydelta_r", "-", "dCY/ddelta_r (LAKSA applies it to delta_e, see laksa_cy_slot)"),
     _P("Cmdelta_e", "-", "dCm/ddelta_e"),
     _P("Cldelta_a", "-", "dCl/ddelta_a"),

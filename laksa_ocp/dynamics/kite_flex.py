@@ -43,6 +43,7 @@ from ..mechanics.wind import WIND_TYPES, wind_velocity
 from ..model import Model, Variable
 from ..parameters import ParameterSpec
 from . import kite_flex_laws  # noqa: F401  (registers the KiteFlex control-law readers)
+from .common_parameters import inertia_specs, stability_derivative_specs
 
 CITATION = (
     "G. Sanchez-Arriaga, A. Pastor-Rodriguez, M. Sanjurjo-Rivo, R. Schmehl, A Lagrangian flight "
@@ -59,10 +60,7 @@ BASE_PARAMETERS: tuple[ParameterSpec, ...] = (
     _P("kite.height", "m", "kite height h (drawing only)", 0),
     _P("kite.mass", "kg", "kite/drone mass m (without rotors)", 0, positive=True),
     _P("kite.area", "m^2", "wing area A", 0, positive=True),
-    _P("kite.Ix", "kg m^2", "moment of inertia about x_K", 0, positive=True),
-    _P("kite.Iy", "kg m^2", "moment of inertia about y_K", 0, positive=True),
-    _P("kite.Iz", "kg m^2", "moment of inertia about z_K", 0, positive=True),
-    _P("kite.Ixz", "kg m^2", "off-diagonal entry of the inertia tensor (LAKSA sign: +Ixz)"),
+    *inertia_specs("kite.", "x_K"),
     _P("tail.horizontal_area", "m^2", "horizontal tail area S_t", 0),
     _P("tail.arm", "m", "distance from G to the tail aerodynamic centre l_t", 0),
     _P("tail.fin_area", "m^2", "vertical fin area S_v", 0),
@@ -72,18 +70,7 @@ BASE_PARAMETERS: tuple[ParameterSpec, ...] = (
     _P("tail.tail_lift_slope", "-", "corrected lift slope of the tail a_t (1/rad)", 0),
     _P("tail.fin_lift_slope", "-", "corrected lift slope of the fin a_v (1/rad)", 0),
     _P("tail.aileron_lift_slope", "-", "corrected lift slope of the ailerons a_a (1/rad)", 0),
-    _P("aero.Cx0", "-", "CX at zero alpha"),
-    _P("aero.Cxalpha", "-", "dCX/dalpha (per rad)"),
-    _P("aero.Cybeta", "-", "dCY/dbeta (per rad)"),
-    _P("aero.Cz0", "-", "CZ at zero alpha"),
-    _P("aero.Czalpha", "-", "dCZ/dalpha (per rad)"),
-    _P("aero.Clbeta", "-", "dCl/dbeta (per rad)"),
-    _P("aero.Clp", "-", "dCl/dp~"),
-    _P("aero.Cm0", "-", "Cm at zero alpha"),
-    _P("aero.Cmalpha", "-", "dCm/dalpha (per rad)"),
-    _P("aero.Cmq", "-", "dCm/dq~"),
-    _P("aero.Cnbeta", "-", "dCn/dbeta (per rad)"),
-    _P("aero.Cnr", "-", "dCn/dr~"),
+    *stability_derivative_specs("aero."),
     _P("aero.reference_speed", "m/s", "reference speed V_ref scaling p, q, r", 0, positive=True),
     _P("aero.stall_angle", "rad", "stall angle (limit for constraints; unused by LAKSA)", 0),
     _P("aero.max_sideslip", "rad", "maximum sideslip (limit for constraints; unused by LAKSA)", 0),

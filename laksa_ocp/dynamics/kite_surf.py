@@ -28,6 +28,7 @@ from ..mechanics.tether import SLACK_RULES, spring_damper_tension
 from ..mechanics.wind import WIND_TYPES, wind_velocity
 from ..model import Model, Variable
 from ..parameters import ParameterSpec
+from .common_parameters import rigid_kite_specs, stability_derivative_specs
 
 CITATION = (
     "G. Sanchez-Arriaga, A. Pastor-Rodriguez, R. Borobia-Moreno, R. Schmehl, "
@@ -39,28 +40,8 @@ INF = math.inf
 _P = ParameterSpec
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
-    _P("kite.chord", "m", "mean aerodynamic chord c", 0, positive=True),
-    _P("kite.span", "m", "span b", 0, positive=True),
-    _P("kite.mass", "kg", "kite mass m_k", 0, positive=True),
-    _P("kite.height", "m", "kite height h (drawing only)", 0),
-    _P("kite.tip_height", "m", "z-distance from G to the tips h_g (drawing only)", 0),
-    _P("kite.area", "m^2", "reference surface S", 0, positive=True),
-    _P("kite.Ix", "kg m^2", "moment of inertia about x_B", 0, positive=True),
-    _P("kite.Iy", "kg m^2", "moment of inertia about y_B", 0, positive=True),
-    _P("kite.Iz", "kg m^2", "moment of inertia about z_B", 0, positive=True),
-    _P("kite.Ixz", "kg m^2", "off-diagonal entry of the inertia tensor (LAKSA sign: +Ixz)"),
-    _P("aero.Cx0", "-", "CX at zero alpha"),
-    _P("aero.Cxalpha", "-", "dCX/dalpha (per rad)"),
-    _P("aero.Cybeta", "-", "dCY/dbeta (per rad)"),
-    _P("aero.Cz0", "-", "CZ at zero alpha"),
-    _P("aero.Czalpha", "-", "dCZ/dalpha (per rad)"),
-    _P("aero.Clbeta", "-", "dCl/dbeta (per rad)"),
-    _P("aero.Clp", "-", "dCl/dp~"),
-    _P("aero.Cm0", "-", "Cm at zero alpha"),
-    _P("aero.Cmalpha", "-", "dCm/dalpha (per rad)"),
-    _P("aero.Cmq", "-", "dCm/dq~"),
-    _P("aero.Cnbeta", "-", "dCn/dbeta (per rad)"),
-    _P("aero.Cnr", "-", "dCn/dr~"),
+    *rigid_kite_specs("kite.", "kite mass m_k"),
+    *stability_derivative_specs("aero."),
     _P("aero.Cydelta_r", "-", "dCY/ddelta_r"),
     _P("aero.Cmdelta_e", "-", "dCm/ddelta_e"),
     _P("aero.Cldelta_a", "-", "dCl/ddelta_a"),
