@@ -21,7 +21,7 @@ import numpy as np
 
 from .cli_law import add_floquet_parser, add_law_arguments
 from .exceptions import LaksaError
-from .plotting import default_panels, save_panels
+from .plotting import write_plots
 from .problems import Problem, load_problem
 from .resources import bundled_problems
 
@@ -137,9 +137,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"(real-time factor {summary['real_time_factor']:.1f})"
     )
     if not args.no_plots:
-        panels = prob.plots or default_panels(traj)
-        for p in save_panels(traj, panels, out):
-            print(f"  plot {p}")
+        write_plots(prob.plots, traj, out)
     print(f"Results written to {out.resolve()} (trajectory.npz: SI signals, named; summary.json)")
     return 0 if traj.completed else 3
 
@@ -195,9 +193,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         print(f"  term {spec_term.kind} ({spec_term.sense}): {value:.6g}")
     sol.save(out)
     if not args.no_plots:
-        panels = prob.plots or default_panels(sol.trajectory)
-        for p in save_panels(sol.trajectory, panels, out):
-            print(f"  plot {p}")
+        write_plots(prob.plots, sol.trajectory, out)
     print(f"Solution written to {out.resolve()} (trajectory.npz, nodes.npz, summary.json)")
     return 0 if sol.success else 3
 

@@ -95,7 +95,7 @@ def simulate_law(args: argparse.Namespace) -> int:
     from .cli import _apply_sets
     from .ocp.flight import FlightOptions, tracking_run
     from .ocp.optimal_law import OptimalControlLaw
-    from .plotting import default_panels, save_panels
+    from .plotting import write_plots
 
     prob, orbit = _orbit(args.law, args.target)
     plant = _apply_sets(prob, args.set) if args.set else None
@@ -150,9 +150,7 @@ def simulate_law(args: argparse.Namespace) -> int:
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     print(rep.summary())
     if not args.no_plots:
-        panels = prob.plots or default_panels(traj)
-        for p in save_panels(traj, panels, out):
-            print(f"  plot {p}")
+        write_plots(prob.plots, traj, out)
     print(f"Results written to {out.resolve()} (trajectory.npz: SI signals, named; summary.json)")
     return 0 if traj.completed else 3
 

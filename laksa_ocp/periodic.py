@@ -723,28 +723,18 @@ def read_periodic_settings(r, time_scale: float) -> PeriodicSettings:
         Seconds per tau (for values given in seconds).
     """
     from .exceptions import ProblemError
-    from .toml_reader import TIME_UNITS
-
-    def tau_value(k: str, default: float | None, *, positive: bool) -> float | None:
-        if k not in r.data:
-            r.used.add(k)
-            return default
-        sub = r.sub(k)
-        val = sub.number("value", positive=positive, minimum=0.0)
-        unit = sub.get("unit", str, choices=TIME_UNITS)
-        sub.finish()
-        return val if unit == "tau" else val / time_scale
+    from .toml_reader import time_value
 
     period: float | None = None
     if isinstance(r.data.get("period", "law"), str):
         r.get("period", str, "law", choices=("law",))
     else:
-        period = tau_value("period", None, positive=True)
+        period = time_value(r, "period", time_scale, None, positive=True)
     kw = {
         "period": period,
         "free_period": r.get("free_period", bool, False),
-        "tau0": tau_value("start", 0.0, positive=False),
-        "step": tau_value("step", None, positive=True),
+        "tau0": time_value(r, "start", time_scale, 0.0),
+        "step": time_value(r, "step", time_scale, None, positive=True),
     }
     d = PeriodicOptions()
     try:

@@ -100,3 +100,12 @@ def default_panels(traj: Trajectory) -> list[Panel]:
     if tensions:
         panels.append(Panel("tensions", tensions, "Line tensions"))
     return panels
+
+
+def write_plots(panels: Sequence[Panel], traj: Trajectory, out: str | Path) -> list[Path]:
+    """Save ``panels`` (the trajectory's default panels when empty) to ``out``, printing
+    each file written; returns the files."""
+    files = save_panels(traj, list(panels) or default_panels(traj), out)
+    for f in files:
+        print(f"  plot {f}")
+    return files

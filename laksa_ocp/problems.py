@@ -53,7 +53,7 @@ from .resources import data_dir, model_file
 from .results import Equilibrium, Trajectory
 from .simulate import SimulationOptions, simulate
 from .system import System
-from .toml_reader import TIME_UNITS, Reader
+from .toml_reader import Reader, time_value
 from .trim import TrimOptions, equilibrium, subset_residual_functions
 
 SECTIONS = (
@@ -362,18 +362,8 @@ def load_problem(name_or_path: str | Path) -> Problem:
     T = model.reference_scales(params.vector())[1]
     sr = root.sub("simulation", {})
 
-    def tau_value(k: str, default: float) -> float:
-        if k not in sr.data:
-            sr.used.add(k)
-            return default
-        sub = sr.sub(k)
-        val = sub.number("value", positive=True, minimum=0.0)
-        unit = sub.get("unit", str, choices=TIME_UNITS)
-        sub.finish()
-        return val if unit == "tau" else val / T
-
-    tau_end = tau_value("end", 10.0)
-    tau_step = tau_value("step", 0.01)
+    tau_end = time_value(sr, "end", T, 10.0, positive=True)
+    tau_step = time_value(sr, "step", T, 0.01, positive=True)
     try:
         sim_opts = SimulationOptions(
             method=sr.get("method", str, "cvodes", choices=("cvodes", "idas")),

@@ -69,6 +69,22 @@ TIME_UNITS = ("s", "tau")
 UNIT_FACTORS = {"s": 1.0, "rad/s": 1.0, "m": 1.0, "rad": 1.0, "deg": math.pi / 180, "-": 1.0}
 
 
+def time_value(r: Reader, k: str, time_scale: float, default: Any = ..., *, positive: bool = False) -> Any:
+    """Read a time ``{ value = x, unit = "tau" | "s" }`` as dimensionless tau.
+
+    ``default`` is returned when the key is absent (required when not given);
+    ``positive`` rejects zero.
+    """
+    if k not in r.data and default is not ...:
+        r.used.add(k)
+        return default
+    sub = r.sub(k)
+    val = sub.number("value", positive=positive, minimum=0.0)
+    unit = sub.get("unit", str, choices=TIME_UNITS)
+    sub.finish()
+    return val if unit == "tau" else val / time_scale
+
+
 def si_value(r: Reader, k: str, units: tuple[str, ...], default: Any = ...) -> float:
     """Read ``{ value = x, unit = "u" }`` (or a bare number for '-') in SI."""
     if k not in r.data and default is not ...:

@@ -41,7 +41,7 @@ from ..exceptions import ProblemError
 from ..model import Model
 from ..parameters import UNIT_ALTERNATIVES
 from ..quantities import quantity
-from ..toml_reader import TIME_UNITS, Reader
+from ..toml_reader import Reader, time_value
 from .chains import ControlChains
 from .spec import (
     DYNAMICS_FORMS,
@@ -123,17 +123,6 @@ def _si(r: Reader, k: str, q: str, default: float) -> float:
     return float(val) * allowed[unit]
 
 
-def _tau(r: Reader, k: str, time_scale: float, default: Any = ...) -> Any:
-    if k not in r.data and default is not ...:
-        r.used.add(k)
-        return default
-    sub = r.sub(k)
-    val = sub.number("value", minimum=0.0)
-    unit = sub.get("unit", str, choices=TIME_UNITS)
-    sub.finish()
-    return val if unit == "tau" else val / time_scale
-
-
 def _variable_quantity(model: Model, chains: ControlChains, name: str, where: str, r: Reader) -> str:
     if name in model.state_names:
         return model.states[model.state_index(name)].quantity
@@ -175,14 +164,14 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
     fr.finish()
 
     hr = r.sub("horizon")
-    fixed_T = _tau(hr, "fixed", time_scale, None)
+    fixed_T = time_value(hr, "fixed", time_scale, None)
     if fixed_T is not None:
         horizon = Horizon(fixed=fixed_T * time_scale)
         T_guess = fixed_T
     else:
-        T_guess = _tau(hr, "guess", time_scale)
-        lo = _tau(hr, "lower", time_scale, 0.0)
-        hi = _tau(hr, "upper", time_scale, math.inf)
+        T_guess = time_value(hr, "guess", time_scale)
+        lo = time_value(hr, "lower", time_scale, 0.0)
+        hi = time_value(hr, "upper", time_scale, math.inf)
         if not lo <= T_guess <= hi:
             raise ProblemError("guess outside [lower, upper]", file=r.file, key=hr.key("guess"))
         horizon = Horizon(lower=lo * time_scale, upper=hi * time_scale, guess=T_guess * time_scale)
@@ -207,7 +196,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
     gr = r.sub("guess", {})
     guess = GuessSetup(
         source=gr.get("from", str, "simulation", choices=GUESS_SOURCES),
-        start_tau=_tau(gr, "start", time_scale, 0.0),
+        start_tau=time_value(gr, "start", time_scale, 0.0),
     )
     gr.finish()
 
