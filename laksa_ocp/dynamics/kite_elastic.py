@@ -640,4 +640,3 @@ def topology_of(model: Model) -> Topology:
     """The topology a KiteElastic model was built with."""
     links = tuple(TetherLink(*t) for t in model.options["tethers"])
     return Topology(n_kites=int(model.options["n_kites"]), tethers=links)
-

@@ -116,6 +116,10 @@ def parameter_specs(n_rotors: int) -> tuple[ParameterSpec, ...]:
 _LAKSA_AERO_ONLY = ("tail.", "aero.C", "aero.stall_angle", "aero.max_sideslip")
 
 
+#: frames the kite's Euler angles may be measured from (:attr:`KiteFlexOptions.attitude`)
+ATTITUDE_FRAMES = ("earth", "tether")
+
+
 def model_parameter_specs(options: KiteFlexOptions) -> tuple[ParameterSpec, ...]:
     """The parameter schema of a build with ``options``.
 
@@ -192,6 +196,15 @@ class KiteFlexOptions:
         Append the controls ``aileron_rate``, ``rudder_rate``, ``elevator_rate``
         (``derivative_of`` the deflections; no equation reads them) so an optimal-control
         problem makes the deflections states and bounds their rates.
+    attitude
+        Reference frame of the kite's Euler angles ``(theta, psi, phi)``. ``"earth"``
+        (LAKSA): Earth axes, ``R_KE = Rx(phi) Ry(theta) Rz(psi)``; singular when the nose
+        points straight up or down, and ``psi`` winds by 2 pi on a loop only when the
+        ground track turns fully. ``"tether"``: the frame of the last rod, ``x`` towards
+        the zenith along the sphere (increasing elevation), ``y`` along increasing
+        azimuth, ``z`` down the rod towards the anchor; then ``psi`` is the heading on the
+        tether sphere, ``theta`` and ``phi`` stay small in crosswind flight (no
+        singularity on loops), and a loop winds ``psi`` by exactly 2 pi.
     """
 
     n_rods: int = 3
@@ -210,6 +223,7 @@ class KiteFlexOptions:
     atmosphere: str = "constant"
     deflection_rates: bool = False
     drag_points: int = 1
+    attitude: str = "earth"
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_rods, int) or self.n_rods < 1:
@@ -234,6 +248,8 @@ class KiteFlexOptions:
             raise ValueError(f"aero_degree must be an integer in [0, 6], got {self.aero_degree!r}")
         if not isinstance(self.drag_points, int) or self.drag_points < 1:
             raise ValueError(f"drag_points must be an integer >= 1, got {self.drag_points!r}")
+        if self.attitude not in ATTITUDE_FRAMES:
+            raise ValueError(f"attitude must be one of {ATTITUDE_FRAMES}, got {self.attitude!r}")
         if self.atmosphere not in ("constant", "isa"):
             raise ValueError(f"atmosphere must be 'constant' or 'isa', got {self.atmosphere!r}")
 
@@ -409,6 +425,20 @@ def _controls(n_rotors: int, deflection_rates: bool = False) -> tuple[Variable, 
     return tuple(out)
 
 
+def tether_frame(gamma: ca.SX, varphi: ca.SX) -> ca.SX:
+    """Rotation from Earth axes to the frame of a rod (rows: its axes in Earth axes).
+
+    ``x``: towards the zenith along the sphere (increasing elevation ``gamma``), ``y``:
+    increasing azimuth ``varphi``, ``z``: the rod direction, towards its lower end.
+    """
+    cg, sg, cp, sp = ca.cos(gamma), ca.sin(gamma), ca.cos(varphi), ca.sin(varphi)
+    return ca.vertcat(
+        ca.horzcat(sg * cp, sg * sp, -cg),
+        ca.horzcat(-sp, cp, 0),
+        ca.horzcat(cg * cp, cg * sp, sg),
+    )
+
+
 def _rod_direction(gamma: ca.SX, varphi: ca.SX) -> ca.SX:
     """Unit vector e_j along the rod, from its upper to its lower end (Earth axes)."""
     return ca.vertcat(ca.cos(gamma) * ca.cos(varphi), ca.cos(gamma) * ca.sin(varphi), ca.sin(gamma))
@@ -505,7 +535,8 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
         centres.append(nodes[-1] - cs[0] / 2 * e[j])
         nodes.append(nodes[-1] - cs[0] * e[j])
     r_Q = nodes[-1]
-    R_KE = rot_x(phi) @ rot_y(theta) @ rot_z(psi)
+    R_rel = rot_x(phi) @ rot_y(theta) @ rot_z(psi)
+    R_KE = R_rel if options.attitude == "earth" else R_rel @ tether_frame(gam[N - 1], vphi[N - 1])
     b_K = -cs[1] * ca.vertcat(ca.cos(cs[2]) * ca.cos(cs[3]), ca.cos(cs[2]) * ca.sin(cs[3]), ca.sin(cs[2]))
     r_K = r_Q + R_KE.T @ b_K
     axes = []
@@ -530,6 +561,10 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
         theta_d * ca.cos(phi) + psi_d * ca.cos(theta) * ca.sin(phi),
         -theta_d * ca.sin(phi) + psi_d * ca.cos(theta) * ca.cos(phi),
     )
+    if options.attitude == "tether":  # plus the rotation of the last rod's frame
+        gN, gN_d, pN_d = gam[N - 1], gam_d[N - 1], vphi_d[N - 1]
+        omega_T = ca.vertcat(-pN_d * ca.cos(gN), -gN_d, pN_d * ca.sin(gN))  # tether-frame axes
+        omega_K = omega_K + R_rel @ omega_T
     omega_R = [
         ca.vertcat(vphi_d[j] * ca.sin(gam[j]), -gam_d[j], vphi_d[j] * ca.cos(gam[j])) for j in range(N)
     ]
@@ -665,6 +700,11 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
     ydot = ca.vertcat(wq, w_dot)
 
     # --- post-processing -------------------------------------------------------------
+    # written with a stand-in for the accelerations: the explicit outputs substitute the
+    # solved w_dot, the implicit ones (for collocation) take it from the caller's ydot,
+    # so no mass matrix is inverted there
+    ydot_in = ca.SX.sym("ydot", nq + nu)
+    w_dot = ydot_in[nq:]
     zz = ca.vertcat(q, w, cs, cds)
     zzd = ca.vertcat(wq, w_dot, cds, c_dd)
 
@@ -738,6 +778,13 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
         o("position_knot", "length", "bridle knot Q, Earth axes", (r_Q), 3),
         o("position_kite", "length", "kite centre of mass G, Earth axes", r_K, 3),
         o("velocity_kite", "velocity", "velocity of G, Earth axes", v_K, 3),
+        o("wind_kite", "velocity", "wind velocity at G, Earth axes", vw_K, 3),
+        o(
+            "tether_axis_cosine",
+            "dimensionless",
+            "cosine of the angle between the kite's up axis -z_K and the anchor-to-G direction",
+            -ca.dot(R_KE[2, :].T, r_K) / ca.norm_2(r_K),
+        ),
         o("acceleration_kite", "acceleration", "acceleration of G, Earth axes", a_K, 3),
         o("altitude", "length", "altitude of G above the anchor", -r_K[2]),
         o("euler_angles", "angle", "yaw, pitch, roll (3-2-1) of the kite", euler_321(R_KE), 3),
@@ -839,8 +886,12 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
     names_in = ["tau", "y", "u", "p"]
     ode = ca.Function("kite_flex_ode", args, [ydot], names_in, ["ydot"])
     implicit = ca.Function("kite_flex_implicit", args, [E, f_impl], names_in, ["E", "f"])
+    out_names = [v.name for v, _ in outputs]
+    output_function_implicit = ca.Function(
+        "kite_flex_outputs_implicit", [*args, ydot_in], exprs[5:], [*names_in, "ydot"], out_names
+    )
     output_function = ca.Function(
-        "kite_flex_outputs", args, exprs[5:], names_in, [v.name for v, _ in outputs]
+        "kite_flex_outputs", args, output_function_implicit(*args, ydot), names_in, out_names
     )
     energy = ca.Function("kite_flex_energy", args, [T_c, U_c], names_in, ["kinetic", "potential"])
     L0 = p["tether.length"]
@@ -864,6 +915,7 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
         output_function=output_function,
         scales=scales,
         energy=energy,
+        output_function_implicit=output_function_implicit,
         n_coordinates=nq,
         nominal_controls={},
         trim_guess=tuple(guess),

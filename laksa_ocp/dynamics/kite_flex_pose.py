@@ -1,0 +1,131 @@
+"""KiteFlex states from a prescribed flight path (for optimal-control cold starts).
+
+Given the kite's positions at equally spaced times over one period, the tether is taken
+straight (every rod along the anchor-to-kite direction, the length held at the nominal
+``L0``) and the kite is oriented as a flying wing on that path: nose into the relative
+air (``x_K`` along the air-relative velocity, pitched up by a chosen angle of attack),
+belly towards the anchor (``z_K`` the anchor direction orthogonal to ``x_K``). The
+generalised coordinates follow by inverting the kinematics, their rates by spectral
+differentiation of the periodic series. The result is kinematically consistent but not
+a solution of the dynamics; the OCP's homotopy makes it one.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..mechanics.rotations import euler_321
+from ..model import Model
+from .kite_flex import tether_frame
+
+
+def periodic_derivative(values: np.ndarray, period: float, winding: float = 0.0) -> np.ndarray:
+    """Time derivative of a periodic series sampled at ``k period / M`` (FFT).
+
+    ``winding`` is the series' increase over one period (e.g. ``2 pi`` for an angle that
+    turns once); the linear trend is removed before and added back after.
+    """
+    M = values.shape[0]
+    t = np.arange(M) * period / M
+    trend = winding * t / period
+    spectrum = np.fft.rfft(values - trend)
+    k = np.fft.rfftfreq(M, d=period / M) * 2 * np.pi
+    if M % 2 == 0:
+        spectrum[-1] = 0.0  # the Nyquist mode has no derivative
+    return np.fft.irfft(1j * k * spectrum, n=M) + winding / period
+
+
+def _unwrap_winding(values: np.ndarray) -> tuple[np.ndarray, int]:
+    """Unwrapped angle series and its number of whole turns over the period."""
+    un = np.unwrap(values)
+    # change over the period: the samples' change plus the closing step back to sample 0
+    total = (un[-1] - un[0]) + np.angle(np.exp(1j * (un[0] - un[-1])))
+    turns = int(round(total / (2 * np.pi)))
+    return un, turns
+
+
+def states_on_path(
+    model: Model,
+    p: np.ndarray,
+    positions: np.ndarray,
+    period: float,
+    angle_of_attack: float = 0.0,
+) -> tuple[np.ndarray, dict[str, int]]:
+    """KiteFlex states along a periodic path.
+
+    Parameters
+    ----------
+    model, p
+        A KiteFlex build and its parameters.
+    positions
+        Dimensionless kite positions (Earth axes, anchor at the origin), shape ``(M, 3)``,
+        at times ``k period / M``; the path is closed (sample ``M`` would be sample 0).
+    period
+        Dimensionless period.
+    angle_of_attack
+        Pitch of the nose above the air-relative velocity (rad).
+
+    Returns
+    -------
+    Y
+        States, shape ``(M, n_states)``.
+    windings
+        Whole turns of each angle that winds over the period (``{"psi": 1}`` for a loop
+        with the tether-frame attitude).
+    """
+    if model.name != "kite_flex":
+        raise ValueError(f"states_on_path is for KiteFlex models, got '{model.name}'")
+    N = model.options["n_rods"]
+    nq = 2 * N + 3
+    M = positions.shape[0]
+    r = np.asarray(positions, float)
+    e = -r / np.linalg.norm(r, axis=1, keepdims=True)  # rod direction (towards the anchor)
+    gamma = np.arcsin(np.clip(e[:, 2], -1, 1))
+    varphi = np.unwrap(np.arctan2(e[:, 1], e[:, 0]))
+    gamma_d = periodic_derivative(gamma, period)
+    varphi_d = periodic_derivative(varphi, period)
+
+    def assemble(att: np.ndarray, att_d: np.ndarray) -> np.ndarray:
+        Y = np.zeros((M, model.n_states))
+        Y[:, :N] = gamma[:, None]
+        Y[:, N : 2 * N] = varphi[:, None]
+        Y[:, 2 * N : nq] = att
+        Y[:, nq : nq + N] = gamma_d[:, None]
+        Y[:, nq + N : nq + 2 * N] = varphi_d[:, None]
+        Y[:, nq + 2 * N : 2 * nq] = att_d
+        return Y
+
+    # provisional states (attitude zero) give the kite velocity and the wind at it
+    Y0 = assemble(np.zeros((M, 3)), np.zeros((M, 3)))
+    u0 = np.zeros(model.n_controls)
+    names = model.output_names
+    out_fn = model.output_function
+    iv, iw = names.index("velocity_kite"), names.index("wind_kite")
+    frames = model.options.get("attitude", "earth")
+    dt = period / M
+    att = np.zeros((M, 3))
+    for k in range(M):
+        outs = out_fn(k * dt, Y0[k], u0, p)
+        v, w = np.asarray(outs[iv]).ravel(), np.asarray(outs[iw]).ravel()
+        x = v - w
+        x /= np.linalg.norm(x)
+        down = e[k] - np.dot(e[k], x) * x
+        z = down / np.linalg.norm(down)
+        ca_, sa = np.cos(angle_of_attack), np.sin(angle_of_attack)
+        x, z = ca_ * x - sa * z, sa * x + ca_ * z  # nose up by the angle of attack
+        R_KE = np.vstack([x, np.cross(z, x), z])
+        R_rel = R_KE if frames == "earth" else R_KE @ np.asarray(ca.DM(tether_frame(gamma[k], varphi[k]))).T
+        psi, theta, phi = np.asarray(ca.DM(euler_321(ca.DM(R_rel)))).ravel()
+        att[k] = (theta, psi, phi)
+    windings = {}
+    att_d = np.zeros_like(att)
+    for j, name in enumerate(("theta", "psi", "phi")):
+        un, turns = _unwrap_winding(att[:, j])
+        att[:, j] = un
+        if turns:
+            windings[name] = turns
+        att_d[:, j] = periodic_derivative(un, period, 2 * np.pi * turns)
+    Y = assemble(att, att_d)
+    Y[:, 2 * nq :] = 0.0  # rotor spin rates
+    return Y, windings
