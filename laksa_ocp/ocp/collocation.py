@@ -70,6 +70,7 @@ class Transcription:
         self.fractions = np.asarray(spec.collocation.fractions())
         self.terms: list[TermImpl] = [build_term(t.kind, t.options, m) for t in spec.objective]
         self._validate()
+        self._row_scale = ca.DM(self._residual_row_scale())
         self._build_point_function()
         self._build_nlp()
 
@@ -92,12 +93,36 @@ class Transcription:
                     f"decisions: {self.decision_names}, outputs: see model.output_names"
                 )
         names = list(spec.initial) + list(spec.final) + [wp.name for wp in spec.waypoints]
+        names += list(spec.windings)
         for name in names + ([spec.phase_fix[0]] if spec.phase_fix else []):
             if name not in self.state_names:
                 raise KeyError(f"boundary condition on unknown state '{name}'")
         for c in list(spec.free_controls) + list(spec.fixed_controls):
             if c not in self.chains.base_controls:
                 raise KeyError(f"'{c}' is not a base control of model '{m.name}'")
+
+    @property
+    def winding_offsets(self) -> np.ndarray:
+        """``x(T) - x(0)`` of a periodic solution: 2 pi per declared winding."""
+        off = np.zeros(self.nx)
+        for name, turns in self.spec.windings.items():
+            off[self.state_names.index(name)] = 2 * np.pi * turns
+        return off
+
+    def _residual_row_scale(self) -> np.ndarray:
+        """Constant factors of the collocation residual rows (``spec.scale_residuals``):
+        ``1 / max_j |E_ij|`` at the model's default state, so that rows of small
+        inertia (a kite's attitude next to its tether: 1e-5 in tether units) weigh as
+        much as the others in IPOPT's infeasibility; ones otherwise."""
+        scale = np.ones(self.nx)
+        if not self.spec.scale_residuals or self.spec.dynamics == "explicit":
+            return scale
+        m = self.model
+        y0 = np.asarray(m.trim_guess, float) if len(m.trim_guess) else np.zeros(self.ny)
+        E, _ = m.implicit(0.0, y0, np.zeros(m.n_controls), self.p)
+        row = np.max(np.abs(np.asarray(E)), axis=1)
+        scale[: self.ny] = 1.0 / np.maximum(row, 1e-12)
+        return scale
 
     # -- symbolic pieces -----------------------------------------------------------
     def _build_point_function(self) -> None:
@@ -160,7 +185,7 @@ class Transcription:
         for j in range(1, self.d + 1):
             xp = Xk @ ca.DM(S.C[:, j])
             Ej, fj, bj, qj = self.point(t0 + h * S.points[j], Xk[:, j], Vk, xp / h)
-            res.append(Ej @ xp - h * fj)
+            res.append(self._row_scale * (Ej @ xp - h * fj))
             bnd.append(bj)
             quad = quad + S.W[j - 1] * qj
         x_end = Xk @ ca.DM(S.D)
@@ -218,7 +243,7 @@ class Transcription:
         add("continuity", x_end - starts, 0.0, 0.0)
         x0 = Xs[0][:, 0]
         if spec.periodic:
-            add("periodicity", XN - x0, 0.0, 0.0)
+            add("periodicity", XN - x0, self.winding_offsets, self.winding_offsets)
         if spec.phase_fix:
             name, val = spec.phase_fix
             i = self.state_names.index(name)
@@ -319,9 +344,14 @@ class Transcription:
         frac, cum, tj = ca.SX.sym("frac"), ca.SX.sym("cum"), ca.SX.sym("tj")
         h = frac * T
         E, f, b, q = self.point(cum * T + h * tj, x, v, xp / h)
-        res = E @ xp - h * f
+        res = self._row_scale * (E @ xp - h * f)
         z = ca.vertcat(x, v, xp, T) if free_T else ca.vertcat(x, v, xp)
         return z, [x, v, xp] + ([T] if free_T else []), (frac, cum, tj), res, b, q
+
+    def _mapped(self, fn: ca.Function) -> ca.Function:
+        """``fn`` mapped over the intervals, on ``solver.threads`` threads."""
+        threads = self.spec.solver.threads
+        return fn.map(self.N, "thread", threads) if threads > 1 else fn.map(self.N)
 
     def structured_hessian(self) -> ca.Function | None:
         """Exact Hessian of the Lagrangian assembled interval by interval.
@@ -414,7 +444,7 @@ class Transcription:
             + ([ca.repmat(w[self.T_index], 1, N)] if free_T else [])
             + [fr, cu, LR, LB, C, TR]
         )
-        blocks = Hk.map(N)(*args)
+        blocks = self._mapped(Hk)(*args)
         H_global = ca.MX(sp_global, ca.mtimes(A, blocks.nz[:]))
         return ca.Function(
             "hess_lag",
@@ -501,7 +531,7 @@ class Transcription:
         fr = ca.DM(self.fractions).T
         cu = ca.DM(np.concatenate([[0.0], np.cumsum(self.fractions)[:-1]])).T
         args = [sol["X"], sol["V"]] + ([ca.repmat(wm[self.T_index], 1, N)] if free_T else []) + [fr, cu]
-        blocks = Jk.map(N)(*args)
+        blocks = self._mapped(Jk)(*args)
         J = ca.MX(sp, ca.mtimes(A, blocks.nz[:]) + ca.DM(c0))
         g = ca.Function("g", [w], [self.nlp["g"]])(wm)
         return ca.Function("jac_g", [wm, p], [g, J], ["x", "p"], ["g", "jac_g_x"])

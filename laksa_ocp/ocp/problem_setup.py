@@ -7,6 +7,8 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
     periodic = true
     extra_derivatives = 1       # the model's highest control rates become states
     dynamics = "explicit"       # collocate the ODE instead of E(y) ydot = f (default "implicit")
+    scale_residuals = true      # balance the implicit residual rows by their inertia
+    windings = { psi = -1 }     # angles that turn over the horizon: x(T) = x(0) + 2 pi n
     free_controls = ["power_ratio", "bar_angle"]
     fixed_controls = { power_ratio = 0.5 }          # SI values of controls not optimised
     horizon = { guess = { value = 12.566, unit = "tau" }, lower = ..., upper = ... }
@@ -23,9 +25,12 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
     [[ocp.waypoints]]
     fraction = 0.5; name = "varphi"; upper = { value = -0.2, unit = "rad" }
     [ocp.collocation]            intervals, degree, scheme
-    [ocp.solver]                 max_iter, tol, acceptable_tol, print_level, linear_solver
+    [ocp.solver]                 max_iter, tol, acceptable_tol, print_level, linear_solver,
+                                 mu_strategy ("adaptive" or IPOPT's default "monotone"),
+                                 threads (evaluating the derivative blocks; default 1)
     [ocp.homotopy]               stages = [0.0, 1.0], tracking_weight = 1.0,
-                                 release_horizon = true (hold a free horizon, then free it)
+                                 release_horizon = true (hold a free horizon, then free it),
+                                 warm_start = true (later stages start from the multipliers)
     [ocp.expected]               objective = 139.4, rel_tol = 0.01 (regression tests)
 """
 
@@ -43,6 +48,7 @@ from ..parameters import UNIT_ALTERNATIVES
 from ..quantities import quantity
 from ..toml_reader import Reader, time_value
 from .chains import ControlChains
+from .orbit_guess import CircularOrbit, orbit_states, periodic_sampler
 from .spec import (
     DYNAMICS_FORMS,
     SCHEMES,
@@ -57,7 +63,7 @@ from .spec import (
 )
 from .terms import TERMS
 
-GUESS_SOURCES = ("simulation", "equilibrium")
+GUESS_SOURCES = ("simulation", "equilibrium", "circle")
 
 
 @dataclass(frozen=True)
@@ -66,11 +72,13 @@ class GuessSetup:
 
     ``source`` ``"simulation"``: the problem's law is flown from its initial state and
     the window ``[start, start + horizon guess]`` (tau) is sampled; ``"equilibrium"``:
-    the equilibrium state at every node.
+    the equilibrium state at every node; ``"circle"``: the kinematic loop ``circle``
+    (:mod:`laksa_ocp.ocp.orbit_guess`), whose period is the horizon guess.
     """
 
     source: str = "simulation"
     start_tau: float = 0.0
+    circle: CircularOrbit | None = None
 
 
 @dataclass(frozen=True)
@@ -142,6 +150,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
     """Read and validate an ``[ocp]`` table (errors name file and key)."""
     extra = int(r.number("extra_derivatives", 0, minimum=0))
     dynamics = r.get("dynamics", str, "implicit", choices=DYNAMICS_FORMS)
+    scale_residuals = r.get("scale_residuals", bool, False)
     chains = ControlChains.of(model, extra)
     base = [ch[0] for ch in chains.chains]
     periodic = r.get("periodic", bool, True)
@@ -163,13 +172,22 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         fixed[c] = _si(fr, c, chains.quantity(c), 0.0)
     fr.finish()
 
+    gr = r.sub("guess", {})
+    source = gr.get("from", str, "simulation", choices=GUESS_SOURCES)
+    circle = _read_circle(gr, model) if source == "circle" else None
+    guess = GuessSetup(source=source, start_tau=time_value(gr, "start", time_scale, 0.0), circle=circle)
+    gr.finish()
+
     hr = r.sub("horizon")
     fixed_T = time_value(hr, "fixed", time_scale, None)
     if fixed_T is not None:
         horizon = Horizon(fixed=fixed_T * time_scale)
         T_guess = fixed_T
     else:
-        T_guess = time_value(hr, "guess", time_scale)
+        if circle is not None and "guess" not in hr.data:
+            T_guess = circle.period / time_scale
+        else:
+            T_guess = time_value(hr, "guess", time_scale)
         lo = time_value(hr, "lower", time_scale, 0.0)
         hi = time_value(hr, "upper", time_scale, math.inf)
         if not lo <= T_guess <= hi:
@@ -193,12 +211,15 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
             phase_fix = (state, _si(pr, "value", q, 0.0))
         pr.finish()
 
-    gr = r.sub("guess", {})
-    guess = GuessSetup(
-        source=gr.get("from", str, "simulation", choices=GUESS_SOURCES),
-        start_tau=time_value(gr, "start", time_scale, 0.0),
-    )
-    gr.finish()
+    wr = r.sub("windings", {})
+    windings = {}
+    for name in list(wr.data):
+        if name not in model.state_names:
+            raise ProblemError(
+                f"unknown state; states: {', '.join(model.state_names)}", file=r.file, key=wr.key(name)
+            )
+        windings[name] = int(wr.get(name, int))
+    wr.finish()
 
     terms = []
     for k, entry in enumerate(r.get("objective", list)):
@@ -262,6 +283,8 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         tol=sr.number("tol", 1e-8, positive=True, minimum=0.0),
         acceptable_tol=sr.number("acceptable_tol", 1e-6, positive=True, minimum=0.0),
         print_level=int(sr.number("print_level", 0, minimum=0)),
+        mu_strategy=sr.get("mu_strategy", str, "adaptive", choices=("adaptive", "monotone")),
+        threads=int(sr.number("threads", 1, minimum=1)),
     )
     sr.finish()
 
@@ -272,6 +295,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
             stages=tuple(float(s) for s in stages),
             tracking_weight=hmr.number("tracking_weight", 1.0, minimum=0.0),
             release_horizon=hmr.get("release_horizon", bool, False),
+            warm_start=hmr.get("warm_start", bool, False),
         )
     except (TypeError, ValueError) as exc:
         raise ProblemError(str(exc), file=r.file, key=hmr.key("stages")) from None
@@ -293,6 +317,8 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         homotopy=homotopy,
         extra_derivatives=extra,
         dynamics=dynamics,
+        windings=windings,
+        scale_residuals=scale_residuals,
     )
     return OcpSetup(
         spec=spec,
@@ -301,6 +327,24 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         phase_from_guess=phase_from_guess,
         expected=expected,
     )
+
+
+def _read_circle(gr: Reader, model: Model) -> CircularOrbit:
+    """The ``[ocp.guess]`` keys of a circular-orbit cold start (SI after reading)."""
+    rotation = gr.get("rotation", str, "positive", choices=("positive", "negative"))
+    try:
+        return CircularOrbit(
+            axis_elevation=_si(gr, "axis_elevation", "angle", math.radians(30.0)),
+            cone_angle=_si(gr, "cone_angle", "angle", math.radians(15.0)),
+            ground_speed=_si(gr, "ground_speed", "velocity", 0.0),
+            radius=_si(gr, "radius", "length", 0.0),
+            rotation=1 if rotation == "positive" else -1,
+            start_angle=_si(gr, "start_angle", "angle", 0.0),
+            axis_azimuth=_si(gr, "axis_azimuth", "angle", 0.0),
+            angle_of_attack=_si(gr, "angle_of_attack", "angle", 0.0),
+        )
+    except ValueError as exc:
+        raise ProblemError(str(exc), file=gr.file, key=gr.key("cone_angle")) from None
 
 
 def sampled_guess(problem: Any, setup: OcpSetup):
@@ -318,6 +362,36 @@ def sampled_guess(problem: Any, setup: OcpSetup):
         # levels beyond the model's controls start at zero
         return np.array([u[iu[n]] if n in iu else 0.0 for n in names])
 
+    if setup.guess.source == "circle":
+        length = model.reference_scales(p)[0]
+        if abs(setup.guess.circle.radius - length) > 1e-9 * length:
+            raise ProblemError(
+                f"the circle's radius must be the model's reference tether length {length:g} m "
+                f"(got {setup.guess.circle.radius:g} m)",
+                file=problem.file,
+                key="ocp.guess.radius",
+            )
+        Y, T_loop, windings = orbit_states(model, p, setup.guess.circle)
+        if windings != dict(setup.spec.windings):
+            raise ProblemError(
+                f"the circular guess winds {windings or 'no angle'} per loop, the problem declares "
+                f"{dict(setup.spec.windings) or 'none'}; set [ocp] windings to match (or flip "
+                "ocp.guess.rotation)",
+                file=problem.file,
+                key="ocp.windings",
+            )
+        offsets = np.zeros(model.n_states)
+        for name, turns in windings.items():
+            offsets[model.state_index(name)] = 2 * np.pi * turns
+        along = periodic_sampler(Y, T_loop, offsets)
+        u = model.control_vector(None, p)
+        z, v = pick(u, chains.state_names), pick(u, chains.decision_names)
+        scale = T_loop / T  # the horizon guess may differ from the loop's period
+
+        def sample_circle(s: float):
+            return np.concatenate([along(s * scale), z]), v
+
+        return sample_circle, sample_circle(0.0)[0]
     if setup.guess.source == "equilibrium":
         eq = problem.equilibrium()
         u = problem.equilibrium_controls()

@@ -41,12 +41,16 @@ class PiecewisePolynomial:
     coefficients
         Shape ``(N, m, q + 1)``: on interval ``k`` the value is
         ``sum_j coefficients[k, :, j] * s**j`` with ``s = (tau - t_k) / h_k``.
+    offsets
+        Increase of each component per period (``2 pi`` for an angle that winds once),
+        added ``floor(tau / T)`` times; ``None``: strictly periodic.
     """
 
     starts: np.ndarray
     lengths: np.ndarray
     period: float
     coefficients: np.ndarray
+    offsets: np.ndarray | None = None
 
     @classmethod
     def fit(
@@ -74,7 +78,10 @@ class PiecewisePolynomial:
     def __call__(self, tau: float) -> np.ndarray:
         """Numeric value at ``tau``, shape ``(m,)``."""
         k, s = self.locate(tau)
-        return self.coefficients[k] @ s ** np.arange(self.coefficients.shape[2])
+        value = self.coefficients[k] @ s ** np.arange(self.coefficients.shape[2])
+        if self.offsets is not None:
+            value = value + np.floor(float(tau) / self.period) * self.offsets
+        return value
 
     def symbolic(self, tau: ca.SX) -> ca.SX:
         """SX expression of the value at the symbolic time ``tau`` (an ``(m, 1)`` column).
@@ -96,6 +103,8 @@ class PiecewisePolynomial:
         value = c[:, q1 - 1]
         for j in range(q1 - 2, -1, -1):
             value = value * s + c[:, j]
+        if self.offsets is not None:
+            value = value + ca.floor(tau / self.period) * ca.DM(self.offsets)
         return value
 
     def boundaries(self, tau0: float, tau1: float) -> list[float]:
@@ -271,7 +280,19 @@ class OptimalOrbit:
         """Augmented state ``x*(tau)``: the collocation polynomials."""
         L = monomial_table(self.scheme)  # (d+1, d+1)
         coeffs = np.einsum("kir,rj->kij", self.nodes.X, L)
-        return PiecewisePolynomial(self.starts, self.lengths, self.period, coeffs)
+        offsets = self.winding_offsets
+        return PiecewisePolynomial(
+            self.starts, self.lengths, self.period, coeffs, offsets if np.any(offsets) else None
+        )
+
+    @cached_property
+    def winding_offsets(self) -> np.ndarray:
+        """``x(T) - x(0)`` of the augmented state: whole turns of the angles that wind
+        (e.g. the heading on a loop), zero for the others."""
+        jump = np.asarray(self.nodes.XN, float) - np.asarray(self.nodes.X[0, :, 0], float)
+        turns = np.round(jump / (2 * np.pi))
+        angles = np.array([self.state_quantity(n) == "angle" for n in self.state_names])
+        return np.where(angles & (turns != 0), 2 * np.pi * turns, 0.0)
 
     @cached_property
     def v(self) -> PiecewisePolynomial:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -168,9 +168,34 @@ def load_solution(folder: str | Path) -> SavedSolution:
     )
 
 
-def build_solver(tr: Transcription, solver: SolverOptions | None = None) -> tuple[ca.Function, float]:
+#: IPOPT settings of a warm-started homotopy stage (multipliers from the previous stage)
+WARM_START = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-4,
+    "warm_start_bound_push": 1e-6,
+    "warm_start_slack_bound_push": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
+}
+
+
+def structured_derivatives(tr: Transcription) -> dict[str, ca.Function]:
+    """The ``jac_g`` (and, when available, ``hess_lag``) options of IPOPT for ``tr``."""
+    out = {"jac_g": tr.structured_jacobian()}
+    hess = tr.structured_hessian()
+    if hess is not None:
+        out["hess_lag"] = hess
+    return out
+
+
+def build_solver(
+    tr: Transcription, solver: SolverOptions | None = None, derivatives: dict | None = None
+) -> tuple[ca.Function, float]:
     """The IPOPT solver of a transcription (structured exact Hessian and Jacobian)
-    and its build time in seconds."""
+    and its build time in seconds.
+
+    ``derivatives``: the ``hess_lag``/``jac_g`` functions of an earlier build to reuse
+    (a second solver with other IPOPT settings on the same NLP).
+    """
     o = solver or tr.spec.solver
     opts = {
         "ipopt.linear_solver": o.linear_solver,
@@ -185,10 +210,7 @@ def build_solver(tr: Transcription, solver: SolverOptions | None = None) -> tupl
         **{f"ipopt.{k}": v for k, v in o.extra.items()},
     }
     t0 = time.perf_counter()
-    hess = tr.structured_hessian()
-    if hess is not None:
-        opts["hess_lag"] = hess
-    opts["jac_g"] = tr.structured_jacobian()
+    opts.update(structured_derivatives(tr) if derivatives is None else derivatives)
     solver_fn = ca.nlpsol("ocp", "ipopt", tr.nlp, opts)
     return solver_fn, time.perf_counter() - t0
 
@@ -199,16 +221,22 @@ def run_stage(
     w0: np.ndarray,
     params: np.ndarray,
     bounds: tuple[np.ndarray, np.ndarray] | None = None,
+    multipliers: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """One IPOPT run from ``w0`` with NLP parameters ``params`` (and optionally other
-    variable bounds than the transcription's)."""
+    variable bounds than the transcription's, and initial multipliers for a warm
+    start)."""
     lbw, ubw = bounds if bounds is not None else (tr.lbw, tr.ubw)
     t0 = time.perf_counter()
-    res = solver_fn(x0=np.clip(w0, lbw, ubw), p=params, lbx=lbw, ubx=ubw, lbg=tr.lbg, ubg=tr.ubg)
+    args = {"x0": np.clip(w0, lbw, ubw), "p": params, "lbx": lbw, "ubx": ubw, "lbg": tr.lbg, "ubg": tr.ubg}
+    if multipliers is not None:
+        args["lam_x0"], args["lam_g0"] = multipliers
+    res = solver_fn(**args)
     stats = dict(solver_fn.stats())
     stats["solve_s"] = time.perf_counter() - t0
     stats["g"] = np.asarray(res["g"]).ravel()
     stats["f"] = float(res["f"])
+    stats["multipliers"] = (np.asarray(res["lam_x"]).ravel(), np.asarray(res["lam_g"]).ravel())
     return np.asarray(res["x"]).ravel(), stats
 
 
@@ -222,7 +250,15 @@ def solve_transcription(
     horizon held at its guess and one more stage frees it. A failed intermediate stage
     stops the continuation; its iterate is returned.
     """
-    solver_fn, build = build_solver(tr, solver)
+    t0 = time.perf_counter()
+    derivs = structured_derivatives(tr)
+    solver_fn, _ = build_solver(tr, solver, derivs)
+    build = time.perf_counter() - t0
+    warm_fn = None
+    if tr.spec.homotopy.warm_start:
+        o = solver or tr.spec.solver
+        warm_fn, build_warm = build_solver(tr, replace(o, extra={**WARM_START, **o.extra}), derivs)
+        build += build_warm
     w_guess = tr.pack(guess)
     hom = tr.spec.homotopy
     plan: list[tuple[float, bool]] = [(s, False) for s in (hom.stages or (1.0,))]
@@ -233,9 +269,15 @@ def solve_transcription(
     if hold:
         held[0][tr.T_index] = held[1][tr.T_index] = w_guess[tr.T_index]
     w, stats, summaries = w_guess, {}, []
-    for s, fixed_T in plan:
+    for n, (s, fixed_T) in enumerate(plan):
+        warm_now = warm_fn is not None and n > 0
         w, stats = run_stage(
-            tr, solver_fn, w, tr.parameters(s, hom.tracking_weight, w_guess), held if fixed_T else None
+            tr,
+            warm_fn if warm_now else solver_fn,
+            w,
+            tr.parameters(s, hom.tracking_weight, w_guess),
+            held if fixed_T else None,
+            stats["multipliers"] if warm_now else None,
         )
         status = str(stats.get("return_status", "unknown"))
         summaries.append(

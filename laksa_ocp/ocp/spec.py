@@ -139,6 +139,8 @@ class SolverOptions:
     print_level: int = 0
     mu_strategy: str = "adaptive"
     extra: Mapping[str, Any] = field(default_factory=dict)
+    #: threads evaluating the interval-wise Hessian and Jacobian blocks
+    threads: int = 1
 
 
 @dataclass(frozen=True)
@@ -155,6 +157,9 @@ class Homotopy:
     tracking_weight: float = 1.0
     #: hold a free horizon at its guess through the stages, then free it in a last stage
     release_horizon: bool = False
+    #: start every stage after the first from the previous one's multipliers, with a
+    #: small barrier parameter (IPOPT warm start) instead of re-centring
+    warm_start: bool = False
 
     def __post_init__(self) -> None:
         if any(not 0.0 <= s <= 1.0 for s in self.stages):
@@ -199,6 +204,14 @@ class OcpSpec:
         Extra derivative levels of every control chain (see
         :mod:`laksa_ocp.ocp.chains`): 1 makes the model's highest control rate
         continuous, its derivative the decision.
+    windings
+        Whole turns of angle states over the horizon (``{"psi": 1}``): periodicity then
+        reads ``x(T) = x(0) + 2 pi n`` for those states (a loop turns the heading once).
+    scale_residuals
+        Divide each implicit collocation residual row by its largest mass-matrix entry
+        at the model's default state (constant factors: the solution is unchanged,
+        IPOPT's measure of infeasibility is balanced across rows of very different
+        inertia).
     dynamics
         Form of the dynamics collocated: ``"implicit"`` (default) ``E(y) ydot = f``, no
         mass matrix inverted; ``"explicit"`` the model's ODE ``ydot = f(y)``, for models
@@ -221,6 +234,8 @@ class OcpSpec:
     homotopy: Homotopy = field(default_factory=Homotopy)
     extra_derivatives: int = 0
     dynamics: str = "implicit"
+    windings: Mapping[str, int] = field(default_factory=dict)
+    scale_residuals: bool = False
 
     def __post_init__(self) -> None:
         if self.dynamics not in DYNAMICS_FORMS:

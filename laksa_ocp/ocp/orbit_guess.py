@@ -1,0 +1,145 @@
+"""Cold starts from a prescribed circular orbit (crosswind loops).
+
+A loop cannot come from simulating an equilibrium plus a law when no law flies it; it is
+prescribed instead: the kite moves at constant ground speed on a circle of the tether
+sphere (the cone about an axis at a given elevation, pointing downwind), oriented as a
+wing on that path. The model converts the path into its states (a registered pose
+converter); the homotopy of :mod:`laksa_ocp.ocp.solve` then turns this kinematic guess
+into a solution of the dynamics near it.
+
+Earth axes are the models' (LAKSA's): ``x`` upwind (the wind blows along ``-x``), ``z``
+down, the anchor at the origin.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model import Model
+
+#: model name -> ``(model, p, positions, period, angle_of_attack) -> (Y, windings)``
+POSE_CONVERTERS: dict[str, Callable[..., tuple[np.ndarray, dict[str, int]]]] = {}
+
+
+def register_pose_converter(model_name: str, fn: Callable[..., tuple[np.ndarray, dict[str, int]]]) -> None:
+    """Let circular-orbit guesses be used with model ``model_name``."""
+    POSE_CONVERTERS[model_name] = fn
+
+
+@dataclass(frozen=True)
+class CircularOrbit:
+    """A circle on the tether sphere flown at constant ground speed (SI, radians).
+
+    Attributes
+    ----------
+    axis_elevation
+        Elevation of the cone axis above the horizon (downwind).
+    cone_angle
+        Half-angle of the cone (the circle's angular radius seen from the anchor).
+    ground_speed
+        Speed of the kite along the circle (m/s).
+    radius
+        Sphere radius: the tether length (m).
+    rotation
+        ``+1``: positive (right-handed) rotation about the axis from the anchor to the
+        circle's centre; ``-1`` the other way.
+    start_angle
+        Angle on the circle at t = 0, from the crosswind direction ``+y`` (rad).
+    axis_azimuth
+        Azimuth of the axis from downwind, positive towards ``+y`` (rad).
+    angle_of_attack
+        Pitch of the nose above the air-relative velocity (rad).
+    """
+
+    axis_elevation: float
+    cone_angle: float
+    ground_speed: float
+    radius: float
+    rotation: int = 1
+    start_angle: float = 0.0
+    axis_azimuth: float = 0.0
+    angle_of_attack: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.cone_angle < math.pi / 2:
+            raise ValueError("cone_angle must lie in (0, 90) deg")
+        if self.ground_speed <= 0 or self.radius <= 0:
+            raise ValueError("ground_speed and radius must be positive")
+        if self.rotation not in (1, -1):
+            raise ValueError("rotation must be +1 or -1")
+        lowest = self.axis_elevation - self.cone_angle
+        if lowest <= 0 or self.axis_elevation + self.cone_angle >= math.pi:
+            raise ValueError("the circle must stay above the ground: need 0 < elevation - cone")
+
+    @property
+    def period(self) -> float:
+        """Time of one loop (s)."""
+        return 2 * math.pi * self.radius * math.sin(self.cone_angle) / self.ground_speed
+
+    def positions(self, times: np.ndarray) -> np.ndarray:
+        """Kite positions (m, Earth axes) at ``times`` (s), shape ``(len(times), 3)``."""
+        el, az = self.axis_elevation, self.axis_azimuth
+        downwind = np.array([-math.cos(az), math.sin(az), 0.0])
+        up = np.array([0.0, 0.0, -1.0])
+        axis = math.cos(el) * downwind + math.sin(el) * up
+        e1 = np.cross(up, downwind)  # horizontal crosswind, perpendicular to the axis
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        s = self.start_angle + self.rotation * 2 * math.pi * np.asarray(times, float) / self.period
+        c = self.cone_angle
+        ring = np.cos(s)[:, None] * e1 + np.sin(s)[:, None] * e2
+        return self.radius * (math.cos(c) * axis + math.sin(c) * ring)
+
+
+def orbit_states(
+    model: Model, p: np.ndarray, orbit: CircularOrbit, samples: int = 256
+) -> tuple[np.ndarray, float, dict[str, int]]:
+    """Model states on ``orbit`` at ``samples`` equally spaced times over one loop.
+
+    Returns
+    -------
+    Y
+        Dimensionless states, shape ``(samples, n_states)``, at ``k T / samples``.
+    period
+        Dimensionless period ``T``.
+    windings
+        Whole turns of the angles that wind over the loop.
+    """
+    if model.name not in POSE_CONVERTERS:
+        raise ValueError(
+            f"no pose converter for model '{model.name}' (circular-orbit guesses exist for: "
+            f"{', '.join(sorted(POSE_CONVERTERS)) or 'none'})"
+        )
+    length, time_scale, _ = model.reference_scales(p)
+    T = orbit.period / time_scale
+    times = np.arange(samples) * orbit.period / samples
+    r = orbit.positions(times) / length
+    Y, windings = POSE_CONVERTERS[model.name](model, p, r, T, orbit.angle_of_attack)
+    return Y, T, windings
+
+
+def periodic_sampler(Y: np.ndarray, period: float, offsets: np.ndarray) -> Callable[[float], np.ndarray]:
+    """Linear interpolation of a periodic series with per-period ``offsets`` (windings)."""
+    M = Y.shape[0]
+    t = np.arange(M + 1) * period / M
+    ext = np.vstack([Y, Y[0] + offsets])
+
+    def sample(s: float) -> np.ndarray:
+        turns, frac = divmod(float(s), period)
+        y = np.array([np.interp(frac, t, ext[:, j]) for j in range(Y.shape[1])])
+        return y + turns * offsets
+
+    return sample
+
+
+def _register() -> None:
+    from ..dynamics.kite_flex_pose import states_on_path
+
+    register_pose_converter("kite_flex", states_on_path)
+
+
+_register()
