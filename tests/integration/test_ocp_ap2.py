@@ -1,0 +1,61 @@
+"""The Ampyx AP2 pumping-cycle benchmark (``kite_flex/ap2_pumping``) from its cold start.
+
+The coarse-grid solve (20 intervals of degree 4, ~2 min on 2 cores) runs under
+``pytest -m slow``; the default run checks the pieces it is built from (the circular
+cold start, the tether-frame attitude: ``test_kite_flex_attitude.py``) and that the
+problem file reads into the benchmark's OCP.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import laksa_ocp as lk
+from tests.conftest import assert_ocp_bounds_hold
+
+AP2 = "kite_flex/ap2_pumping"
+
+
+def test_ap2_problem_declares_the_benchmark():
+    """The file's OCP is the fact sheet's: free period in [20, 70] s, one loop (the
+    heading winds once), reel speed zero at t = 0, 40 x 4 Radau, the bounds of 5.2-5.3."""
+    prob = lk.load_problem(AP2)
+    spec = prob.ocp.spec
+    assert (spec.horizon.lower, spec.horizon.upper) == (20.0, 70.0)
+    assert dict(spec.windings) == {"psi": -1}
+    assert spec.phase_fix == ("reel_out_rate", 0.0)
+    c = spec.collocation
+    assert (c.intervals, c.degree, c.scheme) == (40, 4, "radau")
+    bounds = {(b.name, b.component): (b.lower, b.upper) for b in spec.bounds}
+    assert bounds[("tension_ground", None)] == (50.0, 1800.0)
+    assert bounds[("airspeed", None)] == (10.0, 32.0)
+    assert bounds[("alpha", None)] == pytest.approx((math.radians(-6), math.radians(9)))
+    assert bounds[("beta", None)] == pytest.approx((math.radians(-20), math.radians(20)))
+    assert bounds[("tether_axis_cosine", None)][0] == pytest.approx(math.cos(math.radians(40)))
+    for k in range(3):
+        assert bounds[("angular_velocity_body", k)] == pytest.approx((-math.radians(50), math.radians(50)))
+    assert bounds[("reel_out", None)] == (-190.0, 500.0)  # tether 10 ... 700 m about 200 m
+    # the cold start's period is the circle's: 2 pi 200 sin 15 deg / 15 m/s = 21.68 s
+    tau = prob.model.reference_scales(prob.p)[1]
+    assert prob.ocp.horizon_guess_tau * tau == pytest.approx(21.6797, abs=1e-3)
+
+
+@pytest.mark.slow
+def test_ap2_pumping_coarse_grid_from_cold_start():
+    """20 intervals of degree 4: converges with MUMPS from the circle, every declared
+    bound holds, the period closes with one turn of the heading, the mean power is
+    positive and within the regression band of this grid."""
+    prob = lk.load_problem(AP2)
+    sol = prob.solve(intervals=20)
+    assert sol.success, sol.summary()
+    assert_ocp_bounds_hold(prob, sol)
+    jump = sol.nodes.XN - sol.nodes.X[0, :, 0]
+    i_psi = prob.model.state_index("psi")
+    assert jump[i_psi] == pytest.approx(-2 * math.pi, abs=1e-8)
+    assert np.max(np.abs(np.delete(jump, i_psi))) < 1e-8
+    assert 20.0 - 1e-6 <= sol.period <= 70.0 + 1e-6
+    expected = prob.ocp.expected
+    assert sol.objective == pytest.approx(expected["objective_20"], rel=expected["rel_tol"])
