@@ -40,7 +40,8 @@ def test_ap2_problem_declares_the_benchmark():
     assert bounds[("reel_out", None)] == (-190.0, 500.0)  # tether 10 ... 700 m about 200 m
     # the cold start's period is the circle's: 2 pi 200 sin 15 deg / 15 m/s = 21.68 s
     tau = prob.model.reference_scales(prob.p)[1]
-    assert prob.ocp.horizon_guess_tau * tau == pytest.approx(21.6797, abs=1e-3)
+    circle = 2 * math.pi * 200.0 * math.sin(math.radians(15.0)) / 15.0
+    assert prob.ocp.horizon_guess_tau * tau == pytest.approx(circle, rel=1e-12)
 
 
 @pytest.mark.slow
