@@ -463,9 +463,10 @@ def tracking_run(
 
     Notes
     -----
-    The error statistics and the mean objective are taken from the second period on
-    (from half the span if the flight is shorter than two periods), so the transient
-    from the optimal initial state into the perturbed plant's orbit is left out.
+    The error statistics and the mean objective are taken from the second period on, so
+    the transient from the optimal initial state into the perturbed plant's orbit is
+    left out; a flight shorter than two periods is taken whole (a cycle average over
+    part of a cycle would mean nothing).
     """
     o = law.orbit
     model = plant_model(o.model, wind)
@@ -480,7 +481,7 @@ def tracking_run(
     flight = Flyer(system, options)(x_start, p, 0.0, periods * o.period if end is None else end)
     tr = flight.trajectory
     T = o.period
-    window = tr.tau >= (T if tr.tau[-1] >= 2 * T - 1e-9 else tr.tau[-1] / 2)
+    window = tr.tau >= (T if tr.tau[-1] >= 2 * T - 1e-9 else tr.tau[0])
     dev_rel = (tr.y - np.array([o.x(t)[o.flown_indices] for t in tr.tau])) / o.state_scales()
     w = dev_rel[window]
     si = o.si_factors()
