@@ -174,7 +174,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
 
     gr = r.sub("guess", {})
     source = gr.get("from", str, "simulation", choices=GUESS_SOURCES)
-    circle = _read_circle(gr, model) if source == "circle" else None
+    circle = _read_circle(gr) if source == "circle" else None
     guess = GuessSetup(source=source, start_tau=time_value(gr, "start", time_scale, 0.0), circle=circle)
     gr.finish()
 
@@ -329,7 +329,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
     )
 
 
-def _read_circle(gr: Reader, model: Model) -> CircularOrbit:
+def _read_circle(gr: Reader) -> CircularOrbit:
     """The ``[ocp.guess]`` keys of a circular-orbit cold start (SI after reading)."""
     rotation = gr.get("rotation", str, "positive", choices=("positive", "negative"))
     try:
