@@ -3,7 +3,10 @@
 For each problem (default: every bundled problem with an ``[ocp]`` section) prints the
 NLP size, the time to build the NLP and its derivatives, the guess simulation, IPOPT
 iterations and solve time per homotopy stage, the objective, the period, the
-re-simulation errors and the peak resident memory of the process.
+re-simulation errors and the peak resident memory of the process. CPU time includes the
+C compiler's when a problem compiles its derivative kernels (``[ocp.solver] compile``);
+compiled kernels are cached (see ``laksa_ocp.ocp.native``), so a second run of the same
+problem does not compile again.
 
 Run: ``python bench/bench_ocp.py [problem ...] [--intervals N]``
 """
@@ -22,13 +25,19 @@ def ocp_problems() -> list[str]:
     return [name for name in bundled_problems() if lk.load_problem(name).ocp is not None]
 
 
+def children_cpu() -> float:
+    """CPU seconds of finished child processes (the C compiler of compiled kernels)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def bench(name: str, intervals: int | None) -> dict:
     prob = lk.load_problem(name)
     t0 = time.perf_counter()
-    cpu0 = time.process_time()
+    cpu0, child0 = time.process_time(), children_cpu()
     sol = prob.solve(intervals=intervals)
     wall = time.perf_counter() - t0
-    cpu = time.process_time() - cpu0
+    cpu = time.process_time() - cpu0 + children_cpu() - child0
     st = sol.stats
     return {
         "problem": name,

@@ -196,6 +196,9 @@ class Transcription:
             ["X", "V", "h", "t0"],
             ["residual", "x_end", "bounded", "quadrature"],
         )
+        # the objective's own kernel: its gradient then runs through the integrands
+        # alone, not through the residuals (an SX function keeps only what it needs)
+        self.interval_quadrature = ca.Function("interval_quadrature", [Xk, Vk, h, t0], [quad])
 
     # -- NLP -----------------------------------------------------------------------
     def _build_nlp(self) -> None:
@@ -227,7 +230,9 @@ class Transcription:
         h = T * ca.DM(self.fractions).T
         t0 = T * ca.DM(np.concatenate([[0.0], np.cumsum(self.fractions)[:-1]])).T
         F = self.interval.map(N)
-        res, x_end, bnd, quad = F(ca.horzcat(*Xs), ca.horzcat(*Vs) if nv else ca.MX(0, N), h, t0)
+        nodes_V = ca.horzcat(*Vs) if nv else ca.MX(0, N)
+        res, x_end, bnd, _ = F(ca.horzcat(*Xs), nodes_V, h, t0)
+        quad = self.interval_quadrature.map(N)(ca.horzcat(*Xs), nodes_V, h, t0)
         g, lbg, ubg, blocks = [], [], [], []
 
         def add(name: str, expr: ca.MX, lo, hi) -> None:
@@ -348,6 +353,14 @@ class Transcription:
         z = ca.vertcat(x, v, xp, T) if free_T else ca.vertcat(x, v, xp)
         return z, [x, v, xp] + ([T] if free_T else []), (frac, cum, tj), res, b, q
 
+    def _kernel(self, fn: ca.Function) -> ca.Function:
+        """A per-point derivative kernel, compiled to C when ``solver.compile``."""
+        if not self.spec.solver.compile:
+            return fn
+        from .native import compile_function
+
+        return compile_function(fn)
+
     def _mapped(self, fn: ca.Function) -> ca.Function:
         """``fn`` mapped over the intervals, on ``solver.threads`` threads."""
         threads = self.spec.solver.threads
@@ -373,8 +386,10 @@ class Transcription:
         z, z_parts, (frac, cum, tj), res, b, q = self._point_pieces()
         lr, lb, c = ca.SX.sym("lr", nx), ca.SX.sym("lb", nb), ca.SX.sym("c", self.n_terms)
         ell = ca.dot(lr, res) + ca.dot(c, q) + (ca.dot(lb, b) if nb else 0)
-        Hz = ca.Function(
-            "point_hessian", [z, frac, cum, tj, lr, lb, c], [ca.hessian(ell, z)[0]], {"cse": True}
+        Hz = self._kernel(
+            ca.Function(
+                "point_hessian", [z, frac, cum, tj, lr, lb, c], [ca.hessian(ell, z)[0]], {"cse": True}
+            )
         )
         # the interval function is MX calling the point function (no re-expansion)
         X = ca.MX.sym("X", nx, d + 1)
@@ -466,11 +481,13 @@ class Transcription:
         # Jacobian of one point's residual and bounds in its own variables z, mapped to
         # the interval's variables through the constant P_j
         z, _, (frac, cum, tj), res_z, b_z, _ = self._point_pieces()
-        Jz = ca.Function(
-            "point_jacobian",
-            [z, frac, cum, tj],
-            [ca.jacobian(res_z, z), ca.jacobian(b_z, z) if self.n_bounded else ca.SX(0, z.numel())],
-            {"cse": True},
+        Jz = self._kernel(
+            ca.Function(
+                "point_jacobian",
+                [z, frac, cum, tj],
+                [ca.jacobian(res_z, z), ca.jacobian(b_z, z) if self.n_bounded else ca.SX(0, z.numel())],
+                {"cse": True},
+            )
         )
         X = ca.MX.sym("X", nx, d + 1)
         V = ca.MX.sym("V", nv)

@@ -27,7 +27,11 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
     [ocp.collocation]            intervals, degree, scheme
     [ocp.solver]                 max_iter, tol, acceptable_tol, print_level, linear_solver,
                                  mu_strategy ("adaptive" or IPOPT's default "monotone"),
-                                 threads (evaluating the derivative blocks; default 1)
+                                 threads (evaluating the derivative blocks; default 1),
+                                 compile = true (C kernels for the derivatives, cached),
+                                 blas_threads (of MUMPS' BLAS; default 1, 0 = all cores)
+                                 ordering (MUMPS: "metis" default, "amd", "auto", ...)
+    [ocp.solver.ipopt]           any other IPOPT option by its own name
     [ocp.homotopy]               stages = [0.0, 1.0], tracking_weight = 1.0,
                                  release_horizon = true (hold a free horizon, then free it),
                                  warm_start = true (later stages start from the multipliers)
@@ -51,6 +55,7 @@ from .chains import ControlChains
 from .orbit_guess import CircularOrbit, orbit_states, periodic_sampler
 from .spec import (
     DYNAMICS_FORMS,
+    MUMPS_ORDERINGS,
     SCHEMES,
     Bound,
     Collocation,
@@ -277,6 +282,14 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
     cr.finish()
 
     sr = r.sub("solver", {})
+    raw = sr.get("ipopt", dict, {})
+    for k, v in raw.items():
+        if not isinstance(v, (str, int, float)) or isinstance(v, bool):
+            raise ProblemError(
+                f"IPOPT option values are strings or numbers, got {v!r}",
+                file=r.file,
+                key=sr.key(f"ipopt.{k}"),
+            )
     solver = SolverOptions(
         linear_solver=sr.get("linear_solver", str, "mumps"),
         max_iter=int(sr.number("max_iter", 1000, minimum=1)),
@@ -285,6 +298,10 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         print_level=int(sr.number("print_level", 0, minimum=0)),
         mu_strategy=sr.get("mu_strategy", str, "adaptive", choices=("adaptive", "monotone")),
         threads=int(sr.number("threads", 1, minimum=1)),
+        compile=sr.get("compile", bool, False),
+        blas_threads=int(sr.number("blas_threads", 1, minimum=0)),
+        extra=dict(raw),
+        ordering=sr.get("ordering", str, "metis", choices=tuple(MUMPS_ORDERINGS)),
     )
     sr.finish()
 

@@ -14,7 +14,8 @@ import numpy as np
 
 from ..results import Trajectory
 from .collocation import Guess, Transcription
-from .spec import SolverOptions
+from .native import limit_blas_threads
+from .spec import MUMPS_ORDERINGS, SolverOptions
 
 
 @dataclass
@@ -205,11 +206,13 @@ def build_solver(
         "ipopt.print_level": o.print_level,
         "ipopt.mu_strategy": o.mu_strategy,
         "ipopt.sb": "yes",
+        **({"ipopt.mumps_pivot_order": MUMPS_ORDERINGS[o.ordering]} if o.linear_solver == "mumps" else {}),
         "print_time": False,
         "error_on_fail": False,
         **{f"ipopt.{k}": v for k, v in o.extra.items()},
     }
     t0 = time.perf_counter()
+    limit_blas_threads(o.blas_threads)
     opts.update(structured_derivatives(tr) if derivatives is None else derivatives)
     solver_fn = ca.nlpsol("ocp", "ipopt", tr.nlp, opts)
     return solver_fn, time.perf_counter() - t0

@@ -128,6 +128,18 @@ class Term:
             raise ValueError("sense must be 'min' or 'max'")
 
 
+#: MUMPS orderings by name -> IPOPT's ``mumps_pivot_order`` (ICNTL(7))
+MUMPS_ORDERINGS: dict[str, int] = {
+    "amd": 0,
+    "amf": 2,
+    "scotch": 3,
+    "pord": 4,
+    "metis": 5,
+    "qamd": 6,
+    "auto": 7,
+}
+
+
 @dataclass(frozen=True)
 class SolverOptions:
     """IPOPT settings (MUMPS by default; ``"ma27"``/``"ma57"`` if HSL is installed)."""
@@ -141,6 +153,21 @@ class SolverOptions:
     extra: Mapping[str, Any] = field(default_factory=dict)
     #: threads evaluating the interval-wise Hessian and Jacobian blocks
     threads: int = 1
+    #: compile the per-point Hessian and Jacobian kernels to C (cached on disk, see
+    #: :mod:`laksa_ocp.ocp.native`); pays off on large models
+    compile: bool = False
+    #: threads of the BLAS under MUMPS (``0``: the library's default, all cores)
+    blas_threads: int = 1
+    #: MUMPS fill-reducing ordering (one of :data:`MUMPS_ORDERINGS`); METIS keeps the
+    #: fill-in of the periodic, free-horizon KKT systems low (traction: 212 iterations
+    #: against more than 1000 with MUMPS' automatic choice on one BLAS thread)
+    ordering: str = "metis"
+
+    def __post_init__(self) -> None:
+        if self.ordering not in MUMPS_ORDERINGS:
+            raise ValueError(f"ordering must be one of {', '.join(MUMPS_ORDERINGS)}, got {self.ordering!r}")
+        if self.blas_threads < 0:
+            raise ValueError("blas_threads must be >= 0")
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,12 @@
 """The Ampyx AP2 pumping-cycle benchmark (``kite_flex/ap2_pumping``) from its cold start.
 
-The coarse-grid solve (20 intervals of degree 4, ~2 min on 2 cores) runs under
-``pytest -m slow``; the default run checks the pieces it is built from (the circular
-cold start, the tether-frame attitude: ``test_kite_flex_attitude.py``) and that the
-problem file reads into the benchmark's OCP.
+The coarse-grid solve (20 intervals of degree 4: about 12 s, plus about 30 s the first
+time to compile the derivative kernels) runs under ``pytest -m slow``: its regression
+value is one of several nearby local optima, and which one IPOPT reaches depends on
+rounding (MUMPS ordering, BLAS build), so it is not part of the default run. The
+default run checks the pieces it is built from (the circular cold start, the
+tether-frame attitude: ``test_kite_flex_attitude.py``) and that the problem file reads
+into the benchmark's OCP.
 """
 
 from __future__ import annotations
