@@ -29,7 +29,7 @@ from .exceptions import ParameterError
 # Units accepted in place of a schema unit, with the factor to the schema unit.
 UNIT_ALTERNATIVES: dict[str, dict[str, float]] = {
     "rad": {"rad": 1.0, "deg": math.pi / 180.0},
-    "rad/s": {"rad/s": 1.0, "deg/s": math.pi / 180.0},
+    "rad/s": {"rad/s": 1.0, "deg/s": math.pi / 180.0, "rpm": math.pi / 30.0},
     "rad/s^2": {"rad/s^2": 1.0, "deg/s^2": math.pi / 180.0},
     "rad/s^3": {"rad/s^3": 1.0, "deg/s^3": math.pi / 180.0},
 }

@@ -658,7 +658,7 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
             pieces.append(f)
             forces.append((f, v))
         rod_drag.append(pieces[0] if K == 1 else sum(pieces[1:], pieces[0]))
-    rotor_thrust, rotor_torque = [], []
+    rotor_thrust, rotor_torque, rotor_air_power = [], [], []
     for i in range(NG):
         a = axes[i]
         v_perp = ca.dot(a, R_KE @ (v_G[i] - wind_at(r_G[i])))
@@ -666,6 +666,8 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
         m_G = d["lG"] * d["chi"] * d["Cm"] * v_perp**2 * a
         rotor_thrust.append(f_G)
         rotor_torque.append(m_G)
+        # power the axial drag takes from the air-relative flow through the disc
+        rotor_air_power.append(d["chi"] * d["Cf"] * v_perp**2 * v_perp)
         forces.append((R_KE.T @ f_G, v_G[i]))
         moments.append((m_G - xi[i] * a, omega_G[i]))
     Q = generalized_forces(w, forces=forces, moments=moments)
@@ -853,6 +855,21 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
                 "power",
                 "mechanical power of the motor-generators sum(xi_i lambda_i_dot)",
                 ca.dot(xi, lam_d),
+            ),
+            o(
+                "rotor_air_power",
+                "power",
+                "power the rotors' axial drag takes from the relative air, sum(|f_G,i| v_perp,i) "
+                "(an upper bound of what the generators can extract)",
+                sum(rotor_air_power[1:], rotor_air_power[0]),
+            ),
+            o(
+                "rotor_power_margins",
+                "power",
+                "per rotor: drag power |f_G,i| v_perp,i minus generator power xi_i lambda_i_dot "
+                "(>= 0: the generator takes no more than the rotor removes from the air)",
+                ca.vertcat(*[rotor_air_power[i] - xi[i] * lam_d[i] for i in range(NG)]),
+                NG,
             ),
             o(
                 "rotor_thrust",

@@ -51,6 +51,8 @@ def states_on_path(
     positions: np.ndarray,
     period: float,
     angle_of_attack: float = 0.0,
+    *,
+    rotor_speed: float = 0.0,
 ) -> tuple[np.ndarray, dict[str, int]]:
     """KiteFlex states along a periodic path.
 
@@ -65,6 +67,10 @@ def states_on_path(
         Dimensionless period.
     angle_of_attack
         Pitch of the nose above the air-relative velocity (rad).
+    rotor_speed
+        Dimensionless spin rate (``lambda_i_dot``, in units of ``1/sqrt(L0/g)``) given to
+        every rotor at every sample; 0 (default): rotors at rest. A build without rotors
+        accepts only 0.
 
     Returns
     -------
@@ -76,6 +82,8 @@ def states_on_path(
     """
     if model.name != "kite_flex":
         raise ValueError(f"states_on_path is for KiteFlex models, got '{model.name}'")
+    if rotor_speed and not model.options["rotors"]:
+        raise ValueError("rotor_speed given for a KiteFlex build without rotors")
     N = model.options["n_rods"]
     nq = 2 * N + 3
     M = positions.shape[0]
@@ -127,5 +135,5 @@ def states_on_path(
             windings[name] = turns
         att_d[:, j] = periodic_derivative(un, period, 2 * np.pi * turns)
     Y = assemble(att, att_d)
-    Y[:, 2 * nq :] = 0.0  # rotor spin rates
+    Y[:, 2 * nq :] = rotor_speed  # rotor spin rates, relative to the kite
     return Y, windings

@@ -21,7 +21,8 @@ import numpy as np
 
 from ..model import Model
 
-#: model name -> ``(model, p, positions, period, angle_of_attack) -> (Y, windings)``
+#: model name -> ``(model, p, positions, period, angle_of_attack, *, rotor_speed) -> (Y, windings)``
+#: (``rotor_speed`` dimensionless, passed only when the orbit sets one)
 POSE_CONVERTERS: dict[str, Callable[..., tuple[np.ndarray, dict[str, int]]]] = {}
 
 
@@ -53,6 +54,9 @@ class CircularOrbit:
         Azimuth of the axis from downwind, positive towards ``+y`` (rad).
     angle_of_attack
         Pitch of the nose above the air-relative velocity (rad).
+    rotor_speed
+        Spin rate of every on-board rotor relative to the kite (rad/s), held constant
+        along the loop; 0 (default) leaves the converter's default (rotors at rest).
     """
 
     axis_elevation: float
@@ -63,6 +67,7 @@ class CircularOrbit:
     start_angle: float = 0.0
     axis_azimuth: float = 0.0
     angle_of_attack: float = 0.0
+    rotor_speed: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0 < self.cone_angle < math.pi / 2:
@@ -71,6 +76,8 @@ class CircularOrbit:
             raise ValueError("ground_speed and radius must be positive")
         if self.rotation not in (1, -1):
             raise ValueError("rotation must be +1 or -1")
+        if not math.isfinite(self.rotor_speed):
+            raise ValueError("rotor_speed must be finite")
         lowest = self.axis_elevation - self.cone_angle
         if lowest <= 0 or self.axis_elevation + self.cone_angle >= math.pi:
             raise ValueError("the circle must stay above the ground: need 0 < elevation - cone")
@@ -118,7 +125,12 @@ def orbit_states(
     T = orbit.period / time_scale
     times = np.arange(samples) * orbit.period / samples
     r = orbit.positions(times) / length
-    Y, windings = POSE_CONVERTERS[model.name](model, p, r, T, orbit.angle_of_attack)
+    convert = POSE_CONVERTERS[model.name]
+    if orbit.rotor_speed:
+        spin = orbit.rotor_speed * time_scale
+        Y, windings = convert(model, p, r, T, orbit.angle_of_attack, rotor_speed=spin)
+    else:
+        Y, windings = convert(model, p, r, T, orbit.angle_of_attack)
     return Y, T, windings
 
 

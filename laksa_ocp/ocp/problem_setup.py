@@ -17,6 +17,9 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
     [ocp.guess]
     from = "simulation"         # the problem's [control] law flown from [initial_state]
     start = { value = 12.566, unit = "tau" }         # the guess is [start, start + horizon]
+                                # from = "circle": radius, axis_elevation, cone_angle,
+                                # ground_speed, rotation, start_angle, axis_azimuth,
+                                # angle_of_attack, rotor_speed (on-board rotors; "rpm" allowed)
     [[ocp.objective]]
     term = "mean_output"; output = "line_pull"; projection = [-1, 0, 0]; sense = "max"
     weight = 1e-3               # every other key is an option of the term
@@ -359,6 +362,7 @@ def _read_circle(gr: Reader) -> CircularOrbit:
             start_angle=_si(gr, "start_angle", "angle", 0.0),
             axis_azimuth=_si(gr, "axis_azimuth", "angle", 0.0),
             angle_of_attack=_si(gr, "angle_of_attack", "angle", 0.0),
+            rotor_speed=_si(gr, "rotor_speed", "angular_velocity", 0.0),
         )
     except ValueError as exc:
         raise ProblemError(str(exc), file=gr.file, key=gr.key("cone_angle")) from None
