@@ -3,6 +3,9 @@ integration span; loaded by name or path into a :class:`Problem`.
 
 Format (every key is checked; unknown keys are errors)::
 
+    extends = "kite_flex/pumping_cycle"   optional: start from that problem (or a path
+                                  relative to this file); each key of this file's sections
+                                  replaces the base's (sub-tables as a whole)
     [about]                       free text: title, source
     [model]
     name = "kite_surf"            registered model
@@ -271,6 +274,37 @@ def _resolve(name_or_path: str | Path) -> Path | None:
     return candidate if candidate.exists() else None
 
 
+def merge_tables(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """``base`` updated by ``override`` section by section: a section of both keeps the
+    base's keys and takes the override's; each key (a value, a sub-table such as
+    ``[ocp.homotopy]``, an array of tables such as ``[[ocp.bounds]]``) is replaced as a
+    whole, so an override never inherits half of a sub-table."""
+    out = dict(base)
+    for k, v in override.items():
+        out[k] = {**out[k], **v} if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def read_problem_data(path: Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A problem file's tables, with ``extends = "<problem or path>"`` resolved: the
+    file is the named problem with its own keys merged over it (:func:`merge_tables`).
+    A relative path in ``extends`` is taken from the file's folder."""
+    data = read_toml(path)
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    file = str(path)
+    if not isinstance(base, str):
+        raise ProblemError(f"expected a problem name or path, got {base!r}", file=file, key="extends")
+    base_path = path.parent / base if base.endswith(".toml") else _resolve(base)
+    if base_path is None or not base_path.exists():
+        raise ProblemError(f"no problem called '{base}'", file=file, key="extends")
+    chain = (*_chain, path.resolve())
+    if base_path.resolve() in chain:
+        raise ProblemError(f"circular extends through '{base}'", file=file, key="extends")
+    return merge_tables(read_problem_data(base_path, chain), data)
+
+
 def load_problem(name_or_path: str | Path) -> Problem:
     """Load a bundled problem by name (``"kite_surf/pull_up"``), a model name
     (``"kite_surf"``: default parameters, nominal constant controls) or a TOML path.
@@ -292,7 +326,7 @@ def load_problem(name_or_path: str | Path) -> Problem:
             f"{', '.join(bundled_problems())}; models: {', '.join(sorted(MODELS))}"
         )
     file = str(path)
-    data = read_toml(path)
+    data = read_problem_data(path)
     for k in data:
         if k not in SECTIONS:
             raise ProblemError(f"unknown section; allowed: {', '.join(SECTIONS)}", file=file, key=k)
