@@ -2,7 +2,7 @@
 
 ``kite_acrobat/traction``: the two-line kite's periodic sweep of maximum mean downwind
 pull. The default run solves it on a coarser grid than its file declares (30 instead of
-40 intervals, ~30 s); the declared grid, with the regression value, runs under
+60 intervals, ~20 s); the declared grid, with the regression value, runs under
 ``pytest -m slow``.
 
 Each solve must converge with MUMPS, satisfy every declared bound at the collocation
@@ -64,10 +64,10 @@ def test_traction_converges_on_a_coarse_grid(traction_coarse):
     prob, sol = traction_coarse
     _check_traction(prob, sol)
     # 30 cubic Radau intervals over 20.9 s: interval-wise re-integration within 1e-3 of
-    # each quantity's scale (measured 7.8e-4; the declared 40 intervals give 1.9e-4)
+    # each quantity's scale (measured 7.8e-4; the declared 60 intervals give 1.4e-5)
     assert sol.interval_error < 1e-3, sol.summary()
-    # grid convergence: the 30-interval optimum is within 1.2e-4 of the 40-interval one
-    # (measured), well inside the file's regression tolerance
+    # grid convergence: the 30-interval optimum (51.458 N) is within 5e-5 of the
+    # 60-interval one (measured), well inside the file's regression tolerance
     expected = prob.ocp.expected
     assert sol.objective == pytest.approx(expected["objective"], rel=expected["rel_tol"])
 
@@ -77,9 +77,9 @@ def test_traction_on_its_declared_grid():
     prob = lk.load_problem(TRACTION)
     sol = prob.solve()
     _check_traction(prob, sol)
-    # 40 intervals: measured 1.85e-4 interval-wise; the orbit is stable, so flying the
-    # optimal controls open loop over the whole period stays as close (measured 1.9e-4)
-    assert sol.interval_error < 5e-4, sol.summary()
-    assert sol.resimulation_error < 5e-4, sol.summary()
+    # 60 intervals: measured 1.4e-5 interval-wise; the orbit is stable, so flying the
+    # optimal controls open loop over the whole period stays as close (measured 2.1e-5)
+    assert sol.interval_error < 1e-4, sol.summary()
+    assert sol.resimulation_error < 1e-4, sol.summary()
     expected = prob.ocp.expected
     assert sol.objective == pytest.approx(expected["objective"], rel=expected["rel_tol"])

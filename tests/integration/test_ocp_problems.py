@@ -149,12 +149,12 @@ def test_pumping_cycle_converges_closes_and_respects_bounds(pumping):
 
 def test_pumping_cycle_resimulates(pumping):
     _, sol = pumping
-    # measured on the default 80 x 3 Radau grid: 1.4e-4 both interval by interval and
+    # measured on the default 100 x 3 Radau grid: 7.4e-5 interval by interval, 7.8e-5
     # over the whole period (this orbit is open-loop stable, errors do not grow); the
-    # 1e-4 target of the issue is met from 120 intervals (slow test below). The error
-    # sits in the pitch rate, whose fast mode (-330 per tau) the bridle drives.
-    assert sol.interval_error < 2e-4, sol.summary()
-    assert sol.resimulation_error < 2e-4, sol.summary()
+    # error sits in the pitch rate, whose fast mode (-330 per tau) the bridle drives
+    # (80 intervals: 1.4e-4)
+    assert sol.interval_error < 1e-4, sol.summary()
+    assert sol.resimulation_error < 1e-4, sol.summary()
 
 
 @pytest.mark.slow

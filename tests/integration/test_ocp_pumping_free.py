@@ -23,7 +23,8 @@ def test_free_pumping_is_the_fixed_problem_with_a_free_period():
     assert a.homotopy.stages == b.homotopy.stages
     # everything else is inherited
     assert a.bounds == b.bounds and a.objective == b.objective
-    assert a.collocation == b.collocation and a.free_controls == b.free_controls
+    assert a.collocation.intervals == 80 and b.collocation.intervals == 100  # declared
+    assert a.free_controls == b.free_controls
     assert a.extra_derivatives == b.extra_derivatives and a.phase_fix == b.phase_fix
 
 
@@ -41,7 +42,7 @@ def test_free_period_optimum_is_interior_and_beats_the_fixed_period(free_coarse)
     # an interior optimum: the period is set by the physics, not by its bounds
     assert h.lower + 1.0 < sol.period < h.upper - 1.0
     # the fixed 33 s cycle is feasible for the free problem, so the free optimum cannot
-    # be worse than the fixed one's regression value (428.75 W at 80 intervals; at 40
+    # be worse than the fixed one's regression value (429.15 W at 100 intervals; at 40
     # intervals the grid changes the optimum by ~4e-3, far below the 27 % gained)
     fixed = lk.load_problem(FIXED).ocp.expected["objective"]
     assert sol.objective > 1.2 * fixed
