@@ -8,7 +8,8 @@ machine evaluates such a kernel several times slower than compiled C; compiling 
 with the system C compiler and loading it back with :func:`casadi.external` removes most
 of the derivative time of an IPOPT iteration. The shared object is cached under a hash
 of the generated source and the compiler flags, so a problem is compiled once per
-machine, not once per solve.
+machine, not once per solve (the key also holds the compiler, its flags and the CasADi
+version).
 
 The cache folder is ``$LAKSA_OCP_CACHE`` if set, else ``$XDG_CACHE_HOME/laksa-ocp``
 (default ``~/.cache/laksa-ocp``).
@@ -80,7 +81,8 @@ def compile_function(fn: ca.Function, flags: Sequence[str] = DEFAULT_FLAGS) -> c
         cg.add(fn)
         cg.generate(tmp + os.sep)
         code = source.read_bytes()
-        key = hashlib.sha256(code + " ".join([cc, *flags]).encode()).hexdigest()[:24]
+        stamp = " ".join([cc, *flags, ca.__version__])
+        key = hashlib.sha256(code + stamp.encode()).hexdigest()[:24]
         folder = cache_folder()
         target = folder / f"{name}_{key}.so"
         if not target.exists():
