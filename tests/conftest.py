@@ -50,3 +50,17 @@ def assert_ocp_bounds_hold(prob, sol) -> None:
         v = v[colloc] if b.name in prob.model.output_names else v
         slack = 1e-6 * max(1.0, float(np.max(np.abs(v))))
         assert np.all(v >= b.lower - slack) and np.all(v <= b.upper + slack), b
+
+
+def assert_loop_closes(prob, sol) -> None:
+    """The periodic solution closes: every state returns to its start to 1e-8, except
+    the angles ``[ocp] windings`` declares, which advance by their 2 pi n, and the
+    period lies within the declared horizon bounds."""
+    jump = sol.nodes.XN - sol.nodes.X[0, :, 0]
+    spec = prob.ocp.spec
+    expected = np.zeros_like(jump)
+    for name, turns in dict(spec.windings).items():
+        expected[prob.model.state_index(name)] = 2 * np.pi * turns
+    np.testing.assert_allclose(jump, expected, rtol=0, atol=1e-8)
+    h = spec.horizon
+    assert h.lower - 1e-6 <= sol.period <= h.upper + 1e-6

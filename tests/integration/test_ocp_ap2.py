@@ -13,11 +13,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 
 import laksa_ocp as lk
-from tests.conftest import assert_ocp_bounds_hold
+from tests.conftest import assert_loop_closes, assert_ocp_bounds_hold
 
 AP2 = "kite_flex/ap2_pumping"
 
@@ -56,10 +55,6 @@ def test_ap2_pumping_coarse_grid_from_cold_start():
     sol = prob.solve(intervals=20)
     assert sol.success, sol.summary()
     assert_ocp_bounds_hold(prob, sol)
-    jump = sol.nodes.XN - sol.nodes.X[0, :, 0]
-    i_psi = prob.model.state_index("psi")
-    assert jump[i_psi] == pytest.approx(-2 * math.pi, abs=1e-8)
-    assert np.max(np.abs(np.delete(jump, i_psi))) < 1e-8
-    assert 20.0 - 1e-6 <= sol.period <= 70.0 + 1e-6
+    assert_loop_closes(prob, sol)  # psi winds -1 turn (declared), the rest closes
     expected = prob.ocp.expected
     assert sol.objective == pytest.approx(expected["objective_20"], rel=expected["rel_tol"])

@@ -16,7 +16,7 @@ import pytest
 import laksa_ocp as lk
 from laksa_ocp.ocp.orbit_guess import CircularOrbit, orbit_states
 from laksa_ocp.ocp.problem_setup import sampled_guess
-from tests.conftest import assert_ocp_bounds_hold
+from tests.conftest import assert_loop_closes, assert_ocp_bounds_hold
 
 FLYGEN = "kite_flex/flygen_loop"
 RPM = math.pi / 30.0
@@ -111,11 +111,7 @@ def _check_loop(problem, sol, suffix: str = "") -> None:
     the air, the mean power is positive and on its regression value."""
     assert sol.success, sol.summary()
     assert_ocp_bounds_hold(problem, sol)
-    jump = sol.nodes.XN - sol.nodes.X[0, :, 0]
-    i_psi = problem.model.state_index("psi")
-    assert jump[i_psi] == pytest.approx(-2 * math.pi, abs=1e-8)
-    assert np.max(np.abs(np.delete(jump, i_psi))) < 1e-8
-    assert 3.0 - 1e-6 <= sol.period <= 60.0 + 1e-6
+    assert_loop_closes(problem, sol)  # psi winds -1 turn (declared), the rest closes
     sig = sol.trajectory.signals
     assert sol.objective > 0
     assert np.mean(sig["rotor_power"]) <= np.mean(sig["rotor_air_power"]) * (1 + 1e-6)
