@@ -105,6 +105,13 @@ component = 0
             "fraction",
         ),
         ("[ocp.homotopy]\nstages = [0.0, 0.5]\n", "ocp.homotopy.stages", "last homotopy stage"),
+        ('[ocp.solver]\nordering = "nested"\n', "ocp.solver.ordering", "metis"),
+        (
+            "[ocp.solver.ipopt]\nmumps_pivot_order = true\n",
+            "ocp.solver.ipopt.mumps_pivot_order",
+            "strings or numbers",
+        ),
+        ("[ocp.solver]\nblas_threads = -1\n", "ocp.solver.blas_threads", "outside [0, inf)"),
     ],
 )
 def test_bad_ocp_section_names_file_and_key(tmp_path, extra, key, words):
@@ -113,6 +120,18 @@ def test_bad_ocp_section_names_file_and_key(tmp_path, extra, key, words):
         lk.load_problem(path)
     msg = str(err.value)
     assert str(path) in msg and key in msg and words in msg, msg
+
+
+def test_solver_section_reads_into_typed_options(tmp_path):
+    text = (
+        '[ocp.solver]\ncompile = true\nordering = "amd"\nblas_threads = 0\n[ocp.solver.ipopt]\nmax_soc = 2\n'
+    )
+    spec = lk.load_problem(_write_problem(tmp_path, BASE + text)).ocp.spec
+    s = spec.solver
+    assert (s.compile, s.ordering, s.blas_threads, dict(s.extra)) == (True, "amd", 0, {"max_soc": 2})
+    # defaults: interpreted kernels, METIS, one BLAS thread
+    d = lk.load_problem(_write_problem(tmp_path, BASE)).ocp.spec.solver
+    assert (d.compile, d.ordering, d.blas_threads, dict(d.extra)) == (False, "metis", 1, {})
 
 
 def test_unknown_objective_output_is_reported(tmp_path):
