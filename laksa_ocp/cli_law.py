@@ -30,6 +30,11 @@ def add_law_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--feedback", choices=FEEDBACKS, default="none", help="none: open loop; lqr: TV-LQR")
     g.add_argument("--periods", type=float, default=None, help="periods to fly (default 1; --end overrides)")
     g.add_argument("--wind", choices=WIND_TYPES, help="plant wind model (default: the problem's)")
+    g.add_argument(
+        "--saturate",
+        action="store_true",
+        help="clip the applied decisions (feedback included) to the problem's declared bounds",
+    )
     _add_weights(g)
 
 
@@ -94,7 +99,7 @@ def simulate_law(args: argparse.Namespace) -> int:
     """``simulate --law``: fly the saved law, write trajectory, summary and plots."""
     from .cli import _apply_sets
     from .ocp.flight import FlightOptions, tracking_run
-    from .ocp.optimal_law import OptimalControlLaw
+    from .ocp.optimal_law import OptimalControlLaw, decision_limits
     from .plotting import write_plots
 
     prob, orbit = _orbit(args.law, args.target)
@@ -117,7 +122,18 @@ def simulate_law(args: argparse.Namespace) -> int:
         f"({end * orbit.time_scale:.3g} s), feedback: {args.feedback}"
     )
     gains = _gains(orbit, args) if args.feedback == "lqr" else None
-    law = OptimalControlLaw(orbit, gains)
+    limits = None
+    if args.saturate:
+        if prob.ocp is None:
+            raise LaksaError(f"{prob.name}: --saturate needs the problem's [ocp] bounds")
+        limits = decision_limits(orbit, prob.ocp.spec.bounds)
+        named = [
+            n
+            for n, lo, hi in zip(orbit.chains.decision_names, *limits, strict=True)
+            if np.isfinite([lo, hi]).any()
+        ]
+        print(f"  decisions clipped to their declared bounds: {', '.join(named) or 'none declared'}")
+    law = OptimalControlLaw(orbit, gains, limits)
     opts = FlightOptions(rtol=prob.sim_options.rtol, atol=prob.sim_options.atol)
     t0 = time.perf_counter()
     rep = tracking_run(
@@ -130,6 +146,7 @@ def simulate_law(args: argparse.Namespace) -> int:
         "problem": prob.name,
         "law": str(Path(args.law).resolve()),
         "feedback": args.feedback,
+        "saturated_decisions": bool(args.saturate),
         "plant": rep.perturbation,
         "status": traj.status,
         "message": traj.message,

@@ -1,7 +1,7 @@
 """Optimal control by direct collocation and IPOPT, written once for any model."""
 
 from .collocation import Guess, Transcription, guess_from_samples
-from .optimal_law import OptimalControlLaw
+from .optimal_law import OptimalControlLaw, decision_limits
 from .reference import OptimalOrbit
 from .solve import OcpSolution, SavedSolution, load_solution, resimulate, solve
 from .spec import Bound, Collocation, Homotopy, Horizon, OcpSpec, SolverOptions, Term, Waypoint
@@ -18,6 +18,7 @@ __all__ = [
     "OcpSolution",
     "OcpSpec",
     "OptimalControlLaw",
+    "decision_limits",
     "OptimalOrbit",
     "PeriodicGains",
     "SavedSolution",

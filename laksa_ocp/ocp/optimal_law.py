@@ -12,6 +12,8 @@ time-varying state feedback
     v = v*(tau) - K(tau) (x - x*(tau)),     x = [y; z_free],
 
 with ``x*(tau)`` the collocation polynomials: the closed loop tracks the optimal orbit.
+With ``limits`` (e.g. :func:`decision_limits` of the problem's declared bounds) the
+applied decisions, feedback included, are clipped to them: actuator rate limits.
 The law is periodic (:meth:`period`) and its decisions jump at the interval boundaries
 (:meth:`breakpoints`), where integrators restart.
 """
@@ -41,6 +43,10 @@ class OptimalControlLaw(ControlLaw):
     gains
         Periodic feedback gains (:func:`~laksa_ocp.ocp.tvlqr.periodic_lqr`); ``None``
         flies the decisions open loop.
+    limits
+        ``(lower, upper)`` of every decision (dimensionless, ``+-inf`` where none): the
+        decisions applied are clipped to them (saturation); ``None`` applies them as
+        computed.
 
     Notes
     -----
@@ -51,6 +57,7 @@ class OptimalControlLaw(ControlLaw):
 
     orbit: OptimalOrbit
     gains: Any = None
+    limits: tuple[np.ndarray, np.ndarray] | None = None
 
     @classmethod
     def from_solution(cls, solution: Any, gains: Any = None) -> OptimalControlLaw:
@@ -64,7 +71,11 @@ class OptimalControlLaw(ControlLaw):
 
     def with_gains(self, gains: Any) -> OptimalControlLaw:
         """The same law with feedback ``gains`` (``None``: open loop)."""
-        return OptimalControlLaw(self.orbit, gains)
+        return OptimalControlLaw(self.orbit, gains, self.limits)
+
+    def with_limits(self, limits: tuple[np.ndarray, np.ndarray] | None) -> OptimalControlLaw:
+        """The same law with the decisions clipped to ``limits`` (``None``: unclipped)."""
+        return OptimalControlLaw(self.orbit, self.gains, limits)
 
     @property
     def feedback(self) -> bool:
@@ -104,16 +115,23 @@ class OptimalControlLaw(ControlLaw):
     def reference_decisions(self, ctx: LawContext) -> ca.SX:
         """The decisions ``v`` the law applies (symbolic), feedback included."""
         o = self.orbit
-        v = o.v.symbolic(ctx.tau)
-        if self.gains is None:
-            return v
-        x = ca.vertcat(ctx.y, ctx.z)
-        x_ref = o.x.symbolic(ctx.tau)[o.flown_indices]
-        K = self.gains.matrix_symbolic(ctx.tau)
-        dv = -ca.mtimes(K, x - x_ref)
-        v = ca.SX(v)
-        for j, i in enumerate(o.free_decisions):
-            v[i] = v[i] + dv[j]
+        v = ca.SX(o.v.symbolic(ctx.tau))
+        if self.gains is not None:
+            x = ca.vertcat(ctx.y, ctx.z)
+            x_ref = o.x.symbolic(ctx.tau)[o.flown_indices]
+            K = self.gains.matrix_symbolic(ctx.tau)
+            dv = -ca.mtimes(K, x - x_ref)
+            for j, i in enumerate(o.free_decisions):
+                v[i] = v[i] + dv[j]
+        if self.limits is not None:
+            lo, hi = (np.asarray(a, float) for a in self.limits)
+            if lo.shape != (v.numel(),) or hi.shape != (v.numel(),):
+                raise ValueError(f"limits need one (lower, upper) per decision ({v.numel()})")
+            for i in range(v.numel()):
+                if np.isfinite(lo[i]):
+                    v[i] = ca.fmax(v[i], lo[i])
+                if np.isfinite(hi[i]):
+                    v[i] = ca.fmin(v[i], hi[i])
         return v
 
     def build(self, ctx: LawContext) -> LawExpressions:
@@ -132,3 +150,30 @@ class OptimalControlLaw(ControlLaw):
         zdot_all = o.chains.derivatives(z, v)
         zdot = ca.vertcat(*[zdot_all[i] for i in o.free_chain_states]) if free else ca.SX(0, 1)
         return LawExpressions(u=u, zdot=zdot)
+
+
+def decision_limits(orbit: OptimalOrbit, bounds: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Dimensionless ``(lower, upper)`` of the orbit's decisions from declared bounds.
+
+    Parameters
+    ----------
+    orbit
+        The optimal orbit whose decisions are bounded.
+    bounds
+        :class:`~laksa_ocp.ocp.spec.Bound` objects in SI (e.g. ``problem.ocp.spec.bounds``);
+        those that name a decision (the highest derivative of a control chain, such as
+        ``reel_out_acceleration`` or ``aileron_rate``) are used, the others ignored.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Lower and upper limit per decision, ``-inf``/``+inf`` where none is declared.
+    """
+    names = list(orbit.chains.decision_names)
+    lo, hi = np.full(len(names), -np.inf), np.full(len(names), np.inf)
+    for b in bounds:
+        if b.name in names:
+            i = names.index(b.name)
+            scale = orbit.model.si_factor(orbit.chains.quantity(b.name), orbit.p)
+            lo[i], hi[i] = b.lower / scale, b.upper / scale
+    return lo, hi

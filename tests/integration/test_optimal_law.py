@@ -17,6 +17,7 @@ import scipy.linalg
 
 import laksa_ocp as lk
 from laksa_ocp.cli import main
+from laksa_ocp.control_laws import LawContext
 from laksa_ocp.model import Model, Variable
 from laksa_ocp.ocp import load_solution, resimulate
 from laksa_ocp.ocp.chains import ControlChains
@@ -29,7 +30,7 @@ from laksa_ocp.ocp.flight import (
     relative_deviation,
     tracking_run,
 )
-from laksa_ocp.ocp.optimal_law import OptimalControlLaw
+from laksa_ocp.ocp.optimal_law import OptimalControlLaw, decision_limits
 from laksa_ocp.ocp.reference import OptimalOrbit
 from laksa_ocp.ocp.scheme import collocation_scheme
 from laksa_ocp.ocp.solve import state_scales
@@ -219,6 +220,58 @@ def test_closed_loop_bounded_under_gust_and_parameter_error(orbit, gains):
     assert np.isfinite(rep.mean_objective)
 
 
+def _decision_function(law, orbit) -> ca.Function:
+    """Decisions the law applies at ``(tau, x = [y; z_free])``."""
+    m = orbit.model
+    tau, p = ca.SX.sym("tau"), ca.SX.sym("p", len(orbit.p))
+    y, z = ca.SX.sym("y", m.n_states), ca.SX.sym("z", len(orbit.free_chain_states))
+    v = law.reference_decisions(LawContext(m, tau, y, z, p))
+    return ca.Function("v", [tau, ca.vertcat(y, z), p], [v])
+
+
+def test_saturated_feedback_clips_the_decisions_to_their_limits(orbit, gains):
+    """Limits at 1.1 x the optimal decisions' peak, states perturbed off the orbit by 5 %
+    of their magnitude: the unclipped feedback exceeds the limits at some of the points,
+    the clipped law never does, and both agree wherever the unclipped one is within.
+
+    Flown, such a clipped loop does not hold this orbit under the gust and the 10 %
+    lift-slope error of the tests below, even with limits at 3 x the peak: the decisions
+    are the controls' third derivatives, and clipping the last integrator of the chain
+    without anti-windup destabilises the TV-LQR loop."""
+    peak = np.max(np.abs(orbit.nodes.V), axis=0)
+    limits = (-1.1 * peak, 1.1 * peak)
+    law = OptimalControlLaw(orbit, gains, limits)
+    assert law.with_gains(gains).limits is limits and law.with_limits(None).limits is None
+    clipped, free = _decision_function(law, orbit), _decision_function(law.with_limits(None), orbit)
+    rng = np.random.default_rng(7)
+    tau = np.linspace(0.0, orbit.period, 200, endpoint=False)
+    X = np.array([orbit.x(t)[orbit.flown_indices] for t in tau])
+    X = X * (1 + 0.05 * rng.standard_normal(X.shape))
+    n = len(tau)
+    V = np.asarray(clipped.map(n)(tau, X.T, np.tile(orbit.p, (n, 1)).T)).T
+    U = np.asarray(free.map(n)(tau, X.T, np.tile(orbit.p, (n, 1)).T)).T
+    assert np.all(V >= limits[0]) and np.all(V <= limits[1])
+    over = (U < limits[0]) | (U > limits[1])
+    assert 0 < over.mean() < 1  # the limits are active at some points, not all
+    np.testing.assert_array_equal(V[~over], U[~over])
+    np.testing.assert_array_equal(V[over], np.clip(U, *limits)[over])
+
+
+def test_decision_limits_read_the_declared_bounds(solved, orbit):
+    prob, _ = solved
+    lo, hi = decision_limits(orbit, prob.ocp.spec.bounds)
+    names = list(orbit.chains.decision_names)
+    declared = {b.name: b for b in prob.ocp.spec.bounds if b.name in names}
+    for i, name in enumerate(names):
+        if name in declared:
+            scale = orbit.model.si_factor(orbit.chains.quantity(name), orbit.p)
+            assert (lo[i] * scale, hi[i] * scale) == pytest.approx(
+                (declared[name].lower, declared[name].upper)
+            )
+        else:
+            assert (lo[i], hi[i]) == (-np.inf, np.inf)
+
+
 @pytest.mark.slow
 def test_closed_loop_ten_periods_under_gust_and_parameter_error(orbit, gains):
     rep = _perturbed_run(orbit, gains, periods=10)
@@ -244,6 +297,16 @@ def _fly_cli(solved, tmp_path, capsys, feedback: str, periods: float) -> dict:
     traj = lk.Trajectory.load(out / "trajectory.npz")
     assert "bar_angle" in traj and traj.t[-1] == pytest.approx(periods * sol.period)
     return summary
+
+
+def test_cli_saturate_says_which_decisions_it_clips(solved, tmp_path, capsys):
+    # optimal_steering bounds the bar angle and its rate, not the jerks it decides
+    prob, sol = solved
+    folder = sol.save(tmp_path / "sol")
+    argv = ["simulate", prob.name, "--law", str(folder), "--periods", "0.1", "--out", str(tmp_path / "f")]
+    assert main([*argv, "--no-plots", "--saturate"]) == 0
+    assert "decisions clipped to their declared bounds: none declared" in capsys.readouterr().out
+    assert json.loads((tmp_path / "f" / "summary.json").read_text())["saturated_decisions"] is True
 
 
 def test_cli_flies_a_saved_law_open_loop(solved, tmp_path, capsys):
