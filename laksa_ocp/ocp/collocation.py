@@ -192,12 +192,13 @@ class Transcription:
         self.interval = ca.Function(
             "interval",
             [Xk, Vk, h, t0],
-            [ca.vertcat(*res), x_end, ca.vertcat(*bnd), quad],
+            [ca.vertcat(*res), x_end, ca.vertcat(*bnd)],
             ["X", "V", "h", "t0"],
-            ["residual", "x_end", "bounded", "quadrature"],
+            ["residual", "x_end", "bounded"],
         )
-        # the objective's own kernel: its gradient then runs through the integrands
-        # alone, not through the residuals (an SX function keeps only what it needs)
+        # the objective has its own kernel: its gradient then runs through the
+        # integrands alone, not through the residuals (an SX function keeps only what it
+        # needs), and the constraints do not evaluate the integrands
         self.interval_quadrature = ca.Function("interval_quadrature", [Xk, Vk, h, t0], [quad])
 
     # -- NLP -----------------------------------------------------------------------
@@ -231,7 +232,7 @@ class Transcription:
         t0 = T * ca.DM(np.concatenate([[0.0], np.cumsum(self.fractions)[:-1]])).T
         F = self.interval.map(N)
         nodes_V = ca.horzcat(*Vs) if nv else ca.MX(0, N)
-        res, x_end, bnd, _ = F(ca.horzcat(*Xs), nodes_V, h, t0)
+        res, x_end, bnd = F(ca.horzcat(*Xs), nodes_V, h, t0)
         quad = self.interval_quadrature.map(N)(ca.horzcat(*Xs), nodes_V, h, t0)
         g, lbg, ubg, blocks = [], [], [], []
 
