@@ -8,7 +8,11 @@ C compiler's when a problem compiles its derivative kernels (``[ocp.solver] comp
 compiled kernels are cached (see ``laksa_ocp.ocp.native``), so a second run of the same
 problem does not compile again.
 
-Run: ``python bench/bench_ocp.py [problem ...] [--intervals N]``
+With mesh refinement (``[ocp.refinement]`` or ``--refine N``) the sizes are those of
+the final grid, iterations and times add up over the passes, and ``grid`` lists the
+interval counts pass by pass.
+
+Run: ``python bench/bench_ocp.py [problem ...] [--intervals N] [--refine N]``
 """
 
 from __future__ import annotations
@@ -31,11 +35,11 @@ def children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def bench(name: str, intervals: int | None) -> dict:
+def bench(name: str, intervals: int | None, refine: int | None = None) -> dict:
     prob = lk.load_problem(name)
     t0 = time.perf_counter()
     cpu0, child0 = time.process_time(), children_cpu()
-    sol = prob.solve(intervals=intervals)
+    sol = prob.solve(intervals=intervals, refine=refine)
     wall = time.perf_counter() - t0
     cpu = time.process_time() - cpu0 + children_cpu() - child0
     st = sol.stats
@@ -55,6 +59,9 @@ def bench(name: str, intervals: int | None) -> dict:
         "interval_error": sol.interval_error,
         "resimulation_error": sol.resimulation_error,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "grid": "->".join(str(r["intervals"]) for r in st["refinement"]["passes"])
+        if "refinement" in st
+        else str(sol.transcription.N),
     }
 
 
@@ -62,21 +69,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("problems", nargs="*")
     ap.add_argument("--intervals", type=int)
+    ap.add_argument("--refine", type=int, help="mesh refinement passes (overrides the problem)")
     args = ap.parse_args()
     names = args.problems or ocp_problems()
     print(
         f"{'problem':32s} {'ok':3s} {'vars':>6s} {'cons':>6s} {'build s':>8s} {'iter':>5s} "
         f"{'solve s':>8s} {'total s':>8s} {'cpu s':>7s} {'objective':>11s} {'period s':>9s} "
-        f"{'interval':>9s} {'horizon':>9s} {'RSS MB':>7s}"
+        f"{'interval':>9s} {'horizon':>9s} {'RSS MB':>7s}  grid"
     )
     for name in names:
-        r = bench(name, args.intervals)
+        r = bench(name, args.intervals, args.refine)
         print(
             f"{r['problem']:32s} {'yes' if r['success'] else 'NO':3s} {r['variables']:6d} "
             f"{r['constraints']:6d} {r['build_s']:8.2f} {r['iterations']:5d} {r['solve_s']:8.2f} "
             f"{r['total_wall_s']:8.2f} {r['total_cpu_s']:7.2f} {r['objective']:11.5g} "
             f"{r['period_s']:9.3f} {r['interval_error']:9.2e} {r['resimulation_error']:9.2e} "
-            f"{r['peak_rss_mb']:7.0f}"
+            f"{r['peak_rss_mb']:7.0f}  {r['grid']}"
         )
         for s in r["stages"]:
             print(

@@ -182,11 +182,21 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         f"Optimal control of {prob.name} (model {prob.model.name}): "
         f"{args.intervals or grid.intervals} intervals, degree {args.degree or grid.degree} ({grid.scheme})"
     )
-    sol = prob.solve(intervals=args.intervals, degree=args.degree, print_level=5 if args.verbose else 0)
+    refinement = prob.ocp.spec.refinement
+    passes = refinement.passes if args.refine is None else args.refine
+    if passes:
+        print(f"  then up to {passes} mesh refinement passes to a {refinement.tolerance:g} interval mismatch")
+    sol = prob.solve(
+        intervals=args.intervals,
+        degree=args.degree,
+        print_level=5 if args.verbose else 0,
+        refine=args.refine,
+    )
     print(sol.summary())
     for st in sol.stats.get("stages", []):
+        grid = f" [{st['intervals']} intervals]" if "intervals" in st else ""
         print(
-            f"  homotopy s = {st['s']:g}: {st['status']}, {st['iterations']} iterations, "
+            f"  homotopy s = {st['s']:g}{grid}: {st['status']}, {st['iterations']} iterations, "
             f"{st['solve_s']:.2f} s"
         )
     for spec_term, value in zip(prob.ocp.spec.objective, sol.terms, strict=True):
@@ -241,6 +251,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default laksa_output/<problem>_ocp)")
     p.add_argument("--intervals", type=int, help="collocation intervals (overrides the problem)")
     p.add_argument("--degree", type=int, help="collocation degree (overrides the problem)")
+    p.add_argument(
+        "--refine", type=int, help="mesh refinement passes (overrides [ocp.refinement] passes; 0: none)"
+    )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
     p.add_argument("--no-plots", action="store_true")

@@ -197,13 +197,17 @@ class Problem:
         intervals: int | None = None,
         degree: int | None = None,
         print_level: int | None = None,
+        refine: int | None = None,
     ):
         """Solve the problem's ``[ocp]`` optimal-control problem from its cold start.
+
+        ``intervals``/``degree`` override the grid, ``refine`` the number of mesh
+        refinement passes (``[ocp.refinement] passes``; 0: none).
 
         Returns an :class:`~laksa_ocp.ocp.OcpSolution` (check ``success``; a failed
         solve keeps its last iterate and names the worst-violated constraints).
         """
-        return solve_problem(self, intervals=intervals, degree=degree, print_level=print_level)
+        return solve_problem(self, intervals=intervals, degree=degree, print_level=print_level, refine=refine)
 
     def periodic_orbit(
         self,

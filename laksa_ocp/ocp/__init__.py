@@ -3,8 +3,9 @@
 from .collocation import Guess, Transcription, guess_from_samples
 from .optimal_law import OptimalControlLaw, decision_limits
 from .reference import OptimalOrbit
+from .refine import refine
 from .solve import OcpSolution, SavedSolution, load_solution, resimulate, solve
-from .spec import Bound, Collocation, Homotopy, Horizon, OcpSpec, SolverOptions, Term, Waypoint
+from .spec import Bound, Collocation, Homotopy, Horizon, OcpSpec, Refinement, SolverOptions, Term, Waypoint
 from .terms import TERMS, register_term
 from .tvlqr import LqrOptions, PeriodicGains, periodic_lqr
 
@@ -21,6 +22,7 @@ __all__ = [
     "decision_limits",
     "OptimalOrbit",
     "PeriodicGains",
+    "Refinement",
     "SavedSolution",
     "SolverOptions",
     "TERMS",
@@ -31,6 +33,7 @@ __all__ = [
     "register_term",
     "load_solution",
     "periodic_lqr",
+    "refine",
     "resimulate",
     "solve",
 ]

@@ -269,7 +269,7 @@ class Transcription:
             add(f"final:{name}", XN[i], vv, vv)
         for wp in spec.waypoints:
             i = self.state_names.index(wp.name)
-            k = int(round(wp.fraction * N))
+            k = self.boundary_index(wp.fraction)
             node = XN if k == N else Xs[k][:, 0]
             sc = self.si(self.state_quantity(wp.name))
             add(f"waypoint:{wp.name}@{wp.fraction:g}", node[i], wp.lower / sc, wp.upper / sc)
@@ -613,6 +613,14 @@ class Transcription:
         X = np.stack([w[self.X_index[k]] for k in range(self.N)])
         V = np.stack([w[self.V_index[k]] for k in range(self.N)]) if self.nv else np.zeros((self.N, 0))
         return Guess(X=X, XN=w[self.XN_index], V=V, T=float(T))
+
+    def boundary_index(self, fraction: float) -> int:
+        """Index ``k`` of the interval boundary nearest ``fraction`` of the horizon
+        (``0``: the start, ``N``: the end)."""
+        if self.spec.collocation.grid is None:
+            return int(round(fraction * self.N))
+        edges = np.concatenate([[0.0], np.cumsum(self.fractions)])
+        return int(np.argmin(np.abs(edges - fraction)))
 
     def node_times(self, T: float) -> np.ndarray:
         """Dimensionless times of every node, shape ``(N, d + 1)``."""

@@ -38,6 +38,9 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
     [ocp.homotopy]               stages = [0.0, 1.0], tracking_weight = 1.0,
                                  release_horizon = true (hold a free horizon, then free it),
                                  warm_start = true (later stages start from the multipliers)
+    [ocp.refinement]             passes = 2 (re-solve on split intervals, see ocp.refine),
+                                 tolerance = 1e-4 (interval re-simulation mismatch),
+                                 max_split = 4, max_intervals = 1000
     [ocp.expected]               objective = 139.4, rel_tol = 0.01 (regression tests)
 """
 
@@ -65,6 +68,7 @@ from .spec import (
     Homotopy,
     Horizon,
     OcpSpec,
+    Refinement,
     SolverOptions,
     Term,
     Waypoint,
@@ -321,6 +325,15 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         raise ProblemError(str(exc), file=r.file, key=hmr.key("stages")) from None
     hmr.finish()
 
+    rr = r.sub("refinement", {})
+    refinement = Refinement(
+        passes=int(rr.number("passes", 0, minimum=0)),
+        tolerance=rr.number("tolerance", 1e-4, positive=True, minimum=0.0),
+        max_split=int(rr.number("max_split", 4, minimum=2)),
+        max_intervals=int(rr.number("max_intervals", 1000, minimum=1)),
+    )
+    rr.finish()
+
     expected = dict(r.get("expected", dict, {}))
     r.finish()
     spec = OcpSpec(
@@ -335,6 +348,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         collocation=collocation,
         solver=solver,
         homotopy=homotopy,
+        refinement=refinement,
         extra_derivatives=extra,
         dynamics=dynamics,
         windings=windings,
@@ -451,8 +465,10 @@ def solve_problem(
     intervals: int | None = None,
     degree: int | None = None,
     print_level: int | None = None,
+    refine: int | None = None,
 ):
-    """Build the problem's optimal-control NLP, cold-start it and solve.
+    """Build the problem's optimal-control NLP, cold-start it and solve (then refine
+    the grid if the problem asks for it, see :mod:`laksa_ocp.ocp.refine`).
 
     Parameters
     ----------
@@ -465,6 +481,9 @@ def solve_problem(
         Override the collocation grid.
     print_level
         IPOPT verbosity (0 silent, 5 per iteration).
+    refine
+        Refinement passes (overrides ``[ocp.refinement] passes``; 0 solves on the grid
+        alone).
 
     Returns
     -------
@@ -473,6 +492,7 @@ def solve_problem(
         worst violations are kept.
     """
     from .collocation import Transcription, guess_from_samples
+    from .refine import refine as refine_solution
     from .solve import solve
 
     setup = setup or problem.ocp
@@ -495,4 +515,7 @@ def solve_problem(
     sol = solve(tr, guess)
     sol.problem = problem.name
     sol.transcription = tr
+    passes = spec.refinement.passes if refine is None else int(refine)
+    if passes > 0 and sol.success:
+        sol = refine_solution(sol, replace(spec.refinement, passes=passes))
     return sol

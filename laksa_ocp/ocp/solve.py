@@ -48,6 +48,9 @@ class OcpSolution:
     interval_error
         Discretisation check: the same mismatch when every interval is re-integrated
         from its own node, so errors cannot accumulate (``nan`` if not run).
+    interval_errors
+        That mismatch interval by interval, shape ``(N,)`` (``None`` if not run): where
+        the grid is too coarse.
     violations
         Worst-violated constraints by name at the returned iterate.
     stats
@@ -56,6 +59,8 @@ class OcpSolution:
         Name of the problem solved (if any).
     transcription
         The NLP it solves (not saved).
+    multipliers
+        IPOPT's ``(lam_x, lam_g)`` at the returned iterate (not saved).
     """
 
     success: bool
@@ -68,10 +73,12 @@ class OcpSolution:
     trajectory: Trajectory
     resimulation_error: float = float("nan")
     interval_error: float = float("nan")
+    interval_errors: np.ndarray | None = field(default=None, repr=False)
     violations: list[tuple[str, float]] = field(default_factory=list)
     stats: dict[str, Any] = field(default_factory=dict)
     problem: str = ""
     transcription: Transcription | None = field(default=None, repr=False)
+    multipliers: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
     def summary(self) -> str:
         lines = [
@@ -83,6 +90,10 @@ class OcpSolution:
             f"  re-simulation mismatch over the horizon {self.resimulation_error:.2e}, "
             f"interval by interval {self.interval_error:.2e}",
         ]
+        ref = self.stats.get("refinement")
+        if ref:
+            grids = " -> ".join(str(r["intervals"]) for r in ref["passes"])
+            lines.append(f"  grid refined {grids} intervals: {ref['stopped']}")
         if self.violations:
             lines.append("  worst violations: " + "; ".join(f"{n} {v:.2e}" for n, v in self.violations))
         return "\n".join(lines)
@@ -244,7 +255,10 @@ def run_stage(
 
 
 def solve_transcription(
-    tr: Transcription, guess: Guess, solver: SolverOptions | None = None
+    tr: Transcription,
+    guess: Guess,
+    solver: SolverOptions | None = None,
+    multipliers: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, dict[str, Any], float]:
     """Run IPOPT from ``guess`` through the spec's homotopy stages; returns the last
     iterate, its stats (with ``stages``: one summary per stage) and the build time.
@@ -252,28 +266,36 @@ def solve_transcription(
     With ``homotopy.release_horizon`` and a free horizon, the stages run with the
     horizon held at its guess and one more stage frees it. A failed intermediate stage
     stops the continuation; its iterate is returned.
+
+    With ``multipliers`` (``lam_x``, ``lam_g`` of the NLP, e.g. mapped from a coarser
+    grid by :mod:`laksa_ocp.ocp.refine`) the homotopy is skipped: one IPOPT warm start
+    of the problem itself from ``guess`` and those multipliers.
     """
     t0 = time.perf_counter()
     derivs = structured_derivatives(tr)
-    solver_fn, _ = build_solver(tr, solver, derivs)
-    build = time.perf_counter() - t0
+    o = solver or tr.spec.solver
+    warm = multipliers is not None
+    solver_fn = None
+    if not warm:
+        solver_fn, _ = build_solver(tr, solver, derivs)
     warm_fn = None
-    if tr.spec.homotopy.warm_start:
-        o = solver or tr.spec.solver
-        warm_fn, build_warm = build_solver(tr, replace(o, extra={**WARM_START, **o.extra}), derivs)
-        build += build_warm
+    if tr.spec.homotopy.warm_start or warm:
+        warm_fn, _ = build_solver(tr, replace(o, extra={**WARM_START, **o.extra}), derivs)
+    build = time.perf_counter() - t0
     w_guess = tr.pack(guess)
     hom = tr.spec.homotopy
     plan: list[tuple[float, bool]] = [(s, False) for s in (hom.stages or (1.0,))]
-    hold = tr.T_index is not None and hom.release_horizon
-    if hold:
+    hold = tr.T_index is not None and hom.release_horizon and not warm
+    if warm:
+        plan = [(1.0, False)]
+    elif hold:
         plan = [(s, True) for s, _ in plan] + [(1.0, False)]
     held = (tr.lbw.copy(), tr.ubw.copy())
     if hold:
         held[0][tr.T_index] = held[1][tr.T_index] = w_guess[tr.T_index]
-    w, stats, summaries = w_guess, {}, []
+    w, stats, summaries = w_guess, {"multipliers": multipliers}, []
     for n, (s, fixed_T) in enumerate(plan):
-        warm_now = warm_fn is not None and n > 0
+        warm_now = warm_fn is not None and (n > 0 or warm)
         w, stats = run_stage(
             tr,
             warm_fn if warm_now else solver_fn,
@@ -405,10 +427,26 @@ def state_scales(tr: Transcription, ref: np.ndarray) -> np.ndarray:
     return np.array([max(group[q], 1e-12) for q in quantities])
 
 
-def solve(tr: Transcription, guess: Guess, *, resimulation: bool = True) -> OcpSolution:
+def interval_mismatch(tr: Transcription, nodes: Guess, ends: np.ndarray) -> np.ndarray:
+    """Max relative mismatch (:func:`state_scales`) of each interval's end, shape ``(N,)``,
+    from the interval-end states ``ends`` of :func:`resimulate` with ``restart=True``."""
+    ref = np.vstack([nodes.X[:, :, 0], nodes.XN[None, :]])
+    return np.max(np.abs(ends - ref) / state_scales(tr, ref), axis=1)[1:]
+
+
+def solve(
+    tr: Transcription,
+    guess: Guess,
+    *,
+    resimulation: bool = True,
+    multipliers: tuple[np.ndarray, np.ndarray] | None = None,
+) -> OcpSolution:
     """Solve, re-simulate and package the result (never raises on a failed solve:
-    ``success`` is false and the last iterate and worst violations are kept)."""
-    w, stats, build = solve_transcription(tr, guess)
+    ``success`` is false and the last iterate and worst violations are kept).
+
+    ``multipliers``: warm start from them instead of running the homotopy (see
+    :func:`solve_transcription`)."""
+    w, stats, build = solve_transcription(tr, guess, multipliers=multipliers)
     nodes = tr.unpack(w)
     status = str(stats.get("return_status", "unknown"))
     success = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"
@@ -417,9 +455,11 @@ def solve(tr: Transcription, guess: Guess, *, resimulation: bool = True) -> OcpS
     terms = np.asarray(tr.term_function(w)).ravel().tolist()
     viol = tr.violations(stats["g"])
     err = local = float("nan")
+    per_interval = None
     if resimulation:
         try:
-            local, _ = resimulate(tr, nodes, restart=True)
+            local, ends = resimulate(tr, nodes, restart=True)
+            per_interval = interval_mismatch(tr, nodes, ends)
             err, _ = resimulate(tr, nodes)
         except RuntimeError:
             err = local = float("inf")
@@ -442,6 +482,9 @@ def solve(tr: Transcription, guess: Guess, *, resimulation: bool = True) -> OcpS
         trajectory=node_trajectory(tr, nodes),
         resimulation_error=err,
         interval_error=local,
+        interval_errors=per_interval,
         violations=viol,
         stats=info,
+        multipliers=stats.get("multipliers"),
+        transcription=tr,
     )

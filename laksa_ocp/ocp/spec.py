@@ -198,6 +198,32 @@ class Homotopy:
 
 
 @dataclass(frozen=True)
+class Refinement:
+    """Mesh refinement after the solve (see :mod:`laksa_ocp.ocp.refine`).
+
+    Each pass re-integrates every interval from its node with CVODES; intervals whose
+    relative mismatch exceeds ``tolerance`` are split into equal parts (at most
+    ``max_split``) and the problem is solved again from the previous solution and its
+    multipliers. ``passes = 0`` (the default) solves on the declared grid alone.
+    """
+
+    passes: int = 0
+    tolerance: float = 1e-4
+    max_split: int = 4
+    max_intervals: int = 1000
+
+    def __post_init__(self) -> None:
+        if self.passes < 0:
+            raise ValueError("refinement passes must be >= 0")
+        if not self.tolerance > 0:
+            raise ValueError("refinement tolerance must be > 0")
+        if self.max_split < 2:
+            raise ValueError("refinement max_split must be >= 2")
+        if self.max_intervals < 1:
+            raise ValueError("refinement max_intervals must be >= 1")
+
+
+@dataclass(frozen=True)
 class OcpSpec:
     """An optimal-control problem on a model.
 
@@ -227,6 +253,8 @@ class OcpSpec:
         Numerical settings.
     homotopy
         Continuation from the guess (see :class:`Homotopy`).
+    refinement
+        Mesh refinement by re-simulation after the solve (see :class:`Refinement`).
     extra_derivatives
         Extra derivative levels of every control chain (see
         :mod:`laksa_ocp.ocp.chains`): 1 makes the model's highest control rate
@@ -259,6 +287,7 @@ class OcpSpec:
     collocation: Collocation = field(default_factory=Collocation)
     solver: SolverOptions = field(default_factory=SolverOptions)
     homotopy: Homotopy = field(default_factory=Homotopy)
+    refinement: Refinement = field(default_factory=Refinement)
     extra_derivatives: int = 0
     dynamics: str = "implicit"
     windings: Mapping[str, int] = field(default_factory=dict)

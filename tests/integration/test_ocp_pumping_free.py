@@ -23,46 +23,58 @@ def test_free_pumping_is_the_fixed_problem_with_a_free_period():
     assert a.homotopy.stages == b.homotopy.stages
     # everything else is inherited
     assert a.bounds == b.bounds and a.objective == b.objective
-    assert a.collocation.intervals == 80 and b.collocation.intervals == 100  # declared
+    assert a.collocation.intervals == 40 and b.collocation.intervals == 100  # declared
+    assert a.refinement.passes == 4 and b.refinement.passes == 0
     assert a.free_controls == b.free_controls
     assert a.extra_derivatives == b.extra_derivatives and a.phase_fix == b.phase_fix
 
 
 @pytest.fixture(scope="module")
-def free_coarse():
+def free_declared():
     prob = lk.load_problem(FREE)
-    return prob, prob.solve(intervals=40)
+    return prob, prob.solve()
 
 
-def test_free_period_optimum_is_interior_and_beats_the_fixed_period(free_coarse):
-    prob, sol = free_coarse
+def test_free_period_optimum_is_interior_and_beats_the_fixed_period(free_declared):
+    prob, sol = free_declared
     assert sol.success, sol.summary()
     assert_ocp_bounds_hold(prob, sol)
     h = prob.ocp.spec.horizon
     # an interior optimum: the period is set by the physics, not by its bounds
     assert h.lower + 1.0 < sol.period < h.upper - 1.0
     # the fixed 33 s cycle is feasible for the free problem, so the free optimum cannot
-    # be worse than the fixed one's regression value (429.15 W at 100 intervals; at 40
-    # intervals the grid changes the optimum by ~4e-3, far below the 27 % gained)
+    # be worse than the fixed one's regression value (429.15 W at 100 intervals; the
+    # grids change the optimum by ~1e-3, far below the 27 % gained)
     fixed = lk.load_problem(FIXED).ocp.expected["objective"]
     assert sol.objective > 1.2 * fixed
     ex = prob.ocp.expected
-    assert sol.objective == pytest.approx(ex["objective_40"], rel=ex["rel_tol"])
-    assert sol.period == pytest.approx(ex["period_40"], rel=ex["rel_tol"])
-    # a pumping cycle: reel out under high tension, in under low tension
-    v, T = sol.trajectory.signals["reel_speed"], sol.trajectory.signals["tension_ground"]
+    assert sol.objective == pytest.approx(ex["objective"], rel=ex["rel_tol"])
+    assert sol.period == pytest.approx(ex["period"], rel=ex["rel_tol"])
+    # a pumping cycle: reel out under high tension, in under low tension (time averages:
+    # the refined grid's nodes are not evenly spaced)
+    traj = sol.trajectory
+    t_nodes = traj.tau * traj.time_scale
+    t = np.linspace(0.0, t_nodes[-1], 4001)
+    v, T = (np.interp(t, t_nodes, traj.signals[k]) for k in ("reel_speed", "tension_ground"))
     assert T[v > 0.5].mean() > 2.0 * T[v < -0.5].mean()
     assert np.ptp(sol.trajectory.signals["reel_out"]) == pytest.approx(120.0, rel=1e-6)
 
 
-@pytest.mark.slow
-def test_free_pumping_on_its_declared_grid():
-    prob = lk.load_problem(FREE)
-    sol = prob.solve()
-    assert sol.success, sol.summary()
-    assert_ocp_bounds_hold(prob, sol)
+def test_free_pumping_refined_grid_resimulates_within_1e4(free_declared):
+    prob, sol = free_declared
+    # the done-means criterion, interval by interval and over the whole period
+    assert sol.interval_error < 1e-4 and sol.resimulation_error < 1e-4, sol.summary()
+    assert sol.interval_errors.max() == pytest.approx(sol.interval_error, rel=1e-12)
+    info = sol.stats["refinement"]
+    passes = info["passes"]
+    assert passes[0]["intervals"] == 40 and passes[0]["interval_error"] > 1e-2  # 2.4e-2 measured
+    assert info["stopped"] == "every interval within 0.0001"
+    # the 40-interval optimum of the first pass is the unrefined regression value
     ex = prob.ocp.expected
-    assert sol.objective == pytest.approx(ex["objective"], rel=ex["rel_tol"])
-    assert sol.period == pytest.approx(ex["period"], rel=ex["rel_tol"])
-    # discretisation error of this grid at this long period (see the problem file)
-    assert sol.interval_error < 1e-2, sol.summary()
+    assert passes[0]["objective"] == pytest.approx(ex["objective_40"], rel=ex["rel_tol"])
+    tr = sol.transcription
+    assert tr.N == passes[-1]["intervals"] and 40 < tr.N <= 160  # 100 measured
+    # refined where needed, not everywhere: some intervals kept their 1/40 length
+    assert np.isclose(tr.fractions.max(), 1 / 40) and tr.fractions.min() <= 1 / 80 + 1e-15
+    # the warm-started passes are cheap compared with the cold start
+    assert sum(p["iterations"] for p in passes[1:]) < passes[0]["iterations"]
