@@ -197,7 +197,7 @@ def refine(solution: Any, refinement: Refinement | None = None) -> Any:
     reason = f"{ref.passes} passes done"
     totals = {k: float(sol.stats.get(k, 0.0)) for k in ("build_s", "solve_s", "iterations")}
     stages = _stages(sol, tr)
-    for _ in range(ref.passes):
+    for n in range(1, ref.passes + 1):
         errors = sol.interval_errors
         if errors is None or not np.all(np.isfinite(errors)):
             reason = "no interval mismatch to refine by (re-simulation failed or not run)"
@@ -219,11 +219,11 @@ def refine(solution: Any, refinement: Refinement | None = None) -> Any:
         if not new.success and lam is not None:
             log.warning("refined warm start failed (%s); solving again from the homotopy", new.status)
             history.append(_pass_record(new, new_tr))
-            stages += _stages(new, new_tr)
+            stages += _stages(new, new_tr, n)
             _accumulate(totals, new)
             new = solve(new_tr, guess)
         history.append(_pass_record(new, new_tr))
-        stages += _stages(new, new_tr)
+        stages += _stages(new, new_tr, n)
         _accumulate(totals, new)
         if not new.success:
             reason = f"the solve on {new_tr.N} intervals failed ({new.status}); kept {tr.N} intervals"
@@ -255,8 +255,10 @@ def _pass_record(sol: Any, tr: Transcription) -> dict[str, Any]:
     }
 
 
-def _stages(sol: Any, tr: Transcription) -> list[dict[str, Any]]:
-    return [{**st, "intervals": tr.N} for st in sol.stats.get("stages", [])]
+def _stages(sol: Any, tr: Transcription, refinement_pass: int = 0) -> list[dict[str, Any]]:
+    """The IPOPT runs of one solve, labelled with the grid and the refinement pass
+    (0: the solve on the declared grid)."""
+    return [{**st, "intervals": tr.N, "pass": refinement_pass} for st in sol.stats.get("stages", [])]
 
 
 def _accumulate(totals: dict[str, float], sol: Any) -> None:

@@ -75,6 +75,24 @@ def test_cli_optimize_writes_solution(tmp_path, capsys):
     assert (tmp_path / "nodes.npz").exists() and (tmp_path / "summary.json").exists()
 
 
+def test_cli_optimize_refines_the_grid(tmp_path, capsys):
+    args = ["optimize", "kite_surf/optimal_steering", "--intervals", "12", "--refine", "2"]
+    rc = main([*args, "--out", str(tmp_path), "--no-plots"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "then up to 2 mesh refinement passes" in out and "grid refined 12 -> " in out
+    saved = load_solution(tmp_path)
+    passes = saved.summary["stats"]["refinement"]["passes"]
+    assert passes[0]["intervals"] == 12 and 1 < len(passes) <= 3
+    # the saved grid is the final, non-uniform one, and its intervals tile the period
+    fr = np.asarray(saved.grid["fractions"])
+    assert fr.size == passes[-1]["intervals"] == saved.nodes.X.shape[0] > 12
+    assert fr.sum() == pytest.approx(1.0, abs=1e-12) and np.ptp(fr) > 0
+    # each pass meets a finer interval mismatch than the one before
+    errors = [q["interval_error"] for q in passes]
+    assert errors[-1] < errors[0], errors
+
+
 def _write_problem(tmp_path, ocp_text: str):
     src = lk.load_problem("kite_surf/optimal_steering").file
     text = Path(src).read_text()
