@@ -87,8 +87,10 @@ def main() -> None:
             f"{r['peak_rss_mb']:7.0f}  {r['grid']}"
         )
         for s in r["stages"]:
+            grid = f", {s['intervals']} intervals" if "intervals" in s else ""
+            what = f"refinement pass {s['pass']}" if s.get("pass") else f"stage s={s['s']:g}"
             print(
-                f"    stage s={s['s']:g} ({s['horizon']}): {s['status']}, "
+                f"    {what} ({s['horizon']}{grid}): {s['status']}, "
                 f"{s['iterations']} it, {s['solve_s']:.2f} s"
             )
     print(

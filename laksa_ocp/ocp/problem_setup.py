@@ -37,7 +37,9 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
     [ocp.solver.ipopt]           any other IPOPT option by its own name
     [ocp.homotopy]               stages = [0.0, 1.0], tracking_weight = 1.0,
                                  release_horizon = true (hold a free horizon, then free it),
-                                 warm_start = true (later stages start from the multipliers)
+                                 warm_start = true (later stages start from the multipliers),
+                                 coarse_intervals = 20 (run the stages on a coarser uniform
+                                 grid, then continue on the declared one, warm-started)
     [ocp.refinement]             passes = 2 (re-solve on split intervals, see ocp.refine),
                                  tolerance = 1e-4 (interval re-simulation mismatch),
                                  max_split = 4, max_intervals = 1000
@@ -46,6 +48,7 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -74,6 +77,8 @@ from .spec import (
     Waypoint,
 )
 from .terms import TERMS
+
+log = logging.getLogger(__name__)
 
 GUESS_SOURCES = ("simulation", "equilibrium", "circle")
 
@@ -314,16 +319,26 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
 
     hmr = r.sub("homotopy", {})
     stages = hmr.get("stages", list, [])
+    coarse = hmr.get("coarse_intervals", int, None)
+    if coarse is not None and coarse < 1:
+        raise ProblemError(f"value {coarse} outside [1, inf)", file=r.file, key=hmr.key("coarse_intervals"))
     try:
         homotopy = Homotopy(
             stages=tuple(float(s) for s in stages),
             tracking_weight=hmr.number("tracking_weight", 1.0, minimum=0.0),
             release_horizon=hmr.get("release_horizon", bool, False),
             warm_start=hmr.get("warm_start", bool, False),
+            coarse_intervals=coarse,
         )
     except (TypeError, ValueError) as exc:
         raise ProblemError(str(exc), file=r.file, key=hmr.key("stages")) from None
     hmr.finish()
+    if coarse is not None and collocation.intervals % coarse:
+        raise ProblemError(
+            f"coarse_intervals = {coarse} must divide [ocp.collocation] intervals = {collocation.intervals}",
+            file=r.file,
+            key=hmr.key("coarse_intervals"),
+        )
 
     rr = r.sub("refinement", {})
     refinement = Refinement(
@@ -458,6 +473,26 @@ def sampled_guess(problem: Any, setup: OcpSetup):
     return sample, sample(0.0)[0]
 
 
+def _solve_coarse_to_fine(problem: Any, setup: OcpSetup, tr: Any, coarse: int):
+    """The homotopy on ``coarse`` uniform intervals, then the declared grid warm-started
+    from it (``[ocp.homotopy] coarse_intervals``); if the coarse solve fails, the
+    declared grid is solved from the cold start as if no coarse grid were declared."""
+    from .collocation import Transcription, guess_from_samples
+    from .refine import grid_continuation
+    from .solve import solve
+
+    spec = tr.spec
+    coarse_tr = Transcription(
+        problem.model, problem.p, replace(spec, collocation=replace(spec.collocation, intervals=coarse))
+    )
+    sample, _ = sampled_guess(problem, setup)
+    first = solve(coarse_tr, guess_from_samples(coarse_tr, setup.horizon_guess_tau, sample))
+    if first.success:
+        return grid_continuation(first, tr.N // coarse)
+    log.warning("the coarse grid (%d intervals) failed (%s); solving the declared grid", coarse, first.status)
+    return solve(tr, guess_from_samples(tr, setup.horizon_guess_tau, sample))
+
+
 def solve_problem(
     problem: Any,
     setup: OcpSetup | None = None,
@@ -512,9 +547,13 @@ def solve_problem(
         spec = replace(spec, phase_fix=(name, value))
         tr = Transcription(problem.model, problem.p, spec)
     guess = guess_from_samples(tr, setup.horizon_guess_tau, sample)
-    sol = solve(tr, guess)
+    coarse = spec.homotopy.coarse_intervals
+    if coarse and coarse < tr.N and tr.N % coarse == 0 and spec.collocation.grid is None:
+        sol = _solve_coarse_to_fine(problem, setup, tr, coarse)
+    else:
+        sol = solve(tr, guess)
     sol.problem = problem.name
-    sol.transcription = tr
+    sol.transcription = tr if sol.transcription is None else sol.transcription
     passes = spec.refinement.passes if refine is None else int(refine)
     if passes > 0 and sol.success:
         sol = refine_solution(sol, replace(spec.refinement, passes=passes))

@@ -186,8 +186,6 @@ def refine(solution: Any, refinement: Refinement | None = None) -> Any:
         A pass that fails keeps the previous solution (with a warning), never a failed
         iterate.
     """
-    from .solve import solve
-
     tr = solution.transcription
     if tr is None:
         raise ValueError("refine needs a solution that carries its transcription")
@@ -210,18 +208,13 @@ def refine(solution: Any, refinement: Refinement | None = None) -> Any:
             reason = f"the next grid ({counts.sum()} intervals) exceeds max_intervals = {ref.max_intervals}"
             log.warning("refinement stopped: %s", reason)
             break
-        grid = split_grid(tr.fractions, counts)
-        coll = replace(tr.spec.collocation, intervals=len(grid.fractions), grid=tuple(grid.fractions))
-        new_tr = Transcription(tr.model, tr.p, replace(tr.spec, collocation=coll))
-        guess = refined_guess(tr, sol.nodes, new_tr, grid)
-        lam = None if sol.multipliers is None else refined_multipliers(tr, sol.multipliers, new_tr, grid)
-        new = solve(new_tr, guess, multipliers=lam)
-        if not new.success and lam is not None:
-            log.warning("refined warm start failed (%s); solving again from the homotopy", new.status)
-            history.append(_pass_record(new, new_tr))
-            stages += _stages(new, new_tr, n)
-            _accumulate(totals, new)
-            new = solve(new_tr, guess)
+        tries = solve_split(sol, counts)
+        for extra in tries[:-1]:
+            history.append(_pass_record(extra, extra.transcription))
+            stages += _stages(extra, extra.transcription, n)
+            _accumulate(totals, extra)
+        new = tries[-1]
+        new_tr = new.transcription
         history.append(_pass_record(new, new_tr))
         stages += _stages(new, new_tr, n)
         _accumulate(totals, new)
@@ -242,6 +235,63 @@ def refine(solution: Any, refinement: Refinement | None = None) -> Any:
         refinement={"passes": history, "stopped": reason, "tolerance": ref.tolerance},
     )
     return replace(sol, stats=stats, problem=solution.problem)
+
+
+def solve_split(solution: Any, counts: np.ndarray, *, uniform: bool = False) -> list[Any]:
+    """Solve ``solution``'s problem again with interval ``k`` split into ``counts[k]``
+    equal parts, warm-started from the mapped solution and multipliers.
+
+    If that warm start fails, the problem is solved again from the mapped solution
+    through the declared homotopy. Returns every solve made (the last one is the
+    result). ``uniform``: the split grid is declared uniform (``grid = None``), as when
+    a uniform coarse grid is split evenly.
+    """
+    from .solve import solve
+
+    tr = solution.transcription
+    grid = split_grid(tr.fractions, counts)
+    fractions = None if uniform else tuple(grid.fractions)
+    coll = replace(tr.spec.collocation, intervals=len(grid.fractions), grid=fractions)
+    new_tr = Transcription(tr.model, tr.p, replace(tr.spec, collocation=coll))
+    guess = refined_guess(tr, solution.nodes, new_tr, grid)
+    lam = None
+    if solution.multipliers is not None:
+        lam = refined_multipliers(tr, solution.multipliers, new_tr, grid)
+    out = [solve(new_tr, guess, multipliers=lam)]
+    if not out[-1].success and lam is not None:
+        log.warning(
+            "warm start on %d intervals failed (%s); solving again from the homotopy",
+            new_tr.N,
+            out[-1].status,
+        )
+        out.append(solve(new_tr, guess))
+    return out
+
+
+def grid_continuation(coarse: Any, factor: int) -> Any:
+    """Continue a solution on a uniform coarse grid to the grid with every interval
+    split into ``factor`` parts (warm-started, see :func:`solve_split`).
+
+    Returns the fine solution; its statistics add the coarse solve's (iterations, build
+    and solve times, the stages labelled with their grids) and ``stats["coarse_start"]``
+    records the coarse optimum.
+    """
+    tries = solve_split(coarse, np.full(coarse.transcription.N, int(factor)), uniform=True)
+    fine = tries[-1]
+    totals = {k: float(coarse.stats.get(k, 0.0)) for k in ("build_s", "solve_s", "iterations")}
+    stages = _stages(coarse, coarse.transcription)
+    for t in tries:
+        _accumulate(totals, t)
+        stages += _stages(t, t.transcription)
+    stats = dict(fine.stats)
+    stats.update(
+        build_s=totals["build_s"],
+        solve_s=totals["solve_s"],
+        iterations=int(totals["iterations"]),
+        stages=stages,
+        coarse_start=_pass_record(coarse, coarse.transcription),
+    )
+    return replace(fine, stats=stats, problem=coarse.problem)
 
 
 def _pass_record(sol: Any, tr: Transcription) -> dict[str, Any]:

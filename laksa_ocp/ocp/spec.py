@@ -187,6 +187,12 @@ class Homotopy:
     #: start every stage after the first from the previous one's multipliers, with a
     #: small barrier parameter (IPOPT warm start) instead of re-centring
     warm_start: bool = False
+    #: run the stages on this many uniform intervals (a divisor of the grid's), then
+    #: split every interval evenly and solve the declared grid once more, warm-started
+    #: from the mapped solution and multipliers (see :mod:`laksa_ocp.ocp.refine`); not
+    #: used when it does not divide the grid (an ``intervals`` override) or the grid is
+    #: non-uniform
+    coarse_intervals: int | None = None
 
     def __post_init__(self) -> None:
         if any(not 0.0 <= s <= 1.0 for s in self.stages):
@@ -195,6 +201,8 @@ class Homotopy:
             raise ValueError("the last homotopy stage must be 1 (the problem itself)")
         if self.tracking_weight < 0:
             raise ValueError("tracking_weight must be >= 0")
+        if self.coarse_intervals is not None and self.coarse_intervals < 1:
+            raise ValueError("coarse_intervals must be >= 1")
 
 
 @dataclass(frozen=True)

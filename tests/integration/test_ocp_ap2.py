@@ -1,9 +1,10 @@
 """The Ampyx AP2 pumping-cycle benchmark (``kite_flex/ap2_pumping``) from its cold start.
 
-The coarse-grid solve (20 intervals of degree 4: about 12 s, plus about 30 s the first
-time to compile the derivative kernels) runs under ``pytest -m slow``: its regression
-value is one of several nearby local optima, and which one IPOPT reaches depends on
-rounding (MUMPS ordering, BLAS build), so it is not part of the default run. The
+The declared solve (the homotopy on 20 intervals of degree 4, then the 40 intervals
+warm-started: about 28 s, plus about 30 s the first time to compile the derivative
+kernels) runs under ``pytest -m slow``: its regression values are among several nearby
+local optima, and which one IPOPT reaches depends on rounding (MUMPS ordering, BLAS
+build), so it is not part of the default run. The
 default run checks the pieces it is built from (the circular cold start, the
 tether-frame attitude: ``test_kite_flex_attitude.py``) and that the problem file reads
 into the benchmark's OCP.
@@ -31,6 +32,7 @@ def test_ap2_problem_declares_the_benchmark():
     assert spec.phase_fix == ("reel_out_rate", 0.0)
     c = spec.collocation
     assert (c.intervals, c.degree, c.scheme) == (40, 4, "radau")
+    assert spec.homotopy.coarse_intervals == 20
     bounds = {(b.name, b.component): (b.lower, b.upper) for b in spec.bounds}
     assert bounds[("tension_ground", None)] == (50.0, 1800.0)
     assert bounds[("airspeed", None)] == (10.0, 32.0)
@@ -47,14 +49,25 @@ def test_ap2_problem_declares_the_benchmark():
 
 
 @pytest.mark.slow
-def test_ap2_pumping_coarse_grid_from_cold_start():
-    """20 intervals of degree 4: converges with MUMPS from the circle, every declared
-    bound holds, the period closes with one turn of the heading, the mean power is
-    positive and within the regression band of this grid."""
+def test_ap2_pumping_from_cold_start_through_its_coarse_grid():
+    """The declared solve: the homotopy converges with MUMPS from the circle on 20
+    intervals of degree 4, the 40 intervals from it; every declared bound holds, the
+    period closes with one turn of the heading, and the mean power is within 5 % of
+    awebox's 4794.29 W on the same grid (the benchmark's criterion) and within the
+    regression band of both grids."""
     prob = lk.load_problem(AP2)
-    sol = prob.solve(intervals=20)
+    sol = prob.solve()
     assert sol.success, sol.summary()
+    assert sol.transcription.N == 40
     assert_ocp_bounds_hold(prob, sol)
     assert_loop_closes(prob, sol)  # psi winds -1 turn (declared), the rest closes
     expected = prob.ocp.expected
-    assert sol.objective == pytest.approx(expected["objective_20"], rel=expected["rel_tol"])
+    assert sol.objective == pytest.approx(4794.29, rel=0.05)
+    assert sol.objective == pytest.approx(expected["objective"], rel=expected["rel_tol"])
+    assert sol.period == pytest.approx(expected["period"], rel=expected["rel_tol"])
+    coarse = sol.stats["coarse_start"]
+    assert coarse["intervals"] == 20 and coarse["status"] == "Solve_Succeeded"
+    assert coarse["objective"] == pytest.approx(expected["objective_20"], rel=expected["rel_tol"])
+    grids = [st["intervals"] for st in sol.stats["stages"]]
+    assert grids[0] == 20 and grids[-1] == 40
+    assert sol.stats["iterations"] == sum(st["iterations"] for st in sol.stats["stages"])

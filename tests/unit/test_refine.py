@@ -28,7 +28,13 @@ from laksa_ocp.ocp import (
     solve,
 )
 from laksa_ocp.ocp.collocation import guess_from_samples
-from laksa_ocp.ocp.refine import refined_guess, refined_multipliers, split_counts, split_grid
+from laksa_ocp.ocp.refine import (
+    grid_continuation,
+    refined_guess,
+    refined_multipliers,
+    split_counts,
+    split_grid,
+)
 
 
 def chirp_model() -> Model:
@@ -200,3 +206,27 @@ def test_refinement_section_is_checked(tmp_path):
     f.write_text('extends = "kite_flex/pumping_cycle"\n[ocp.refinement]\npasses = 2\ntolerance = 1e-5\n')
     r = lk.load_problem(f).ocp.spec.refinement
     assert (r.passes, r.tolerance, r.max_split) == (2, 1e-5, 4)
+
+
+def test_grid_continuation_reaches_the_fine_grid_optimum():
+    """A convex problem: continuing the 5-interval optimum to 10 intervals gives the
+    10-interval optimum, cheaply, and the statistics of both solves."""
+    coarse = solved(5)
+    fine = grid_continuation(coarse, 2)
+    direct = solved(10)
+    assert fine.success and fine.transcription.N == 10
+    assert fine.transcription.spec.collocation.grid is None  # still a uniform grid
+    assert fine.objective == pytest.approx(direct.objective, rel=1e-9)
+    assert fine.stats["coarse_start"]["objective"] == coarse.objective
+    assert [st["intervals"] for st in fine.stats["stages"]] == [5, 10]
+    assert fine.stats["iterations"] == coarse.stats["iterations"] + fine.stats["stages"][-1]["iterations"]
+    assert fine.stats["stages"][-1]["iterations"] < direct.stats["iterations"]
+
+
+def test_coarse_intervals_must_divide_the_grid(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text(
+        'extends = "kite_flex/ap2_pumping"\n[ocp.homotopy]\nstages = [0.0, 1.0]\ncoarse_intervals = 15\n'
+    )
+    with pytest.raises(ProblemError, match=r"bad\.toml.*coarse_intervals.*must divide.*40"):
+        lk.load_problem(f)
