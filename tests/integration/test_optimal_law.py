@@ -404,3 +404,28 @@ def test_tvlqr_on_an_equilibrium_is_the_steady_state_lqr():
     # the replay itself holds the equilibrium exactly
     f = Flyer(System(model, OptimalControlLaw(orbit)))(orbit.x0(), orbit.p, 0.0, T)
     assert np.max(relative_deviation(orbit, f.boundaries, f.boundary_states)) < 1e-12
+
+
+def test_law_on_a_refined_nonuniform_grid():
+    """A solution whose grid was refined (unequal intervals) flies like any other: each
+    interval replayed by the law ends where ``resimulate`` ends, the saved law is the
+    same law, and the TV-LQR along it converges and tracks the orbit."""
+    prob = lk.load_problem("kite_surf/optimal_steering")
+    sol = prob.solve(intervals=12, refine=1)
+    assert sol.success and sol.stats["refinement"]["passes"][-1]["intervals"] > 12
+    tr = sol.transcription
+    assert np.ptp(tr.fractions) > 0  # unequal intervals
+    orbit = OptimalOrbit.from_solution(sol)
+    assert np.allclose(np.diff(orbit.starts), orbit.lengths[:-1], rtol=1e-12)
+    _, ends = resimulate(tr, sol.nodes, restart=True)
+    flyer = Flyer(System(orbit.model, OptimalControlLaw(orbit)))
+    scales = state_scales(tr, orbit.interval_end_states())[orbit.flown_indices]
+    ref = orbit.interval_end_states()[:, orbit.flown_indices]
+    for k in range(0, len(orbit.starts), 5):
+        f = flyer(ref[k], orbit.p, orbit.starts[k], orbit.starts[k] + orbit.lengths[k])
+        xe = f.boundary_states[-1]
+        assert np.max(np.abs(xe - ends[k + 1][orbit.flown_indices]) / scales) < 1e-6
+    g = periodic_lqr(orbit, LQR)
+    assert g.converged, g.history
+    rep = tracking_run(OptimalControlLaw(orbit, g), periods=1, options=FlightOptions(rtol=1e-8, atol=1e-10))
+    assert rep.flight.trajectory.completed and rep.max_error < 1e-2, rep.summary()
