@@ -55,6 +55,9 @@ class Transcription:
     spec: OcpSpec
     scheme: CollocationScheme = field(init=False)
     chains: ControlChains = field(init=False)
+    #: per-point derivative kernels, built on first use; they do not depend on the grid,
+    #: so :meth:`on_grid` shares them with the transcriptions it makes
+    point_kernels: dict[str, ca.Function] = field(init=False, default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         m, spec = self.model, self.spec
@@ -73,6 +76,15 @@ class Transcription:
         self._row_scale = ca.DM(self._residual_row_scale())
         self._build_point_function()
         self._build_nlp()
+
+    def on_grid(self, collocation) -> Transcription:
+        """The same problem on another grid (a :class:`~laksa_ocp.ocp.spec.Collocation`),
+        sharing this transcription's per-point derivative kernels."""
+        from dataclasses import replace
+
+        other = Transcription(self.model, self.p, replace(self.spec, collocation=collocation))
+        other.point_kernels = self.point_kernels
+        return other
 
     # -- helpers -------------------------------------------------------------------
     def si(self, quantity_name: str) -> float:
@@ -387,11 +399,13 @@ class Transcription:
         z, z_parts, (frac, cum, tj), res, b, q = self._point_pieces()
         lr, lb, c = ca.SX.sym("lr", nx), ca.SX.sym("lb", nb), ca.SX.sym("c", self.n_terms)
         ell = ca.dot(lr, res) + ca.dot(c, q) + (ca.dot(lb, b) if nb else 0)
-        Hz = self._kernel(
-            ca.Function(
-                "point_hessian", [z, frac, cum, tj, lr, lb, c], [ca.hessian(ell, z)[0]], {"cse": True}
+        if "hessian" not in self.point_kernels:
+            self.point_kernels["hessian"] = self._kernel(
+                ca.Function(
+                    "point_hessian", [z, frac, cum, tj, lr, lb, c], [ca.hessian(ell, z)[0]], {"cse": True}
+                )
             )
-        )
+        Hz = self.point_kernels["hessian"]
         # the interval function is MX calling the point function (no re-expansion)
         X = ca.MX.sym("X", nx, d + 1)
         V = ca.MX.sym("V", nv)
@@ -482,14 +496,16 @@ class Transcription:
         # Jacobian of one point's residual and bounds in its own variables z, mapped to
         # the interval's variables through the constant P_j
         z, _, (frac, cum, tj), res_z, b_z, _ = self._point_pieces()
-        Jz = self._kernel(
-            ca.Function(
-                "point_jacobian",
-                [z, frac, cum, tj],
-                [ca.jacobian(res_z, z), ca.jacobian(b_z, z) if self.n_bounded else ca.SX(0, z.numel())],
-                {"cse": True},
+        if "jacobian" not in self.point_kernels:
+            self.point_kernels["jacobian"] = self._kernel(
+                ca.Function(
+                    "point_jacobian",
+                    [z, frac, cum, tj],
+                    [ca.jacobian(res_z, z), ca.jacobian(b_z, z) if self.n_bounded else ca.SX(0, z.numel())],
+                    {"cse": True},
+                )
             )
-        )
+        Jz = self.point_kernels["jacobian"]
         X = ca.MX.sym("X", nx, d + 1)
         V = ca.MX.sym("V", nv)
         T = ca.MX.sym("T") if free_T else None

@@ -477,14 +477,12 @@ def _solve_coarse_to_fine(problem: Any, setup: OcpSetup, tr: Any, coarse: int):
     """The homotopy on ``coarse`` uniform intervals, then the declared grid warm-started
     from it (``[ocp.homotopy] coarse_intervals``); if the coarse solve fails, the
     declared grid is solved from the cold start as if no coarse grid were declared."""
-    from .collocation import Transcription, guess_from_samples
+    from .collocation import guess_from_samples
     from .refine import grid_continuation
     from .solve import solve
 
     spec = tr.spec
-    coarse_tr = Transcription(
-        problem.model, problem.p, replace(spec, collocation=replace(spec.collocation, intervals=coarse))
-    )
+    coarse_tr = tr.on_grid(replace(spec.collocation, intervals=coarse))
     sample, _ = sampled_guess(problem, setup)
     first = solve(coarse_tr, guess_from_samples(coarse_tr, setup.horizon_guess_tau, sample))
     if first.success:

@@ -251,8 +251,7 @@ def solve_split(solution: Any, counts: np.ndarray, *, uniform: bool = False) -> 
     tr = solution.transcription
     grid = split_grid(tr.fractions, counts)
     fractions = None if uniform else tuple(grid.fractions)
-    coll = replace(tr.spec.collocation, intervals=len(grid.fractions), grid=fractions)
-    new_tr = Transcription(tr.model, tr.p, replace(tr.spec, collocation=coll))
+    new_tr = tr.on_grid(replace(tr.spec.collocation, intervals=len(grid.fractions), grid=fractions))
     guess = refined_guess(tr, solution.nodes, new_tr, grid)
     lam = None
     if solution.multipliers is not None:

@@ -3,7 +3,8 @@
 The default run checks that the problem file declares the formulation its header states
 and that the circular cold start carries the declared rotor spin rate into the guess
 states, and solves the loop on a 20 x 3 grid (about 25 s on one core); the declared
-30 x 3 grid (about 55 s) runs under ``pytest -m slow``.
+30 x 3 grid (its homotopy on 15 intervals, then 30: about 35 s) runs under
+``pytest -m slow``.
 """
 
 from __future__ import annotations
@@ -132,6 +133,8 @@ def test_flygen_loop_coarse_grid_from_cold_start(problem):
 def test_flygen_loop_declared_grid_from_cold_start(problem):
     sol = problem.solve()
     _check_loop(problem, sol)
+    # through the declared coarse grid: the homotopy on 15 intervals, then the 30
+    assert sol.stats["coarse_start"]["intervals"] == 15 and sol.transcription.N == 30
     # the declared grid re-integrates within 1e-4 interval by interval (measured 9.7e-5);
     # over the whole period the unstable orbit amplifies it (0.33), see the problem file
     assert sol.interval_error < 1e-4, sol.summary()

@@ -230,3 +230,24 @@ def test_coarse_intervals_must_divide_the_grid(tmp_path):
     )
     with pytest.raises(ProblemError, match=r"bad\.toml.*coarse_intervals.*must divide.*40"):
         lk.load_problem(f)
+
+
+def test_on_grid_shares_the_point_kernels_and_gives_the_same_derivatives(coarse):
+    tr = coarse.transcription
+    coll = Collocation(intervals=7, degree=3, grid=(1, 2, 1, 1, 3, 1, 1))
+    shared = tr.on_grid(coll)
+    fresh = Transcription(CHIRP, np.zeros(0), replace(tr.spec, collocation=coll))
+    h_shared, h_fresh = shared.structured_hessian(), fresh.structured_hessian()
+    j_shared, j_fresh = shared.structured_jacobian(), fresh.structured_jacobian()
+    assert shared.point_kernels is tr.point_kernels
+    assert shared.point_kernels["hessian"] is tr.point_kernels["hessian"]
+    rng = np.random.default_rng(3)
+    w = rng.normal(size=shared.n_w)
+    p = shared.parameters()
+    lam_g = rng.normal(size=shared.lbg.size)
+    np.testing.assert_allclose(
+        np.asarray(h_shared(w, p, 1.0, lam_g)), np.asarray(h_fresh(w, p, 1.0, lam_g)), rtol=1e-13, atol=1e-13
+    )
+    np.testing.assert_allclose(
+        np.asarray(j_shared(w, p)[1]), np.asarray(j_fresh(w, p)[1]), rtol=1e-13, atol=1e-13
+    )
