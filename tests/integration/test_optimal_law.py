@@ -235,9 +235,11 @@ def test_saturated_feedback_clips_the_decisions_to_their_limits(orbit, gains):
     the clipped law never does, and both agree wherever the unclipped one is within.
 
     Flown, such a clipped loop does not hold this orbit under the gust and the 10 %
-    lift-slope error of the tests below, even with limits at 3 x the peak: the decisions
-    are the controls' third derivatives, and clipping the last integrator of the chain
-    without anti-windup destabilises the TV-LQR loop."""
+    lift-slope error of the tests below: with limits at 1.5 x or 3 x the peak and input
+    weights r = 0.01, 0.1 or 1 it crashes within a period (measured). The decisions are
+    the controls' third derivatives, and a chain of three or more integrators cannot be
+    globally stabilised by a saturated linear feedback (Sussmann and Yang, 1991): it
+    needs nested saturations or a constrained (MPC) tracker."""
     peak = np.max(np.abs(orbit.nodes.V), axis=0)
     limits = (-1.1 * peak, 1.1 * peak)
     law = OptimalControlLaw(orbit, gains, limits)
