@@ -236,10 +236,13 @@ def test_saturated_feedback_clips_the_decisions_to_their_limits(orbit, gains):
 
     Flown, such a clipped loop does not hold this orbit under the gust and the 10 %
     lift-slope error of the tests below: with limits at 1.5 x or 3 x the peak and input
-    weights r = 0.01, 0.1 or 1 it crashes within a period (measured). The decisions are
-    the controls' third derivatives, and a chain of three or more integrators cannot be
-    globally stabilised by a saturated linear feedback (Sussmann and Yang, 1991): it
-    needs nested saturations or a constrained (MPC) tracker."""
+    weights r = 0.01, 0.1 or 1 it crashes within a period (measured), sooner than the
+    open loop. The orbit is open-loop unstable, and with bounded decisions (here the
+    second derivatives of bar angle and power ratio) only a bounded neighbourhood of it
+    can be brought back by any feedback; clipping a linear feedback does worse still
+    where several integrators lie between decision and state (Sussmann and Yang, 1991).
+    Holding the orbit under limits needs a constrained tracker (MPC) or nested
+    saturations, not clipping."""
     peak = np.max(np.abs(orbit.nodes.V), axis=0)
     limits = (-1.1 * peak, 1.1 * peak)
     law = OptimalControlLaw(orbit, gains, limits)
