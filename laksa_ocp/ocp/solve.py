@@ -190,6 +190,14 @@ WARM_START = {
 }
 
 
+#: IPOPT settings of a warm start from multipliers mapped to another grid (mesh
+#: refinement, coarse-to-fine): the point is close to the optimum, so the barrier starts
+#: near its final value (IPOPT's monotone strategy uses ``mu_init``; on traction's
+#: refinement 1e-9 took 6 and 2 iterations per pass where 1e-4 took 101, 50 and 502;
+#: the adaptive strategy chooses its own)
+GRID_WARM_START = {**WARM_START, "mu_init": 1e-9}
+
+
 def structured_derivatives(tr: Transcription) -> dict[str, ca.Function]:
     """The ``jac_g`` (and, when available, ``hess_lag``) options of IPOPT for ``tr``."""
     out = {"jac_g": tr.structured_jacobian()}
@@ -280,7 +288,8 @@ def solve_transcription(
         solver_fn, _ = build_solver(tr, solver, derivs)
     warm_fn = None
     if tr.spec.homotopy.warm_start or warm:
-        warm_fn, _ = build_solver(tr, replace(o, extra={**WARM_START, **o.extra}), derivs)
+        options = GRID_WARM_START if warm else WARM_START
+        warm_fn, _ = build_solver(tr, replace(o, extra={**options, **o.extra}), derivs)
     build = time.perf_counter() - t0
     w_guess = tr.pack(guess)
     hom = tr.spec.homotopy

@@ -1,9 +1,9 @@
 """More bundled optimal-control problems solved from their cold starts.
 
 ``kite_acrobat/traction``: the two-line kite's periodic sweep of maximum mean downwind
-pull. The default run solves it on a coarser grid than its file declares (30 instead of
-60 intervals, ~20 s); the declared grid, with the regression value, runs under
-``pytest -m slow``.
+pull. The default run solves it as its file declares (40 intervals, refined where the
+re-integration misses 1e-4: to 52, ~20 s); a uniform 60-interval grid without
+refinement runs under ``pytest -m slow``.
 
 Each solve must converge with MUMPS, satisfy every declared bound at the collocation
 points, close its period, agree with a CVODES re-integration interval by interval, and
@@ -40,16 +40,19 @@ def _cold_start_mean(prob, output: str, projection) -> float:
 
 
 @pytest.fixture(scope="module")
-def traction_coarse():
+def traction_declared():
     prob = lk.load_problem(TRACTION)
-    return prob, prob.solve(intervals=30)
+    return prob, prob.solve()
 
 
 def _check_traction(prob, sol):
     assert sol.success, sol.summary()
     _check_bounds_and_period(prob, sol)
-    # the sweep reaches the prescribed mirror azimuth at half period
-    i_half = sol.nodes.X.shape[0] // 2
+    # the sweep reaches the prescribed mirror azimuth at half period (the interval
+    # boundary nearest T/2: the grid may be non-uniform)
+    i_half = sol.transcription.boundary_index(0.5)
+    starts = np.concatenate([[0.0], np.cumsum(sol.transcription.fractions)])
+    assert starts[i_half] == pytest.approx(0.5, abs=0.5 / sol.transcription.N)
     assert np.degrees(sol.nodes.X[i_half, 0, 0]) <= -34.0 + 1e-6
     # the optimum steers at the delta travel limit (+-12 deg), the active bound
     delta = np.degrees(sol.trajectory.signals["delta"])
@@ -60,26 +63,31 @@ def _check_traction(prob, sol):
     assert sol.objective > 1.15 * cold
 
 
-def test_traction_converges_on_a_coarse_grid(traction_coarse):
-    prob, sol = traction_coarse
+def test_traction_converges_and_resimulates_within_1e4(traction_declared):
+    prob, sol = traction_declared
     _check_traction(prob, sol)
-    # 30 cubic Radau intervals over 20.9 s: interval-wise re-integration within 1e-3 of
-    # each quantity's scale (measured 7.8e-4; the declared 60 intervals give 1.4e-5)
-    assert sol.interval_error < 1e-3, sol.summary()
-    # grid convergence: the 30-interval optimum (51.458 N) is within 5e-5 of the
-    # 60-interval one (measured), well inside the file's regression tolerance
+    # refined from 40 intervals (1.9e-4) until every interval re-integrates within 1e-4
+    # (measured 9.7e-5 on 52); the orbit is stable, so flying the optimal controls open
+    # loop over the whole period stays as close
+    assert sol.interval_error < 1e-4 and sol.resimulation_error < 1e-4, sol.summary()
+    passes = sol.stats["refinement"]["passes"]
+    assert passes[0]["intervals"] == 40 and passes[0]["interval_error"] > 1e-4
+    # the refinement passes start at the optimum: a handful of iterations each
+    # (6 and 2 measured against 47 for the cold start)
+    assert all(q["iterations"] < 30 for q in passes[1:]), passes
     expected = prob.ocp.expected
     assert sol.objective == pytest.approx(expected["objective"], rel=expected["rel_tol"])
 
 
 @pytest.mark.slow
-def test_traction_on_its_declared_grid():
+def test_traction_on_a_uniform_fine_grid():
     prob = lk.load_problem(TRACTION)
-    sol = prob.solve()
+    sol = prob.solve(intervals=60, refine=0)
     _check_traction(prob, sol)
-    # 60 intervals: measured 1.4e-5 interval-wise; the orbit is stable, so flying the
-    # optimal controls open loop over the whole period stays as close (measured 2.1e-5)
+    # 60 intervals: measured 1.4e-5 interval-wise, 2.1e-5 over the whole period
     assert sol.interval_error < 1e-4, sol.summary()
     assert sol.resimulation_error < 1e-4, sol.summary()
     expected = prob.ocp.expected
-    assert sol.objective == pytest.approx(expected["objective"], rel=expected["rel_tol"])
+    assert sol.objective == pytest.approx(expected["objective_60"], rel=expected["rel_tol"])
+    # and the refined 52-interval optimum agrees with it (measured 1e-4 apart)
+    assert expected["objective"] == pytest.approx(expected["objective_60"], rel=1e-3)
