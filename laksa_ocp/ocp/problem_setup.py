@@ -473,7 +473,7 @@ def sampled_guess(problem: Any, setup: OcpSetup):
     return sample, sample(0.0)[0]
 
 
-def _solve_coarse_to_fine(problem: Any, setup: OcpSetup, tr: Any, coarse: int):
+def _solve_coarse_to_fine(setup: OcpSetup, tr: Any, coarse: int, sample: Any, guess: Any):
     """The homotopy on ``coarse`` uniform intervals, then the declared grid warm-started
     from it (``[ocp.homotopy] coarse_intervals``); if the coarse solve fails, the
     declared grid is solved from the cold start as if no coarse grid were declared."""
@@ -483,12 +483,13 @@ def _solve_coarse_to_fine(problem: Any, setup: OcpSetup, tr: Any, coarse: int):
 
     spec = tr.spec
     coarse_tr = tr.on_grid(replace(spec.collocation, intervals=coarse))
-    sample, _ = sampled_guess(problem, setup)
     first = solve(coarse_tr, guess_from_samples(coarse_tr, setup.horizon_guess_tau, sample))
     if first.success:
         return grid_continuation(first, tr.N // coarse)
     log.warning("the coarse grid (%d intervals) failed (%s); solving the declared grid", coarse, first.status)
-    return solve(tr, guess_from_samples(tr, setup.horizon_guess_tau, sample))
+    sol = solve(tr, guess)
+    sol.stats["coarse_start"] = {"intervals": coarse, "status": first.status, "used": False}
+    return sol
 
 
 def solve_problem(
@@ -547,7 +548,7 @@ def solve_problem(
     guess = guess_from_samples(tr, setup.horizon_guess_tau, sample)
     coarse = spec.homotopy.coarse_intervals
     if coarse and coarse < tr.N and tr.N % coarse == 0 and spec.collocation.grid is None:
-        sol = _solve_coarse_to_fine(problem, setup, tr, coarse)
+        sol = _solve_coarse_to_fine(setup, tr, coarse, sample, guess)
     else:
         sol = solve(tr, guess)
     sol.problem = problem.name

@@ -226,15 +226,8 @@ def refine(solution: Any, refinement: Refinement | None = None) -> Any:
     else:
         if sol.interval_errors is not None and sol.interval_errors.max() <= ref.tolerance:
             reason = f"every interval within {ref.tolerance:g}"
-    stats = dict(sol.stats)
-    stats.update(
-        build_s=totals["build_s"],
-        solve_s=totals["solve_s"],
-        iterations=int(totals["iterations"]),
-        stages=stages,
-        refinement={"passes": history, "stopped": reason, "tolerance": ref.tolerance},
-    )
-    return replace(sol, stats=stats, problem=solution.problem)
+    record = {"passes": history, "stopped": reason, "tolerance": ref.tolerance}
+    return _with_totals(sol, totals, stages, solution.problem, refinement=record)
 
 
 def solve_split(solution: Any, counts: np.ndarray, *, uniform: bool = False) -> list[Any]:
@@ -282,15 +275,23 @@ def grid_continuation(coarse: Any, factor: int) -> Any:
     for t in tries:
         _accumulate(totals, t)
         stages += _stages(t, t.transcription)
-    stats = dict(fine.stats)
+    return _with_totals(
+        fine, totals, stages, coarse.problem, coarse_start=_pass_record(coarse, coarse.transcription)
+    )
+
+
+def _with_totals(sol: Any, totals: dict[str, float], stages: list, problem: str, **record: Any) -> Any:
+    """A copy of ``sol`` whose statistics add up several solves (build and solve times,
+    iterations, every IPOPT run in ``stages``) and carry ``record``."""
+    stats = dict(sol.stats)
     stats.update(
         build_s=totals["build_s"],
         solve_s=totals["solve_s"],
         iterations=int(totals["iterations"]),
         stages=stages,
-        coarse_start=_pass_record(coarse, coarse.transcription),
+        **record,
     )
-    return replace(fine, stats=stats, problem=coarse.problem)
+    return replace(sol, stats=stats, problem=problem)
 
 
 def _pass_record(sol: Any, tr: Transcription) -> dict[str, Any]:

@@ -18,7 +18,6 @@ import scipy.linalg
 import laksa_ocp as lk
 from laksa_ocp.cli import main
 from laksa_ocp.control_laws import LawContext
-from laksa_ocp.model import Model, Variable
 from laksa_ocp.ocp import load_solution, resimulate
 from laksa_ocp.ocp.chains import ControlChains
 from laksa_ocp.ocp.collocation import Guess
@@ -36,6 +35,7 @@ from laksa_ocp.ocp.scheme import collocation_scheme
 from laksa_ocp.ocp.solve import state_scales
 from laksa_ocp.ocp.tvlqr import LqrOptions, periodic_lqr
 from laksa_ocp.system import System
+from tests.toy_models import one_dof_model
 
 #: monodromy tolerances: ample for multipliers of modulus >~ 1e-3 (closed loop) and for
 #: the dominant open-loop multiplier
@@ -342,24 +342,9 @@ def test_cli_floquet(solved, tmp_path, capsys):
 # --- a toy orbit with a known answer ------------------------------------------------------
 
 
-def _oscillator() -> Model:
-    t, y, u, p = ca.SX.sym("t"), ca.SX.sym("y", 2), ca.SX.sym("u", 1), ca.SX.sym("p", 0)
-    ydot = ca.vertcat(y[1], -y[0] - 0.1 * y[1] + u[0])
-    args = [t, y, u, p]
-    return Model(
-        name="damped_oscillator",
-        states=(Variable("x", "length", "position"), Variable("x_dot", "velocity", "velocity")),
-        controls=(Variable("push", "acceleration", "applied acceleration"),),
-        parameters=(),
-        outputs=(Variable("x_squared", "dimensionless", "x^2"),),
-        ode=ca.Function("ode", args, [ydot]),
-        implicit=ca.Function("imp", args, [ca.SX.eye(2), ydot]),
-        output_function=ca.Function("out", args, [y[0] ** 2]),
-        scales=ca.Function("scales", [p], [1.0, 1.0, 1.0]),
-        n_coordinates=1,
-        nominal_controls={"push": 0.0},
-        trim_guess=(0.0, 0.0),
-        citation="test model",
+def _oscillator():
+    return one_dof_model(
+        "damped_oscillator", lambda t, y, u: -y[0] - 0.1 * y[1] + u[0], outputs=("x_squared",)
     )
 
 

@@ -8,45 +8,16 @@
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import pytest
 
-from laksa_ocp.model import Model, Variable
 from laksa_ocp.ocp import Bound, Collocation, Horizon, OcpSpec, SolverOptions, Term, Transcription, solve
 from laksa_ocp.ocp.collocation import guess_from_samples
 from laksa_ocp.ocp.scheme import collocation_scheme
+from tests.toy_models import one_dof_model
 
-
-def toy_model(name: str, rhs) -> Model:
-    t = ca.SX.sym("t")
-    y = ca.SX.sym("y", 2)
-    u = ca.SX.sym("u", 1)
-    p = ca.SX.sym("p", 0)
-    ydot = rhs(y, u)
-    args = [t, y, u, p]
-    return Model(
-        name=name,
-        states=(Variable("x", "length", "position"), Variable("x_dot", "velocity", "velocity")),
-        controls=(Variable("push", "acceleration", "applied acceleration"),),
-        parameters=(),
-        outputs=(
-            Variable("x_squared", "dimensionless", "x^2"),
-            Variable("push_squared", "dimensionless", "u^2"),
-        ),
-        ode=ca.Function("ode", args, [ydot]),
-        implicit=ca.Function("imp", args, [ca.SX.eye(2), ydot]),
-        output_function=ca.Function("out", args, [y[0] ** 2, u[0] ** 2]),
-        scales=ca.Function("scales", [p], [1.0, 1.0, 1.0]),
-        n_coordinates=1,
-        nominal_controls={"push": 0.0},
-        trim_guess=(0.0, 0.0),
-        citation="test model",
-    )
-
-
-OSC = toy_model("oscillator", lambda y, u: ca.vertcat(y[1], -y[0] + u[0]))
-DBL = toy_model("double_integrator", lambda y, u: ca.vertcat(y[1], u[0]))
+OSC = one_dof_model("oscillator", lambda t, y, u: -y[0] + u[0])
+DBL = one_dof_model("double_integrator", lambda t, y, u: u[0])
 QUIET = SolverOptions(tol=1e-13, acceptable_tol=1e-12, print_level=0)
 
 

@@ -10,37 +10,19 @@ solution (to the solver tolerance), and the explicit form must hand the NLP an i
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import pytest
 
-from laksa_ocp.model import Model, Variable
 from laksa_ocp.ocp import Bound, Collocation, Horizon, OcpSpec, SolverOptions, Term, Transcription, solve
 from laksa_ocp.ocp.collocation import guess_from_samples
+from tests.toy_models import one_dof_model
 
 MASS = 4.0
 
 
-def _point_mass() -> Model:
-    t = ca.SX.sym("t")
-    y = ca.SX.sym("y", 2)
-    u = ca.SX.sym("u", 1)
-    p = ca.SX.sym("p", 0)
-    args = [t, y, u, p]
-    return Model(
-        name="point_mass",
-        states=(Variable("x", "length", "position"), Variable("x_dot", "velocity", "velocity")),
-        controls=(Variable("push", "force", "applied force"),),
-        parameters=(),
-        outputs=(Variable("push_squared", "dimensionless", "F^2"),),
-        ode=ca.Function("ode", args, [ca.vertcat(y[1], u[0] / MASS)]),
-        implicit=ca.Function("imp", args, [ca.diag(ca.SX([1.0, MASS])), ca.vertcat(y[1], u[0])]),
-        output_function=ca.Function("out", args, [u[0] ** 2]),
-        scales=ca.Function("scales", [p], [1.0, 1.0, 1.0]),
-        n_coordinates=1,
-        nominal_controls={"push": 0.0},
-        trim_guess=(0.0, 0.0),
-        citation="test model",
+def _point_mass():
+    return one_dof_model(
+        "point_mass", lambda t, y, u: u[0], mass=MASS, control_quantity="force", outputs=("push_squared",)
     )
 
 

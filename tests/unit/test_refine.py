@@ -13,7 +13,6 @@ import pytest
 
 import laksa_ocp as lk
 from laksa_ocp.exceptions import ProblemError
-from laksa_ocp.model import Model, Variable
 from laksa_ocp.ocp import (
     Bound,
     Collocation,
@@ -35,34 +34,15 @@ from laksa_ocp.ocp.refine import (
     split_counts,
     split_grid,
 )
+from tests.toy_models import one_dof_model
 
 
-def chirp_model() -> Model:
-    t = ca.SX.sym("t")
-    y = ca.SX.sym("y", 2)
-    u = ca.SX.sym("u", 1)
-    p = ca.SX.sym("p", 0)
+def _chirp_force(t, y, u):
     w = 1.0 + 12.0 * ca.exp(-(((t - 0.5) / 0.08) ** 2))
-    ydot = ca.vertcat(y[1], -(w**2) * y[0] + u[0])
-    args = [t, y, u, p]
-    return Model(
-        name="chirp",
-        states=(Variable("x", "length", "position"), Variable("x_dot", "velocity", "velocity")),
-        controls=(Variable("push", "acceleration", "applied acceleration"),),
-        parameters=(),
-        outputs=(Variable("push_squared", "dimensionless", "u^2"),),
-        ode=ca.Function("ode", args, [ydot]),
-        implicit=ca.Function("imp", args, [ca.SX.eye(2), ydot]),
-        output_function=ca.Function("out", args, [u[0] ** 2]),
-        scales=ca.Function("scales", [p], [1.0, 1.0, 1.0]),
-        n_coordinates=1,
-        nominal_controls={"push": 0.0},
-        trim_guess=(0.0, 0.0),
-        citation="test model",
-    )
+    return -(w**2) * y[0] + u[0]
 
 
-CHIRP = chirp_model()
+CHIRP = one_dof_model("chirp", _chirp_force, outputs=("push_squared",))
 QUIET = SolverOptions(tol=1e-12, acceptable_tol=1e-10, print_level=0)
 
 
