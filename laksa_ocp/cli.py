@@ -196,7 +196,10 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     for st in sol.stats.get("stages", []):
         grid = f" [{st['intervals']} intervals]" if "intervals" in st else ""
         what = f"refinement pass {st['pass']}" if st.get("pass") else f"homotopy s = {st['s']:g}"
-        print(f"  {what}{grid}: {st['status']}, {st['iterations']} iterations, {st['solve_s']:.2f} s")
+        print(
+            f"  {what}{grid}, horizon {st['horizon']}: {st['status']}, {st['iterations']} iterations, "
+            f"{st['solve_s']:.2f} s"
+        )
     for spec_term, value in zip(prob.ocp.spec.objective, sol.terms, strict=True):
         print(f"  term {spec_term.kind} ({spec_term.sense}): {value:.6g}")
     sol.save(out)
