@@ -319,9 +319,8 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
 
     hmr = r.sub("homotopy", {})
     stages = hmr.get("stages", list, [])
-    coarse = hmr.get("coarse_intervals", int, None)
-    if coarse is not None and coarse < 1:
-        raise ProblemError(f"value {coarse} outside [1, inf)", file=r.file, key=hmr.key("coarse_intervals"))
+    coarse = hmr.number("coarse_intervals", None, minimum=1)
+    coarse = None if coarse is None else int(coarse)
     try:
         homotopy = Homotopy(
             stages=tuple(float(s) for s in stages),
@@ -552,7 +551,6 @@ def solve_problem(
     else:
         sol = solve(tr, guess)
     sol.problem = problem.name
-    sol.transcription = tr if sol.transcription is None else sol.transcription
     passes = spec.refinement.passes if refine is None else int(refine)
     if passes > 0 and sol.success:
         sol = refine_solution(sol, replace(spec.refinement, passes=passes))

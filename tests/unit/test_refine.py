@@ -65,7 +65,7 @@ def solved(N: int, **kw):
     tr = Transcription(CHIRP, np.zeros(0), spec(N, **kw))
     g = guess_from_samples(tr, 1.0, lambda s: (np.array([1.0 - s, -1.0]), np.zeros(1)))
     sol = solve(tr, g)
-    sol.transcription = tr
+    assert sol.transcription is tr
     assert sol.success, sol.summary()
     return sol
 
@@ -209,6 +209,11 @@ def test_coarse_intervals_must_divide_the_grid(tmp_path):
         'extends = "kite_flex/ap2_pumping"\n[ocp.homotopy]\nstages = [0.0, 1.0]\ncoarse_intervals = 15\n'
     )
     with pytest.raises(ProblemError, match=r"bad\.toml.*coarse_intervals.*must divide.*40"):
+        lk.load_problem(f)
+    f.write_text(
+        'extends = "kite_flex/ap2_pumping"\n[ocp.homotopy]\nstages = [0.0, 1.0]\ncoarse_intervals = 0\n'
+    )
+    with pytest.raises(ProblemError, match=r"bad\.toml.*ocp\.homotopy\.coarse_intervals.*outside"):
         lk.load_problem(f)
 
 
