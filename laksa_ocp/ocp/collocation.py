@@ -46,6 +46,12 @@ class _Block:
     size: int
 
 
+def _sparsity(n_rows: int, n_cols: int, rows: np.ndarray, cols: np.ndarray) -> ca.Sparsity:
+    """``ca.Sparsity.triplet`` from integer arrays (passed as Python ints: CasADi converts
+    NumPy integer scalars one by one, ten times slower on the large grids)."""
+    return ca.Sparsity.triplet(n_rows, n_cols, np.asarray(rows).tolist(), np.asarray(cols).tolist())
+
+
 @dataclass
 class Transcription:
     """The NLP of an optimal-control problem (built on construction)."""
@@ -217,7 +223,9 @@ class Transcription:
     def _build_nlp(self) -> None:
         spec, N, d, nx, nv = self.spec, self.N, self.d, self.nx, self.nv
         free_T = spec.horizon.fixed is None
-        n_w = (1 if free_T else 0) + N * (nx * (d + 1) + nv) + nx
+        self.control_of = spec.collocation.controls()
+        n_controls = int(self.control_of[-1]) + 1
+        n_w = (1 if free_T else 0) + N * nx * (d + 1) + n_controls * nv + nx
         w = ca.MX.sym("w", n_w)
         self.n_w = n_w
         off = 0
@@ -235,6 +243,10 @@ class Transcription:
             self.X_index[k] = idx
             Xs.append(ca.reshape(w[off : off + nx * (d + 1)], nx, d + 1))
             off += nx * (d + 1)
+            if k > 0 and self.control_of[k] == self.control_of[k - 1]:
+                self.V_index[k] = self.V_index[k - 1]  # the same control interval
+                Vs.append(Vs[-1])
+                continue
             self.V_index[k] = off + np.arange(nv)
             Vs.append(w[off : off + nv])
             off += nv
@@ -310,7 +322,7 @@ class Transcription:
         s_h, rho = P[0], P[1]
         w_ref = P[2:]
         node_idx = self._tracked_indices()
-        dev = w[list(node_idx)] - w_ref[list(node_idx)]
+        dev = w[node_idx.tolist()] - w_ref[node_idx.tolist()]
         J_total = s_h * J + (1 - s_h) * rho * ca.sumsqr(dev)
         self.n_P = 2 + self.n_w
         self.nlp = {"x": w, "f": J_total, "g": ca.vertcat(*g), "p": P}
@@ -450,8 +462,8 @@ class Transcription:
         cols = np.concatenate([np.maximum(g[r_loc], g[c_loc]) for g in gidx])
         keys = cols.astype(np.int64) * self.n_w + rows
         uniq, pos = np.unique(keys, return_inverse=True)  # sorted by (col, row): CasADi order
-        sp_global = ca.Sparsity.triplet(self.n_w, self.n_w, list(uniq % self.n_w), list(uniq // self.n_w))
-        A = ca.DM(ca.Sparsity.triplet(len(uniq), len(keys), list(pos), list(range(len(keys)))), 1.0)
+        sp_global = _sparsity(self.n_w, self.n_w, uniq % self.n_w, uniq // self.n_w)
+        A = ca.DM(_sparsity(len(uniq), len(keys), pos, np.arange(len(keys))), 1.0)
         w = ca.MX.sym("w", self.n_w)
         p = ca.MX.sym("p", self.n_P)
         lam_f = ca.MX.sym("lam_f")
@@ -545,7 +557,7 @@ class Transcription:
                 b = blk[name]
                 nonlinear_rows[b.start : b.start + b.size] = True
         lin_idx = np.nonzero(~nonlinear_rows)[0]
-        Jlin = ca.Function("jlin", [w], [ca.jacobian(self.nlp["g"][list(lin_idx)], w)])(np.zeros(self.n_w))
+        Jlin = ca.Function("jlin", [w], [ca.jacobian(self.nlp["g"][lin_idx.tolist()], w)])(np.zeros(self.n_w))
         Jlin = ca.DM(Jlin)
         lr, lc = (np.asarray(a) for a in Jlin.sparsity().get_triplet())
         lv = np.asarray(Jlin.nonzeros())
@@ -554,9 +566,9 @@ class Transcription:
         keys = cols_all.astype(np.int64) * self.lbg.size + rows_all
         uniq, pos = np.unique(keys, return_inverse=True)
         m = self.lbg.size
-        sp = ca.Sparsity.triplet(m, self.n_w, list(uniq % m), list(uniq // m))
+        sp = _sparsity(m, self.n_w, uniq % m, uniq // m)
         n_nl = len(rows_nl)
-        A = ca.DM(ca.Sparsity.triplet(len(uniq), n_nl, list(pos[:n_nl]), list(range(n_nl))), 1.0)
+        A = ca.DM(_sparsity(len(uniq), n_nl, pos[:n_nl], np.arange(n_nl)), 1.0)
         c0 = np.zeros(len(uniq))
         np.add.at(c0, pos[n_nl:], lv)
         wm = ca.MX.sym("w", self.n_w)

@@ -42,7 +42,9 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
                                  grid, then continue on the declared one, warm-started)
     [ocp.refinement]             passes = 2 (re-solve on split intervals, see ocp.refine),
                                  tolerance = 1e-4 (interval re-simulation mismatch),
-                                 max_split = 4, max_intervals = 1000
+                                 max_split = 4, max_intervals = 1000,
+                                 hold_controls = false (true: split the state intervals
+                                 only, the decisions stay on the declared grid)
     [ocp.expected]               objective = 139.4, rel_tol = 0.01 (regression tests)
 """
 
@@ -345,6 +347,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         tolerance=rr.number("tolerance", 1e-4, positive=True, minimum=0.0),
         max_split=int(rr.number("max_split", 4, minimum=2)),
         max_intervals=int(rr.number("max_intervals", 1000, minimum=1)),
+        hold_controls=rr.get("hold_controls", bool, False),
     )
     rr.finish()
 

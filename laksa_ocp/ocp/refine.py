@@ -13,6 +13,16 @@ parts and solves again on the finer grid, warm-started from the previous solutio
   the quadrature weight, bound multipliers scale with the interval length), so IPOPT
   starts near the new optimum with a small barrier parameter instead of re-centring.
 
+With ``hold_controls`` the parts of a split interval share its decisions
+(:attr:`~laksa_ocp.ocp.spec.Collocation.control_index`): only the state grid is refined,
+the control parametrisation stays the declared one, so the passes converge to the
+optimum of the declared problem with the dynamics resolved, instead of moving to a new
+optimum with more control freedom (on the AP2 benchmark, refining the controls too
+jumped between local optima; holding them moved the power by 0.8 %). The mismatch is
+then largest just after the decisions jump, at the start of a control interval, where
+the fast modes they excite decay; such intervals are split into parts that double in
+length from the jump, the others into equal parts.
+
 Every existing interval boundary is kept, so waypoints stay where they were. The number
 of parts ``m`` of an interval with mismatch ``e`` assumes the mismatch falls as ``h^2``
 (the lowest order measured on the bundled problems, where fast modes of the kite are
@@ -63,25 +73,48 @@ class SplitGrid:
         return np.bincount(self.parent)[self.parent]
 
 
-def split_counts(errors: np.ndarray, tolerance: float, max_split: int) -> np.ndarray:
-    """Parts to split each interval into: 1 where ``errors <= tolerance``, else
-    ``ceil((e / tolerance) ** (1 / ASSUMED_ORDER))`` within ``[2, max_split]``."""
+def split_counts(
+    errors: np.ndarray, tolerance: float, max_split: int, graded: np.ndarray | None = None
+) -> np.ndarray:
+    """Parts to split each interval into: 1 where ``errors <= tolerance``, else enough
+    for the (shortest) part to meet the tolerance if the mismatch falls as
+    ``h^ASSUMED_ORDER``, within ``[2, max_split]``: ``ceil(r)`` equal parts, or for a
+    ``graded`` interval (see :func:`split_grid`) ``ceil(log2(r + 1))`` graded ones, with
+    ``r = (e / tolerance) ** (1 / ASSUMED_ORDER)``."""
     e = np.asarray(errors, float)
-    need = np.ceil((np.maximum(e, tolerance) / tolerance) ** (1.0 / ASSUMED_ORDER))
+    r = (np.maximum(e, tolerance) / tolerance) ** (1.0 / ASSUMED_ORDER)
+    need = np.ceil(r - 1e-12)
+    if graded is not None:
+        need = np.where(graded, np.ceil(np.log2(r + 1.0) - 1e-12), need)
     m = np.clip(need, 2, max_split).astype(int)
     return np.where(e > tolerance, m, 1)
 
 
-def split_grid(fractions: np.ndarray, counts: np.ndarray) -> SplitGrid:
-    """Split interval ``k`` of ``fractions`` into ``counts[k]`` equal parts."""
+def split_grid(fractions: np.ndarray, counts: np.ndarray, graded: np.ndarray | None = None) -> SplitGrid:
+    """Split interval ``k`` of ``fractions`` into ``counts[k]`` parts: equal ones, or
+    where ``graded[k]`` parts doubling in length from the interval's start (edges at
+    ``(2^i - 1) / (2^m - 1)``), short where a decision jumps and the fast modes it
+    excites decay."""
     fr, par, a, b = [], [], [], []
     for k, (f, m) in enumerate(zip(fractions, counts, strict=True)):
-        for i in range(int(m)):
-            fr.append(f / m)
+        m = int(m)
+        if graded is not None and graded[k] and m > 1:
+            edges = (2.0 ** np.arange(m + 1) - 1.0) / (2.0**m - 1.0)
+        else:
+            edges = np.arange(m + 1) / m
+        for i in range(m):
+            fr.append(f * (edges[i + 1] - edges[i]))
             par.append(k)
-            a.append(i / m)
-            b.append((i + 1) / m)
+            a.append(edges[i])
+            b.append(edges[i + 1])
     return SplitGrid(np.asarray(fr), np.asarray(par, dtype=int), np.asarray(a), np.asarray(b))
+
+
+def control_starts(tr: Transcription) -> np.ndarray:
+    """Whether each interval of ``tr`` starts a control interval (where the
+    piecewise-constant decisions jump)."""
+    c = tr.control_of
+    return np.concatenate([[True], c[1:] != c[:-1]])
 
 
 def refined_guess(old: Transcription, nodes: Guess, new: Transcription, grid: SplitGrid) -> Guess:
@@ -112,26 +145,30 @@ def refined_multipliers(
     """IPOPT's ``(lam_x, lam_g)`` of ``old`` mapped to ``new`` (a split of ``old``).
 
     Collocation multipliers divided by their quadrature weight are interpolated over the
-    parent's points (they approximate the costate); multipliers of bounds on nodes,
-    decisions and outputs are interpolated and divided by the number of parts (they
-    scale with the interval length); continuity multipliers are interpolated between
+    parent's points (they approximate the costate); multipliers of bounds on nodes and
+    outputs are interpolated and scaled by the part's share of its parent (they scale
+    with the interval length), those of decisions divided by the number of control intervals
+    the parent's is split into; continuity multipliers are interpolated between
     the parent's ends; the others are copied.
     """
     lam_x, lam_g = (np.asarray(a, float).ravel() for a in multipliers)
     d, nx, pts, W = new.d, new.nx, new.scheme.points, new.scheme.W
-    parts = grid.parts
+    length = grid.end - grid.start  # of each new interval, as a fraction of its parent's
     s_nodes = lambda q: grid.start[q] + (grid.end[q] - grid.start[q]) * pts  # noqa: E731
 
     out_x = np.zeros(new.n_w)
     if new.T_index is not None:
         out_x[new.T_index] = lam_x[old.T_index]
     out_x[new.XN_index] = lam_x[old.XN_index]
+    # a decision's bound multiplier is shared among the control intervals made of its own
+    old_group = old.control_of[grid.parent]
+    shares = np.array([len(set(new.control_of[old_group == g])) for g in range(old_group.max() + 1)])
     for q, k in enumerate(grid.parent):
         parent = lam_x[old.X_index[k]].T  # (d + 1, nx)
         for j, s in enumerate(s_nodes(q)):
-            out_x[new.X_index[q][:, j]] = _interp_points(parent, pts, s) / parts[q]
+            out_x[new.X_index[q][:, j]] = _interp_points(parent, pts, s) * length[q]
         if new.nv:
-            out_x[new.V_index[q]] = lam_x[old.V_index[k]] / parts[q]
+            out_x[new.V_index[q]] = lam_x[old.V_index[k]] / shares[old_group[q]]
 
     old_blocks = {b.name: b for b in old.blocks}
     out_g = np.zeros(new.lbg.size)
@@ -155,7 +192,7 @@ def refined_multipliers(
             src = src.reshape(old.N, d, nb) / W[None, :, None]
             for q, k in enumerate(grid.parent):
                 for j, s in enumerate(s_nodes(q)[1:]):
-                    vals = W[j] * _interp_points(src[k], pts[1:], s) / parts[q]
+                    vals = W[j] * _interp_points(src[k], pts[1:], s) * length[q]
                     dst[(q * d + j) * nb : (q * d + j + 1) * nb] = vals
         else:
             if ob.size != b.size:
@@ -203,12 +240,13 @@ def refine(solution: Any, refinement: Refinement | None = None) -> Any:
         if errors.max() <= ref.tolerance:
             reason = f"every interval within {ref.tolerance:g}"
             break
-        counts = split_counts(errors, ref.tolerance, ref.max_split)
+        graded = control_starts(tr) if ref.hold_controls else None
+        counts = split_counts(errors, ref.tolerance, ref.max_split, graded)
         if counts.sum() > ref.max_intervals:
             reason = f"the next grid ({counts.sum()} intervals) exceeds max_intervals = {ref.max_intervals}"
             log.warning("refinement stopped: %s", reason)
             break
-        tries = solve_split(sol, counts)
+        tries = solve_split(sol, counts, hold_controls=ref.hold_controls, graded=graded, whole_horizon=False)
         for extra in tries[:-1]:
             history.append(_pass_record(extra, extra.transcription))
             stages += _stages(extra, extra.transcription, n)
@@ -226,37 +264,58 @@ def refine(solution: Any, refinement: Refinement | None = None) -> Any:
     else:
         if sol.interval_errors is not None and sol.interval_errors.max() <= ref.tolerance:
             reason = f"every interval within {ref.tolerance:g}"
+    if sol is not solution:  # the passes re-simulated interval by interval only
+        sol = replace(sol, resimulation_error=_whole_horizon_error(sol))
     record = {"passes": history, "stopped": reason, "tolerance": ref.tolerance}
-    return _with_totals(sol, totals, stages, solution.problem, refinement=record)
+    # what the declared grid's solve recorded of its own start stays on the result
+    carried = {k: solution.stats[k] for k in ("coarse_start",) if k in solution.stats}
+    return _with_totals(sol, totals, stages, solution.problem, refinement=record, **carried)
 
 
-def solve_split(solution: Any, counts: np.ndarray, *, uniform: bool = False) -> list[Any]:
+def solve_split(
+    solution: Any,
+    counts: np.ndarray,
+    *,
+    uniform: bool = False,
+    hold_controls: bool = False,
+    graded: np.ndarray | None = None,
+    whole_horizon: bool = True,
+) -> list[Any]:
     """Solve ``solution``'s problem again with interval ``k`` split into ``counts[k]``
     equal parts, warm-started from the mapped solution and multipliers.
 
     If that warm start fails, the problem is solved again from the mapped solution
     through the declared homotopy. Returns every solve made (the last one is the
     result). ``uniform``: the split grid is declared uniform (``grid = None``), as when
-    a uniform coarse grid is split evenly.
+    a uniform coarse grid is split evenly. ``hold_controls``: the parts of an interval
+    share its decisions (:attr:`~laksa_ocp.ocp.spec.Collocation.control_index`);
+    ``graded``: the intervals split into parts graded from their start
+    (:func:`split_grid`). ``whole_horizon``: re-simulate the solutions over the whole
+    horizon too, not only interval by interval.
     """
     from .solve import solve
 
     tr = solution.transcription
-    grid = split_grid(tr.fractions, counts)
+    grid = split_grid(tr.fractions, counts, graded)
     fractions = None if uniform else tuple(grid.fractions)
-    new_tr = tr.on_grid(replace(tr.spec.collocation, intervals=len(grid.fractions), grid=fractions))
+    controls = tuple(int(c) for c in tr.control_of[grid.parent]) if hold_controls else None
+    collocation = replace(
+        tr.spec.collocation, intervals=len(grid.fractions), grid=fractions, control_index=controls
+    )
+    new_tr = tr.on_grid(collocation)
     guess = refined_guess(tr, solution.nodes, new_tr, grid)
     lam = None
     if solution.multipliers is not None:
         lam = refined_multipliers(tr, solution.multipliers, new_tr, grid)
-    out = [solve(new_tr, guess, multipliers=lam)]
+    check = True if whole_horizon else "intervals"
+    out = [solve(new_tr, guess, multipliers=lam, resimulation=check)]
     if not out[-1].success and lam is not None:
         log.warning(
             "warm start on %d intervals failed (%s); solving again from the homotopy",
             new_tr.N,
             out[-1].status,
         )
-        out.append(solve(new_tr, guess))
+        out.append(solve(new_tr, guess, resimulation=check))
     return out
 
 
@@ -294,6 +353,16 @@ def _with_totals(sol: Any, totals: dict[str, float], stages: list, problem: str,
     return replace(sol, stats=stats, problem=problem)
 
 
+def _whole_horizon_error(sol: Any) -> float:
+    """``sol``'s mismatch flying its whole horizon open loop (``inf`` if CVODES fails)."""
+    from .solve import resimulate
+
+    try:
+        return resimulate(sol.transcription, sol.nodes)[0]
+    except RuntimeError:
+        return float("inf")
+
+
 def _pass_record(sol: Any, tr: Transcription) -> dict[str, Any]:
     return {
         "intervals": tr.N,
@@ -302,13 +371,14 @@ def _pass_record(sol: Any, tr: Transcription) -> dict[str, Any]:
         "solve_s": float(sol.stats.get("solve_s", math.nan)),
         "status": sol.status,
         "objective": float(sol.objective),
+        "period_s": float(sol.period),
     }
 
 
 def _stages(sol: Any, tr: Transcription, refinement_pass: int = 0) -> list[dict[str, Any]]:
     """The IPOPT runs of one solve, labelled with the grid and the refinement pass
-    (0: the solve on the declared grid)."""
-    return [{**st, "intervals": tr.N, "pass": refinement_pass} for st in sol.stats.get("stages", [])]
+    (0: the solve on the declared grid), unless already labelled (a coarse start's)."""
+    return [{"intervals": tr.N, "pass": refinement_pass, **st} for st in sol.stats.get("stages", [])]
 
 
 def _accumulate(totals: dict[str, float], sol: Any) -> None:

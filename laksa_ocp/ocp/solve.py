@@ -110,6 +110,7 @@ class OcpSolution:
         if tr is not None:
             extra = {
                 "fractions": tr.fractions,
+                "control_index": tr.control_of,
                 "degree": tr.d,
                 "scheme": tr.spec.collocation.scheme,
                 "state_names": np.asarray(tr.state_names),
@@ -447,14 +448,16 @@ def solve(
     tr: Transcription,
     guess: Guess,
     *,
-    resimulation: bool = True,
+    resimulation: bool | str = True,
     multipliers: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> OcpSolution:
     """Solve, re-simulate and package the result (never raises on a failed solve:
     ``success`` is false and the last iterate and worst violations are kept).
 
-    ``multipliers``: warm start from them instead of running the homotopy (see
-    :func:`solve_transcription`)."""
+    ``resimulation``: ``True`` checks interval by interval and over the whole horizon,
+    ``"intervals"`` interval by interval only (``resimulation_error`` stays ``nan``),
+    ``False`` neither. ``multipliers``: warm start from them instead of running the
+    homotopy (see :func:`solve_transcription`)."""
     w, stats, build = solve_transcription(tr, guess, multipliers=multipliers)
     nodes = tr.unpack(w)
     status = str(stats.get("return_status", "unknown"))
@@ -469,7 +472,8 @@ def solve(
         try:
             local, ends = resimulate(tr, nodes, restart=True)
             per_interval = interval_mismatch(tr, nodes, ends)
-            err, _ = resimulate(tr, nodes)
+            if resimulation != "intervals":
+                err, _ = resimulate(tr, nodes)
         except RuntimeError:
             err = local = float("inf")
     info = {

@@ -11,6 +11,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 SCHEMES = ("radau", "legendre")
 #: forms of the dynamics a transcription can collocate (see :attr:`OcpSpec.dynamics`)
 DYNAMICS_FORMS = ("implicit", "explicit")
@@ -31,12 +33,19 @@ class Collocation:
     grid
         Optional interval lengths as fractions of the horizon (``N`` positive numbers,
         normalised to sum 1); uniform when ``None``.
+    control_index
+        Optional control interval of each collocation interval (``N`` integers from 0,
+        non-decreasing by steps of 0 or 1): consecutive intervals with the same index
+        share one set of decisions, so the decisions are piecewise constant on a coarser
+        grid than the states (mesh refinement that keeps the control parametrisation,
+        see :mod:`laksa_ocp.ocp.refine`). ``None``: one set per interval.
     """
 
     intervals: int = 40
     degree: int = 3
     scheme: str = "radau"
     grid: tuple[float, ...] | None = None
+    control_index: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
@@ -45,6 +54,20 @@ class Collocation:
             raise ValueError("intervals must be >= 1 and degree in 1..9")
         if self.grid is not None and (len(self.grid) != self.intervals or min(self.grid) <= 0):
             raise ValueError("grid must have one positive fraction per interval")
+        if self.control_index is not None:
+            c = np.asarray(self.control_index)
+            steps = np.diff(c)
+            if len(c) != self.intervals or c[0] != 0 or np.any((steps != 0) & (steps != 1)):
+                raise ValueError(
+                    "control_index must give each interval its control interval: "
+                    "N integers from 0, non-decreasing by steps of 0 or 1"
+                )
+
+    def controls(self) -> np.ndarray:
+        """Control interval of each collocation interval, shape ``(N,)``."""
+        if self.control_index is None:
+            return np.arange(self.intervals)
+        return np.asarray(self.control_index, dtype=int)
 
     def fractions(self) -> list[float]:
         """Interval lengths as fractions of the horizon."""
@@ -213,12 +236,17 @@ class Refinement:
     relative mismatch exceeds ``tolerance`` are split into equal parts (at most
     ``max_split``) and the problem is solved again from the previous solution and its
     multipliers. ``passes = 0`` (the default) solves on the declared grid alone.
+    ``hold_controls``: the split intervals keep sharing their parent's decisions, so
+    only the state grid is refined and the control parametrisation (hence the problem
+    being approximated) stays the declared one; otherwise every new interval has its
+    own decisions.
     """
 
     passes: int = 0
     tolerance: float = 1e-4
     max_split: int = 4
     max_intervals: int = 1000
+    hold_controls: bool = False
 
     def __post_init__(self) -> None:
         if self.passes < 0:

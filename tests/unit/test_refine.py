@@ -28,6 +28,7 @@ from laksa_ocp.ocp import (
 )
 from laksa_ocp.ocp.collocation import guess_from_samples
 from laksa_ocp.ocp.refine import (
+    control_starts,
     grid_continuation,
     refined_guess,
     refined_multipliers,
@@ -90,6 +91,24 @@ def test_split_counts_and_grid():
     new = np.cumsum(g.fractions)
     assert all(np.min(np.abs(new - b)) < 1e-15 for b in old)
     assert np.allclose(g.end - g.start, 1.0 / g.parts)
+
+
+def test_graded_split_starts_short_at_a_control_jump():
+    tol = 1e-4
+    errors = np.array([9e-4, 9e-4, 5.9e-3, 5.9e-3, 5e-5])
+    graded = np.array([True, False, True, False, True])
+    # graded: the first part, 1 / (2^m - 1) of the interval, meets the tolerance at
+    # order 2: 2^m - 1 >= sqrt(e / tol), so 2 parts for 9e-4 (3 equal ones otherwise)
+    # and 4 for 5.9e-3 (the cap of 4 equal ones, 8 uncapped)
+    assert split_counts(errors, tol, 4, graded).tolist() == [2, 3, 4, 4, 1]
+    assert split_counts(errors, tol, 8).tolist() == [3, 3, 8, 8, 1]
+    g = split_grid(np.array([0.6, 0.4]), np.array([3, 2]), np.array([True, False]))
+    np.testing.assert_allclose(g.fractions, [0.6 / 7, 1.2 / 7, 2.4 / 7, 0.2, 0.2], rtol=1e-14)
+    np.testing.assert_allclose(g.start, [0, 1 / 7, 3 / 7, 0, 0.5], rtol=1e-14)
+    np.testing.assert_allclose(g.end, [1 / 7, 3 / 7, 1, 0.5, 1], rtol=1e-14)
+    held = Collocation(intervals=5, control_index=(0, 0, 1, 2, 2))
+    tr = Transcription(CHIRP, np.zeros(0), replace(spec(5), collocation=held))
+    assert control_starts(tr).tolist() == [True, False, True, True, False]
 
 
 def test_refined_guess_is_the_old_polynomial(coarse):
@@ -201,6 +220,11 @@ def test_grid_continuation_reaches_the_fine_grid_optimum():
     assert [st["intervals"] for st in fine.stats["stages"]] == [5, 10]
     assert fine.stats["iterations"] == coarse.stats["iterations"] + fine.stats["stages"][-1]["iterations"]
     assert fine.stats["stages"][-1]["iterations"] < direct.stats["iterations"]
+    # refining it keeps the record of its coarse start
+    refined = refine(fine, Refinement(passes=1, tolerance=1e-9))
+    assert refined.transcription.N > 10
+    assert refined.stats["coarse_start"] == fine.stats["coarse_start"]
+    assert [st["intervals"] for st in refined.stats["stages"]] == [5, 10, refined.transcription.N]
 
 
 def test_coarse_intervals_must_divide_the_grid(tmp_path):
@@ -236,3 +260,68 @@ def test_on_grid_shares_the_point_kernels_and_gives_the_same_derivatives(coarse)
     np.testing.assert_allclose(
         np.asarray(j_shared(w, p)[1]), np.asarray(j_fresh(w, p)[1]), rtol=1e-13, atol=1e-13
     )
+
+
+def test_control_index_is_checked(tmp_path):
+    assert Collocation(intervals=4, control_index=(0, 0, 1, 1)).controls().tolist() == [0, 0, 1, 1]
+    assert Collocation(intervals=3).controls().tolist() == [0, 1, 2]
+    for bad in [(0, 2, 2), (1, 1, 2), (0, 1), (0, 1, 0)]:
+        with pytest.raises(ValueError, match="control_index"):
+            Collocation(intervals=3, control_index=bad)
+    f = tmp_path / "hold.toml"
+    f.write_text('extends = "kite_flex/pumping_cycle"\n[ocp.refinement]\nhold_controls = "yes"\n')
+    with pytest.raises(ProblemError, match=r"hold\.toml.*ocp\.refinement\.hold_controls"):
+        lk.load_problem(f)
+    f.write_text('extends = "kite_flex/pumping_cycle"\n[ocp.refinement]\nhold_controls = true\n')
+    assert lk.load_problem(f).ocp.spec.refinement.hold_controls
+
+
+def test_shared_decisions_get_the_exact_derivatives(coarse):
+    """On a grid whose intervals share decisions, the structured Hessian and Jacobian
+    (assembled interval by interval and summed into the shared columns) equal CasADi's
+    derivatives of the whole NLP."""
+    coll = Collocation(intervals=6, degree=3, grid=(1, 1, 2, 1, 1, 2), control_index=(0, 0, 0, 1, 2, 2))
+    tr = coarse.transcription.on_grid(coll)
+    n_decisions = tr.n_w - tr.N * tr.nx * (tr.d + 1) - tr.nx
+    assert n_decisions == 3 * tr.nv
+    rng = np.random.default_rng(5)
+    w, lam_g = rng.normal(size=tr.n_w), rng.normal(size=tr.lbg.size)
+    p = tr.parameters(0.7, 2.0, rng.normal(size=tr.n_w))
+    x, g, f = tr.nlp["x"], tr.nlp["g"], tr.nlp["f"]
+    lag = 1.3 * f + ca.dot(ca.DM(lam_g), g)
+    exact = ca.Function("h", [x, tr.nlp["p"]], [ca.triu(ca.hessian(lag, x)[0]), ca.jacobian(g, x)])
+    h_ad, j_ad = (np.asarray(a) for a in exact(w, p))
+    h_structured = np.asarray(tr.structured_hessian()(w, p, 1.3, lam_g))
+    np.testing.assert_allclose(h_structured, h_ad, rtol=1e-11, atol=1e-11)
+    j_structured = np.asarray(tr.structured_jacobian()(w, p)[1])
+    np.testing.assert_allclose(j_structured, j_ad, rtol=1e-12, atol=1e-12)
+    # the unpacked decisions repeat within a control interval
+    V = tr.unpack(w).V
+    assert np.array_equal(V[0], V[2]) and np.array_equal(V[4], V[5]) and not np.array_equal(V[2], V[3])
+
+
+def test_held_refinement_refines_the_states_and_keeps_the_decisions(coarse):
+    """With ``hold_controls`` the split intervals share their parent's decision: the
+    grid meets the tolerance, the NLP keeps the coarse grid's 10 decisions, and the
+    objective converges (the problem approximated, piecewise-constant controls on the
+    10 intervals, stays the same), where refining the controls too changes it by the
+    O(h^2) of the control parametrisation."""
+    tol = 1e-6
+    held = refine(coarse, Refinement(passes=6, tolerance=tol, hold_controls=True))
+    tr = held.transcription
+    assert held.success and held.interval_errors.max() <= tol, held.stats["refinement"]
+    assert tr.N > 20 and tr.control_of[-1] == 9
+    assert tr.n_w - tr.N * tr.nx * (tr.d + 1) - tr.nx == 10 * tr.nv
+    V = held.nodes.V[:, 0]
+    for c in range(10):
+        assert np.ptp(V[tr.control_of == c]) == 0.0
+    # the whole horizon re-simulates about as well as each interval (a stable problem;
+    # 2.4e-6 measured, the interval errors add up)
+    assert held.resimulation_error < 10 * tol
+    finer = refine(held, Refinement(passes=6, tolerance=tol / 100, hold_controls=True))
+    assert finer.success and finer.interval_errors.max() <= tol / 100
+    free = refine(coarse, Refinement(passes=6, tolerance=tol))
+    change_held = abs(finer.objective / held.objective - 1)
+    change_free = abs(free.objective / held.objective - 1)
+    # measured: 1.5e-6 held (the discretisation error of the tolerance), 1.2e-2 free
+    assert change_held < 1e-5 and change_free > 100 * change_held, (change_held, change_free)
