@@ -8,8 +8,10 @@ C compiler's when a problem compiles its derivative kernels (``[ocp.solver] comp
 compiled kernels are cached (see ``laksa_ocp.ocp.native``), so a second run of the same
 problem does not compile again.
 
-With mesh refinement (``[ocp.refinement]`` or ``--refine N``) the sizes are those of
-the final grid, iterations and times add up over the passes, and ``grid`` lists the
+With mesh refinement (``[ocp.refinement]`` or ``--refine N``) the problem is solved on
+its declared grid first, and that result is printed on its own line (``declared``);
+then the refinement runs, and the next line gives the refined solution: the sizes of
+the final grid, iterations and times added up over both, and ``grid`` listing the
 interval counts pass by pass.
 
 Run: ``python bench/bench_ocp.py [problem ...] [--intervals N] [--refine N]``
@@ -20,8 +22,10 @@ from __future__ import annotations
 import argparse
 import resource
 import time
+from dataclasses import replace
 
 import laksa_ocp as lk
+from laksa_ocp.ocp import refine as refine_solution
 from laksa_ocp.resources import bundled_problems
 
 
@@ -35,13 +39,26 @@ def children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def bench(name: str, intervals: int | None, refine: int | None = None) -> dict:
+def bench(name: str, intervals: int | None, refine: int | None = None) -> list[dict]:
+    """Rows of the table: the declared grid's solve, then (with refinement) the
+    refined solution, whose times include the declared grid's."""
     prob = lk.load_problem(name)
+    passes = prob.ocp.spec.refinement.passes if refine is None else refine
     t0 = time.perf_counter()
-    cpu0, child0 = time.process_time(), children_cpu()
-    sol = prob.solve(intervals=intervals, refine=refine)
-    wall = time.perf_counter() - t0
-    cpu = time.process_time() - cpu0 + children_cpu() - child0
+    cpu0 = time.process_time() + children_cpu()
+
+    def measured(sol) -> dict:
+        return row(name, sol, time.perf_counter() - t0, time.process_time() + children_cpu() - cpu0)
+
+    sol = prob.solve(intervals=intervals, refine=0)
+    rows = [measured(sol)]
+    if passes > 0 and sol.success:
+        rows[0]["problem"] += " (declared)"
+        rows.append(measured(refine_solution(sol, replace(prob.ocp.spec.refinement, passes=passes))))
+    return rows
+
+
+def row(name: str, sol, wall: float, cpu: float) -> dict:
     st = sol.stats
     return {
         "problem": name,
@@ -65,6 +82,23 @@ def bench(name: str, intervals: int | None, refine: int | None = None) -> dict:
     }
 
 
+def print_row(r: dict, refined: bool) -> None:
+    """One problem's line and its IPOPT runs (on a refined row, the passes' only)."""
+    print(
+        f"{r['problem']:32s} {'yes' if r['success'] else 'NO':3s} {r['variables']:6d} "
+        f"{r['constraints']:6d} {r['build_s']:8.2f} {r['iterations']:5d} {r['solve_s']:8.2f} "
+        f"{r['total_wall_s']:8.2f} {r['total_cpu_s']:7.2f} {r['objective']:11.5g} "
+        f"{r['period_s']:9.3f} {r['interval_error']:9.2e} {r['resimulation_error']:9.2e} "
+        f"{r['peak_rss_mb']:7.0f}  {r['grid']}"
+    )
+    for s in r["stages"]:
+        if refined and not s.get("pass"):
+            continue
+        grid = f", {s['intervals']} intervals" if "intervals" in s else ""
+        what = f"refinement pass {s['pass']}" if s.get("pass") else f"stage s={s['s']:g}"
+        print(f"    {what} ({s['horizon']}{grid}): {s['status']}, {s['iterations']} it, {s['solve_s']:.2f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("problems", nargs="*")
@@ -78,21 +112,8 @@ def main() -> None:
         f"{'interval':>9s} {'horizon':>9s} {'RSS MB':>7s}  grid"
     )
     for name in names:
-        r = bench(name, args.intervals, args.refine)
-        print(
-            f"{r['problem']:32s} {'yes' if r['success'] else 'NO':3s} {r['variables']:6d} "
-            f"{r['constraints']:6d} {r['build_s']:8.2f} {r['iterations']:5d} {r['solve_s']:8.2f} "
-            f"{r['total_wall_s']:8.2f} {r['total_cpu_s']:7.2f} {r['objective']:11.5g} "
-            f"{r['period_s']:9.3f} {r['interval_error']:9.2e} {r['resimulation_error']:9.2e} "
-            f"{r['peak_rss_mb']:7.0f}  {r['grid']}"
-        )
-        for s in r["stages"]:
-            grid = f", {s['intervals']} intervals" if "intervals" in s else ""
-            what = f"refinement pass {s['pass']}" if s.get("pass") else f"stage s={s['s']:g}"
-            print(
-                f"    {what} ({s['horizon']}{grid}): {s['status']}, "
-                f"{s['iterations']} it, {s['solve_s']:.2f} s"
-            )
+        for n, r in enumerate(bench(name, args.intervals, args.refine)):
+            print_row(r, refined=n > 0)
     print(
         "interval: max relative mismatch re-integrating each interval from its node; "
         "horizon: flying the whole period open loop"

@@ -51,23 +51,35 @@ def test_ap2_problem_declares_the_benchmark():
 @pytest.mark.slow
 def test_ap2_pumping_from_cold_start_through_its_coarse_grid():
     """The declared solve: the homotopy converges with MUMPS from the circle on 20
-    intervals of degree 4, the 40 intervals from it; every declared bound holds, the
-    period closes with one turn of the heading, and the mean power is within 5 % of
+    intervals of degree 4, the 40 intervals from it; the mean power is within 5 % of
     awebox's 4794.29 W on the same grid (the benchmark's criterion) and within the
-    regression band of both grids."""
+    regression band of both grids. Then the state grid is refined with the 40
+    piecewise-constant decisions held: every interval re-integrates within 1e-4, the
+    power stays within 5 % of awebox's, every declared bound holds and the period
+    closes with one turn of the heading."""
     prob = lk.load_problem(AP2)
     sol = prob.solve()
     assert sol.success, sol.summary()
-    assert sol.transcription.N == 40
-    assert_ocp_bounds_hold(prob, sol)
-    assert_loop_closes(prob, sol)  # psi winds -1 turn (declared), the rest closes
     expected = prob.ocp.expected
-    assert sol.objective == pytest.approx(4794.29, rel=0.05)
-    assert sol.objective == pytest.approx(expected["objective"], rel=expected["rel_tol"])
-    assert sol.period == pytest.approx(expected["period"], rel=expected["rel_tol"])
+    declared, *passes = sol.stats["refinement"]["passes"]
+    assert declared["intervals"] == 40 and declared["status"] == "Solve_Succeeded"
+    assert declared["objective"] == pytest.approx(4794.29, rel=0.05)
+    assert declared["objective"] == pytest.approx(expected["objective"], rel=expected["rel_tol"])
+    assert declared["period_s"] == pytest.approx(expected["period"], rel=expected["rel_tol"])
     coarse = sol.stats["coarse_start"]
     assert coarse["intervals"] == 20 and coarse["status"] == "Solve_Succeeded"
     assert coarse["objective"] == pytest.approx(expected["objective_20"], rel=expected["rel_tol"])
     grids = [st["intervals"] for st in sol.stats["stages"]]
-    assert grids[0] == 20 and grids[-1] == 40
+    assert grids[0] == 20 and 40 in grids and grids[-1] == sol.transcription.N
     assert sol.stats["iterations"] == sum(st["iterations"] for st in sol.stats["stages"])
+    # the refined solution: the benchmark's 40 decisions, the dynamics resolved
+    tr = sol.transcription
+    assert tr.N > 40 and tr.control_of[-1] == 39
+    assert sol.interval_errors.max() <= 1e-4, sol.stats["refinement"]
+    assert sol.stats["refinement"]["stopped"].startswith("every interval within")
+    assert_ocp_bounds_hold(prob, sol)
+    assert_loop_closes(prob, sol)  # psi winds -1 turn (declared), the rest closes
+    assert sol.objective == pytest.approx(4794.29, rel=0.05)
+    assert sol.objective == pytest.approx(expected["objective_refined"], rel=expected["rel_tol"])
+    assert sol.period == pytest.approx(expected["period_refined"], rel=expected["rel_tol"])
+    assert passes and all(p["status"] == "Solve_Succeeded" for p in passes)
