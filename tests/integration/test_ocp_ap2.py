@@ -1,8 +1,9 @@
 """The Ampyx AP2 pumping-cycle benchmark (``kite_flex/ap2_pumping``) from its cold start.
 
 The declared solve (the homotopy on 20 intervals of degree 4, then the 40 intervals
-warm-started: about 28 s, plus about 30 s the first time to compile the derivative
-kernels) runs under ``pytest -m slow``: its regression values are among several nearby
+warm-started, then the state grid refined with the 40 decisions held: about 47 s, plus
+about 30 s the first time to compile the derivative kernels) runs under
+``pytest -m slow``: its regression values are among several nearby
 local optima, and which one IPOPT reaches depends on rounding (MUMPS ordering, BLAS
 build), so it is not part of the default run. The
 default run checks the pieces it is built from (the circular cold start, the
