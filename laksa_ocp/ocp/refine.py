@@ -18,7 +18,7 @@ With ``hold_controls`` the parts of a split interval share its decisions
 the control parametrisation stays the declared one, so the passes converge to the
 optimum of the declared problem with the dynamics resolved, instead of moving to a new
 optimum with more control freedom (on the AP2 benchmark, refining the controls too
-jumped between local optima; holding them moved the power by 0.8 %). The mismatch is
+jumped between local optima; holding them moved the power by 0.3 %). The mismatch is
 then largest just after the decisions jump, at the start of a control interval, where
 the fast modes they excite decay; such intervals are split into parts that double in
 length from the jump, the others into equal parts.
