@@ -1,7 +1,11 @@
-"""Execute every tutorial notebook (committed without outputs) top to bottom."""
+"""Execute every tutorial notebook (committed without outputs) top to bottom.
+
+A notebook whose metadata holds ``"laksa_ocp": {"slow": true}`` (the AP2 benchmark, about
+three minutes) runs under ``pytest -m slow``."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -12,7 +16,12 @@ nbclient = pytest.importorskip("nbclient")
 NOTEBOOKS = sorted((Path(__file__).parents[2] / "notebooks").glob("*.ipynb"))
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def _param(path: Path):
+    slow = json.loads(path.read_text()).get("metadata", {}).get("laksa_ocp", {}).get("slow", False)
+    return pytest.param(path, id=path.name, marks=[pytest.mark.slow] if slow else [])
+
+
+@pytest.mark.parametrize("path", [_param(p) for p in NOTEBOOKS])
 def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("JUPYTER_PLATFORM_DIRS", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
