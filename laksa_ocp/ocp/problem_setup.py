@@ -44,7 +44,9 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
                                  tolerance = 1e-4 (interval re-simulation mismatch),
                                  max_split = 4, max_intervals = 1000,
                                  hold_controls = false (true: split the state intervals
-                                 only, the decisions stay on the declared grid)
+                                 only, the decisions stay on the declared grid),
+                                 split_target = 1.0 (count the parts for this fraction
+                                 of the tolerance)
     [ocp.expected]               objective = 139.4, rel_tol = 0.01 (regression tests)
 """
 
@@ -342,12 +344,20 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         )
 
     rr = r.sub("refinement", {})
+    split_target = rr.number("split_target", 1.0, positive=True, minimum=0.0)
+    if split_target > 1.0:
+        raise ProblemError(
+            f"split_target = {split_target:g} outside (0, 1] (a fraction of the tolerance)",
+            file=r.file,
+            key=rr.key("split_target"),
+        )
     refinement = Refinement(
         passes=int(rr.number("passes", 0, minimum=0)),
         tolerance=rr.number("tolerance", 1e-4, positive=True, minimum=0.0),
         max_split=int(rr.number("max_split", 4, minimum=2)),
         max_intervals=int(rr.number("max_intervals", 1000, minimum=1)),
         hold_controls=rr.get("hold_controls", bool, False),
+        split_target=split_target,
     )
     rr.finish()
 

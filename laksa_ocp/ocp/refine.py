@@ -241,7 +241,11 @@ def refine(solution: Any, refinement: Refinement | None = None) -> Any:
             reason = f"every interval within {ref.tolerance:g}"
             break
         graded = control_starts(tr) if ref.hold_controls else None
-        counts = split_counts(errors, ref.tolerance, ref.max_split, graded)
+        counts = np.where(
+            errors > ref.tolerance,
+            split_counts(errors, ref.tolerance * ref.split_target, ref.max_split, graded),
+            1,
+        )
         if counts.sum() > ref.max_intervals:
             reason = f"the next grid ({counts.sum()} intervals) exceeds max_intervals = {ref.max_intervals}"
             log.warning("refinement stopped: %s", reason)

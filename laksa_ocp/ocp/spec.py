@@ -239,7 +239,9 @@ class Refinement:
     ``hold_controls``: the split intervals keep sharing their parent's decisions, so
     only the state grid is refined and the control parametrisation (hence the problem
     being approximated) stays the declared one; otherwise every new interval has its
-    own decisions.
+    own decisions. ``split_target``: the parts are counted to bring the mismatch to
+    this fraction of the tolerance (below 1 where the assumed ``h^2`` decay is
+    optimistic, so that one pass is enough instead of several).
     """
 
     passes: int = 0
@@ -247,6 +249,7 @@ class Refinement:
     max_split: int = 4
     max_intervals: int = 1000
     hold_controls: bool = False
+    split_target: float = 1.0
 
     def __post_init__(self) -> None:
         if self.passes < 0:
@@ -257,6 +260,8 @@ class Refinement:
             raise ValueError("refinement max_split must be >= 2")
         if self.max_intervals < 1:
             raise ValueError("refinement max_intervals must be >= 1")
+        if not 0 < self.split_target <= 1:
+            raise ValueError("refinement split_target must be in (0, 1]")
 
 
 @dataclass(frozen=True)

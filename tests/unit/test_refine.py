@@ -204,7 +204,22 @@ def test_refinement_section_is_checked(tmp_path):
         lk.load_problem(f)
     f.write_text('extends = "kite_flex/pumping_cycle"\n[ocp.refinement]\npasses = 2\ntolerance = 1e-5\n')
     r = lk.load_problem(f).ocp.spec.refinement
-    assert (r.passes, r.tolerance, r.max_split) == (2, 1e-5, 4)
+    assert (r.passes, r.tolerance, r.max_split, r.split_target) == (2, 1e-5, 4, 1.0)
+    for bad in ("1.5", "0"):
+        f.write_text(f'extends = "kite_flex/pumping_cycle"\n[ocp.refinement]\nsplit_target = {bad}\n')
+        with pytest.raises(ProblemError, match=r"bad\.toml.*ocp\.refinement\.split_target.*outside"):
+            lk.load_problem(f)
+
+
+def test_split_target_counts_more_parts_in_one_pass(coarse):
+    """Counting the parts for a quarter of the tolerance splits about twice as finely in
+    a pass (sqrt(4) at the assumed order 2): more intervals, a smaller mismatch (measured
+    26 intervals at 1.5e-5 against 43 at 3.0e-6)."""
+    tol = 1e-4
+    plain = refine(coarse, Refinement(passes=1, tolerance=tol, max_split=16))
+    target = refine(coarse, Refinement(passes=1, tolerance=tol, max_split=16, split_target=0.25))
+    assert target.transcription.N > 1.4 * plain.transcription.N
+    assert target.interval_errors.max() < 0.5 * plain.interval_errors.max()
 
 
 def test_grid_continuation_reaches_the_fine_grid_optimum():
