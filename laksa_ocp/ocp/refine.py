@@ -74,15 +74,20 @@ class SplitGrid:
 
 
 def split_counts(
-    errors: np.ndarray, tolerance: float, max_split: int, graded: np.ndarray | None = None
+    errors: np.ndarray,
+    tolerance: float,
+    max_split: int,
+    graded: np.ndarray | None = None,
+    target: float = 1.0,
 ) -> np.ndarray:
     """Parts to split each interval into: 1 where ``errors <= tolerance``, else enough
-    for the (shortest) part to meet the tolerance if the mismatch falls as
+    for the (shortest) part to reach ``target * tolerance`` if the mismatch falls as
     ``h^ASSUMED_ORDER``, within ``[2, max_split]``: ``ceil(r)`` equal parts, or for a
     ``graded`` interval (see :func:`split_grid`) ``ceil(log2(r + 1))`` graded ones, with
-    ``r = (e / tolerance) ** (1 / ASSUMED_ORDER)``."""
+    ``r = (e / (target * tolerance)) ** (1 / ASSUMED_ORDER)``."""
     e = np.asarray(errors, float)
-    r = (np.maximum(e, tolerance) / tolerance) ** (1.0 / ASSUMED_ORDER)
+    aim = target * tolerance
+    r = (np.maximum(e, aim) / aim) ** (1.0 / ASSUMED_ORDER)
     need = np.ceil(r - 1e-12)
     if graded is not None:
         need = np.where(graded, np.ceil(np.log2(r + 1.0) - 1e-12), need)
@@ -241,11 +246,7 @@ def refine(solution: Any, refinement: Refinement | None = None) -> Any:
             reason = f"every interval within {ref.tolerance:g}"
             break
         graded = control_starts(tr) if ref.hold_controls else None
-        counts = np.where(
-            errors > ref.tolerance,
-            split_counts(errors, ref.tolerance * ref.split_target, ref.max_split, graded),
-            1,
-        )
+        counts = split_counts(errors, ref.tolerance, ref.max_split, graded, ref.split_target)
         if counts.sum() > ref.max_intervals:
             reason = f"the next grid ({counts.sum()} intervals) exceeds max_intervals = {ref.max_intervals}"
             log.warning("refinement stopped: %s", reason)

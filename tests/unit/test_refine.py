@@ -102,6 +102,8 @@ def test_graded_split_starts_short_at_a_control_jump():
     # and 4 for 5.9e-3 (the cap of 4 equal ones, 8 uncapped)
     assert split_counts(errors, tol, 4, graded).tolist() == [2, 3, 4, 4, 1]
     assert split_counts(errors, tol, 8).tolist() == [3, 3, 8, 8, 1]
+    # counted for a quarter of the tolerance: twice the ratio, and still 1 within it
+    assert split_counts(errors, tol, 16, target=0.25).tolist() == [6, 6, 16, 16, 1]
     g = split_grid(np.array([0.6, 0.4]), np.array([3, 2]), np.array([True, False]))
     np.testing.assert_allclose(g.fractions, [0.6 / 7, 1.2 / 7, 2.4 / 7, 0.2, 0.2], rtol=1e-14)
     np.testing.assert_allclose(g.start, [0, 1 / 7, 3 / 7, 0, 0.5], rtol=1e-14)
