@@ -67,11 +67,6 @@ class SplitGrid:
     start: np.ndarray
     end: np.ndarray
 
-    @property
-    def parts(self) -> np.ndarray:
-        """Number of parts of each new interval's parent."""
-        return np.bincount(self.parent)[self.parent]
-
 
 def split_counts(
     errors: np.ndarray,

@@ -85,12 +85,13 @@ def test_split_counts_and_grid():
     g = split_grid(fr, np.array([2, 1, 3]))
     assert g.fractions.sum() == pytest.approx(1.0, abs=1e-15)
     assert g.parent.tolist() == [0, 0, 1, 2, 2, 2]
-    assert g.parts.tolist() == [2, 2, 1, 3, 3, 3]
     # every old boundary is a new one
     old = np.cumsum(fr)
     new = np.cumsum(g.fractions)
     assert all(np.min(np.abs(new - b)) < 1e-15 for b in old)
-    assert np.allclose(g.end - g.start, 1.0 / g.parts)
+    parts = np.bincount(g.parent)[g.parent]
+    assert parts.tolist() == [2, 2, 1, 3, 3, 3]
+    assert np.allclose(g.end - g.start, 1.0 / parts)  # equal parts of each parent
 
 
 def test_graded_split_starts_short_at_a_control_jump():
