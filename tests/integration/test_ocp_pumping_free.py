@@ -67,7 +67,10 @@ def test_free_pumping_refined_grid_resimulates_within_1e4(free_declared):
     assert sol.interval_errors.max() == pytest.approx(sol.interval_error, rel=1e-12)
     info = sol.stats["refinement"]
     passes = info["passes"]
-    assert passes[0]["intervals"] == 40 and passes[0]["interval_error"] > 1e-2  # 2.4e-2 measured
+    # the declared 40-interval grid misses the tolerance, so the refinement had work to do;
+    # how far it misses depends on the IPOPT path (2.4e-2 and 2.1e-3 on two machines of
+    # one kind), so only the side of the tolerance is asserted
+    assert passes[0]["intervals"] == 40 and passes[0]["interval_error"] > 1e-4
     assert info["stopped"] == "every interval within 0.0001"
     # the 40-interval optimum of the first pass is the unrefined regression value
     ex = prob.ocp.expected
