@@ -1,4 +1,4 @@
-"""Command line: ``laksa-ocp {list,info,trim,stability,simulate,periodic,optimize,floquet}``.
+"""Command line: ``laksa-ocp {list,info,trim,stability,simulate,periodic,optimize,floquet,report}``.
 
 Examples::
 
@@ -7,6 +7,7 @@ Examples::
     laksa-ocp optimize kite_surf/optimal_steering --out results/steering
     laksa-ocp simulate kite_surf/optimal_steering --law results/steering --feedback lqr --periods 10
     laksa-ocp floquet results/steering
+    laksa-ocp report results/pull_up --animate
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .cli_law import add_floquet_parser, add_law_arguments
+from .cli_report import add_report_arguments, add_report_parser, write_run_outputs
 from .exceptions import LaksaError
 from .plotting import write_plots
 from .problems import Problem, load_problem
@@ -138,6 +140,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     )
     if not args.no_plots:
         write_plots(prob.plots, traj, out)
+    write_run_outputs(args, traj, summary, out, prob.plots)
     print(f"Results written to {out.resolve()} (trajectory.npz: SI signals, named; summary.json)")
     return 0 if traj.completed else 3
 
@@ -205,6 +208,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     sol.save(out)
     if not args.no_plots:
         write_plots(prob.plots, sol.trajectory, out)
+    write_run_outputs(args, sol.trajectory, json.loads((out / "summary.json").read_text()), out, prob.plots)
     print(f"Solution written to {out.resolve()} (trajectory.npz, nodes.npz, summary.json)")
     return 0 if sol.success else 3
 
@@ -239,6 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--end", type=float, help="end time (dimensionless tau), overrides the problem")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--no-plots", action="store_true")
+    add_report_arguments(p)
     add_law_arguments(p)
     p.set_defaults(func=cmd_simulate)
     add_floquet_parser(sub)
@@ -258,7 +263,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
     p.add_argument("--no-plots", action="store_true")
+    add_report_arguments(p)
     p.set_defaults(func=cmd_optimize)
+    add_report_parser(sub)
     return parser
 
 

@@ -98,6 +98,7 @@ def _gains(orbit, args):
 def simulate_law(args: argparse.Namespace) -> int:
     """``simulate --law``: fly the saved law, write trajectory, summary and plots."""
     from .cli import _apply_sets
+    from .cli_report import write_run_outputs
     from .ocp.flight import FlightOptions, tracking_run
     from .ocp.optimal_law import OptimalControlLaw, decision_limits
     from .plotting import write_plots
@@ -168,6 +169,7 @@ def simulate_law(args: argparse.Namespace) -> int:
     print(rep.summary())
     if not args.no_plots:
         write_plots(prob.plots, traj, out)
+    write_run_outputs(args, traj, summary, out, prob.plots)
     print(f"Results written to {out.resolve()} (trajectory.npz: SI signals, named; summary.json)")
     return 0 if traj.completed else 3
 

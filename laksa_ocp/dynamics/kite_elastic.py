@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 import casadi as ca
 
 from ..mechanics import aero as aero_mod
+from ..mechanics.drawing import OUTLINE_POINTS, wing_outline
 from ..mechanics.rotations import rot_x, rot_y, rot_z
 from ..mechanics.tether import SLACK_RULES, spring_damper_tension
 from ..mechanics.wind import WIND_TYPES, wind_velocity
@@ -380,7 +381,7 @@ def kite_elastic(
                     kk["F"] = kk["F"] + FB
                     kk["M"] = kk["M"] + ca.cross(g, FB)
                     kk[end] = kk[end] + FB
-        tether_out.append((ca.vertcat(*tensions), ca.vertcat(*strains)))
+        tether_out.append((ca.vertcat(*tensions), ca.vertcat(*strains), ca.vertcat(*[nd[3] for nd in nodes])))
 
     # --- kites: aerodynamics and Newton-Euler --------------------------------------------
     dK, fK = [], []
@@ -475,6 +476,22 @@ def kite_elastic(
         outputs += [
             (Variable(f"{n}_position", "length", f"G of kite {k + 1}, Earth axes", 3), kk["r"]),
             (
+                Variable(
+                    f"{n}_wing_outline",
+                    "length",
+                    f"wing outline of kite {k + 1} for drawing",
+                    3 * OUTLINE_POINTS,
+                ),
+                wing_outline(
+                    kk["r"],
+                    kk["R"],
+                    d["kites"][k]["b"],
+                    d["kites"][k]["c"],
+                    p[f"kite_{k + 1}.height"] / p["reference.length"],
+                    p[f"kite_{k + 1}.tip_height"] / p["reference.length"],
+                ),
+            ),
+            (
                 Variable(f"{n}_velocity", "velocity", f"velocity of G of kite {k + 1}, Earth axes", 3),
                 kk["R"].T @ kk["v"],
             ),
@@ -531,10 +548,19 @@ def kite_elastic(
                 ca.norm_2(TU) / 2,
             ),
         ]
-    for j, (tens, strains) in enumerate(tether_out):
+    for j, (tens, strains, points) in enumerate(tether_out):
         n = f"tether{j + 1}"
         ns = tens.numel()
         outputs += [
+            (
+                Variable(
+                    f"{n}_nodes",
+                    "length",
+                    f"nodes of tether {j + 1}, lower end first, Earth axes",
+                    3 * (ns + 1),
+                ),
+                points,
+            ),
             (
                 Variable(
                     f"{n}_tensions", "force", f"segment tensions of tether {j + 1}, lower end first", ns
