@@ -336,7 +336,7 @@ class Floquet:
 
     @property
     def stable(self) -> bool:
-        """Linearly (orbitally, if autonomous) asymptotically stable: every nontrivial |mu| < 1."""
+        """Linearly (orbitally, if autonomous) asymptotically stable: every nontrivial ``|mu| < 1``."""
         return self.spectral_radius < 1.0
 
     def summary(self) -> str:
