@@ -96,7 +96,9 @@ def test_report_loads_draws_and_follows_the_slider(browser, report_file):
     n_parts = browser.execute_script("return window.laksaReport.stats.drawnParts")
     assert n_parts == 7  # wing, 3 lines, 2 trailing lines, bar
     drawn0, sum0 = _canvas_signature(browser)
-    canvas_px = browser.execute_script("const c = document.getElementById('scene'); return c.width * c.height")
+    canvas_px = browser.execute_script(
+        "const c = document.getElementById('scene'); return c.width * c.height"
+    )
     assert drawn0 > 0.002 * canvas_px  # the scene put ink on the canvas
     assert browser.execute_script("return window.laksaReport.charts()") >= 1
 
@@ -107,7 +109,9 @@ def test_report_loads_draws_and_follows_the_slider(browser, report_file):
     slider = browser.find_element(By.ID, "slider")
     slider.click()
     slider.send_keys(Keys.END)  # the user drags the slider to the end
-    WebDriverWait(browser, 10).until(lambda d: d.execute_script("return window.laksaReport.frame") == n_frames - 1)
+    WebDriverWait(browser, 10).until(
+        lambda d: d.execute_script("return window.laksaReport.frame") == n_frames - 1
+    )
 
     x1, y1 = browser.execute_script("return window.laksaReport.stats.focusScreen")
     # the pull-up climbs the kite several metres: many pixels on screen
