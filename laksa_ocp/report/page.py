@@ -102,8 +102,10 @@ def summary_rows(summary: Mapping[str, Any]) -> list[tuple[str, str]]:
     ):
         if k in stats:
             rows.append((label, fmt(stats[k])))
-    for name, value in summary.get("violations") or []:
-        rows.append((f"violation {name}", fmt(value)))
+    violations = summary.get("violations") or []
+    if violations:  # worst first
+        name, value = violations[0]
+        rows.append((f"worst violation: {name}", fmt(value)))
     return rows
 
 

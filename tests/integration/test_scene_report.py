@@ -190,7 +190,7 @@ def test_summary_rows_and_warnings():
     }
     rows = dict(summary_rows(summary))
     assert rows["converged"] == "False" and rows["IPOPT iterations"] == "3000"
-    assert rows["objective"] == "nan" and rows["violation tension_ground"] == "0.5"
+    assert rows["objective"] == "nan" and rows["worst violation: tension_ground"] == "0.5"
     traj = lk.Trajectory(
         np.arange(2.0), np.zeros((2, 1)), ["x"], 1.0, {}, {}, status="ground_contact", message="hit"
     )
