@@ -153,58 +153,42 @@ _TETHER = "#555555"
 _MASS = "#7570b3"
 
 
+def _line(
+    traj: Trajectory, idx: np.ndarray, label: str, ends: list[str | None], color: str, group: str
+) -> Part:
+    """A straight line between named points (``None``: the ground anchor)."""
+    return Part(label, "line", color, _chain(traj, ends, idx), group=group)
+
+
 def _kite_surf(traj: Trajectory, idx: np.ndarray) -> tuple[list[Part], str, float]:
     bar_ends = _chain(traj, ["position_C+", "position_C-"], idx)
     centre = bar_ends.mean(axis=1, keepdims=True)
     knot = _points(traj, "position_knot", idx)
+    short = np.concatenate([knot, centre, np.zeros_like(centre)], axis=1)  # knot, bar centre, anchor
     parts = _wing(traj, "wing_outline", idx)
     parts += [
-        Part(
-            "leading line A+",
-            "line",
-            _LINE,
-            _chain(traj, ["position_A+", "position_knot"], idx),
-            group="lines",
-        ),
-        Part(
-            "leading line A-",
-            "line",
-            _LINE,
-            _chain(traj, ["position_A-", "position_knot"], idx),
-            group="lines",
-        ),
-        Part(
-            "short line",
-            "line",
-            _LINE,
-            np.concatenate([knot, centre, np.zeros_like(centre)], axis=1),
-            group="lines",
-        ),
-        Part(
-            "trailing line B+",
-            "line",
-            _TRAILING,
-            _chain(traj, ["position_B+", "position_C+"], idx),
-            group="trailing lines",
-        ),
-        Part(
-            "trailing line B-",
-            "line",
-            _TRAILING,
-            _chain(traj, ["position_B-", "position_C-"], idx),
-            group="trailing lines",
-        ),
-        Part("control bar", "line", _BAR, bar_ends, 4.0),
+        _line(traj, idx, f"leading line A{s}", [f"position_A{s}", "position_knot"], _LINE, "lines")
+        for s in "+-"
     ]
+    parts.append(Part("short line", "line", _LINE, short, group="lines"))
+    parts += [
+        _line(
+            traj,
+            idx,
+            f"trailing line B{s}",
+            [f"position_B{s}", f"position_C{s}"],
+            _TRAILING,
+            "trailing lines",
+        )
+        for s in "+-"
+    ]
+    parts.append(Part("control bar", "line", _BAR, bar_ends, 4.0))
     return parts, "position_G", _close_up(parts)
 
 
 def _kite_acrobat(traj: Trajectory, idx: np.ndarray) -> tuple[list[Part], str, float]:
     parts = _wing(traj, "wing_outline", idx)
-    parts += [
-        Part("line A+", "line", _LINE, _chain(traj, [None, "position_A+"], idx), group="lines"),
-        Part("line A-", "line", _LINE, _chain(traj, [None, "position_A-"], idx), group="lines"),
-    ]
+    parts += [_line(traj, idx, f"line A{s}", [None, f"position_A{s}"], _LINE, "lines") for s in "+-"]
     return parts, "position_G", _close_up(parts)
 
 

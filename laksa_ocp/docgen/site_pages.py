@@ -20,7 +20,13 @@ from ..dynamics import MODELS, build_model
 from ..problems import load_problem
 from ..resources import bundled_problems
 from .cli_reference import cli_reference
-from .problem_reference import key_table, keys_from_readers, option_keys, parameter_keys, problem_file_reference
+from .problem_reference import (
+    key_table,
+    keys_from_readers,
+    option_keys,
+    parameter_keys,
+    problem_file_reference,
+)
 
 #: models' pages in this order (then any other registered model)
 MODEL_ORDER = ("kite_surf", "kite_acrobat", "kite_flex", "kite_elastic")
@@ -44,7 +50,7 @@ def model_page(name: str, root: Path) -> str:
         "## Parameter schema (generated)",
         "",
         f"Every key of a `{name}` parameter file, from the model's schema "
-        "(`Model.parameters`): each value is written `{ value = ..., unit = \"...\" }` in the "
+        '(`Model.parameters`): each value is written `{ value = ..., unit = "..." }` in the '
         "unit given (angles may also be given in `deg`).",
         "",
         *key_table(parameter_keys(model)),
@@ -52,7 +58,7 @@ def model_page(name: str, root: Path) -> str:
         "## Build options (generated)",
         "",
         f"The `[model] options` table of a problem file, or the keyword arguments of "
-        f"`build_model(\"{name}\", ...)`, from `{options_class.__name__}`.",
+        f'`build_model("{name}", ...)`, from `{options_class.__name__}`.',
         "",
         "| option | type | default |",
         "|---|---|---|",

@@ -37,7 +37,7 @@ from dataclasses import asdict, dataclass
 import casadi as ca
 
 from ..mechanics import aero as aero_mod
-from ..mechanics.drawing import OUTLINE_POINTS, wing_outline
+from ..mechanics.drawing import wing_outline_output
 from ..mechanics.lagrange import generalized_forces, lagrange_equations, total_derivative
 from ..mechanics.rotations import body_angular_velocity, euler_321, rot_x, rot_y, rot_z, unit_vectors
 from ..mechanics.wind import WIND_TYPES, wind_velocity
@@ -392,16 +392,13 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
         (Variable("position_A+", "length", "point A+, Earth axes", 3), r_Ap),
         (Variable("position_A-", "length", "point A-, Earth axes", 3), r_Am),
         (Variable("rotation_BE", "dimensionless", "R_BE, row-major (body <- Earth)", 9), ca.vec(RBE.T)),
-        (
-            Variable("wing_outline", "length", "wing outline for drawing, Earth axes", 3 * OUTLINE_POINTS),
-            wing_outline(
-                r_G,
-                RBE,
-                d["b"],
-                d["c"],
-                p["kite.height"] / p["lines.length"],
-                p["kite.tip_height"] / p["lines.length"],
-            ),
+        wing_outline_output(
+            r_G,
+            RBE,
+            d["b"],
+            d["c"],
+            p["kite.height"] / p["lines.length"],
+            p["kite.tip_height"] / p["lines.length"],
         ),
         (Variable("kinetic_energy", "energy", "kinetic energy"), T_kin),
         (Variable("potential_energy", "energy", "gravitational potential energy"), U_pot),

@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 import casadi as ca
 
 from ..mechanics import aero as aero_mod
-from ..mechanics.drawing import OUTLINE_POINTS, wing_outline
+from ..mechanics.drawing import wing_outline_output
 from ..mechanics.rotations import rot_x, rot_y, rot_z
 from ..mechanics.tether import SLACK_RULES, spring_damper_tension
 from ..mechanics.wind import WIND_TYPES, wind_velocity
@@ -475,21 +475,15 @@ def kite_elastic(
         TU = kk["TU"]
         outputs += [
             (Variable(f"{n}_position", "length", f"G of kite {k + 1}, Earth axes", 3), kk["r"]),
-            (
-                Variable(
-                    f"{n}_wing_outline",
-                    "length",
-                    f"wing outline of kite {k + 1} for drawing",
-                    3 * OUTLINE_POINTS,
-                ),
-                wing_outline(
-                    kk["r"],
-                    kk["R"],
-                    d["kites"][k]["b"],
-                    d["kites"][k]["c"],
-                    p[f"kite_{k + 1}.height"] / p["reference.length"],
-                    p[f"kite_{k + 1}.tip_height"] / p["reference.length"],
-                ),
+            wing_outline_output(
+                kk["r"],
+                kk["R"],
+                d["kites"][k]["b"],
+                d["kites"][k]["c"],
+                p[f"kite_{k + 1}.height"] / p["reference.length"],
+                p[f"kite_{k + 1}.tip_height"] / p["reference.length"],
+                name=f"{n}_wing_outline",
+                what=f"kite {k + 1}",
             ),
             (
                 Variable(f"{n}_velocity", "velocity", f"velocity of G of kite {k + 1}, Earth axes", 3),

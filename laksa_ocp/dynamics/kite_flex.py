@@ -37,7 +37,7 @@ import casadi as ca
 
 from ..mechanics import aero as aero_mod
 from ..mechanics import aero_polynomial as aero_poly
-from ..mechanics.drawing import OUTLINE_POINTS, wing_outline
+from ..mechanics.drawing import wing_outline_output
 from ..mechanics.lagrange import generalized_forces, lagrange_equations
 from ..mechanics.rotations import euler_321, rot_x, rot_y, rot_z
 from ..mechanics.wind import WIND_TYPES, wind_velocity
@@ -780,13 +780,7 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
         o("rod_drag", "force", "drag on each rod, Earth axes", (ca.vertcat(*rod_drag)), 3 * N),
         o("position_knot", "length", "bridle knot Q, Earth axes", (r_Q), 3),
         o("position_kite", "length", "kite centre of mass G, Earth axes", r_K, 3),
-        o(
-            "wing_outline",
-            "length",
-            "wing outline for drawing (flat planform), Earth axes",
-            wing_outline(r_K, R_KE, d["b"], d["c"]),
-            3 * OUTLINE_POINTS,
-        ),
+        wing_outline_output(r_K, R_KE, d["b"], d["c"], what="the wing (flat planform)"),
         o("velocity_kite", "velocity", "velocity of G, Earth axes", v_K, 3),
         o("wind_kite", "velocity", "wind velocity at G, Earth axes", vw_K, 3),
         o(

@@ -11,6 +11,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..model import Variable
+
 #: spanwise stations of the outline (leading edge tip to tip, then the trailing edge back)
 STATIONS = 9
 #: number of points of :func:`wing_outline`
@@ -49,3 +51,12 @@ def wing_outline(r_G, R_BE, span, chord, height=0.0, tip_height=0.0) -> ca.SX:
         Sizes in the same unit as ``r_G`` (see the module docstring).
     """
     return ca.vertcat(*[r_G + R_BE.T @ pt for pt in wing_outline_body(span, chord, height, tip_height)])
+
+
+def wing_outline_output(
+    r_G, R_BE, span, chord, height=0.0, tip_height=0.0, *, name: str = "wing_outline", what: str = "the wing"
+) -> tuple[Variable, ca.SX]:
+    """The named output ``name`` (length, ``3 * OUTLINE_POINTS`` entries) of
+    :func:`wing_outline`, for a model's list of outputs."""
+    var = Variable(name, "length", f"outline of {what} for drawing, Earth axes", 3 * OUTLINE_POINTS)
+    return var, wing_outline(r_G, R_BE, span, chord, height, tip_height)
