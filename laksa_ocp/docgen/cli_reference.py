@@ -24,7 +24,8 @@ def _help_of(parser: argparse.ArgumentParser, name: str) -> str:
 
 
 def _cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
+    """Text for a Markdown table cell (pipes, newlines and angle brackets escaped)."""
+    return text.replace("|", "\\|").replace("\n", " ").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def _argument_rows(parser: argparse.ArgumentParser) -> list[str]:
@@ -61,7 +62,7 @@ def cli_reference(parser: argparse.ArgumentParser | None = None) -> str:
         "",
     ]
     for name, sub in _subcommands(parser).items():
-        lines += [f"## `{parser.prog} {name}`", "", _help_of(parser, name), ""]
+        lines += [f"## `{parser.prog} {name}`", "", _cell(_help_of(parser, name)), ""]
         usage = " ".join(sub.format_usage().replace("usage: ", "").split())
         lines += ["```text", usage, "```", ""]
         rows = _argument_rows(sub)

@@ -271,7 +271,9 @@ def problem_file_reference(docs: list[KeyDoc], sections_text: str = "") -> str:
         "read the bundled problems (`laksa_ocp.docgen.problem_reference`): its type, its default",
         "(or *required*), the allowed values or range and the accepted units of",
         "`{ value = ..., unit = ... }` entries. Unknown keys are errors that name the file and",
-        "the key. `[]` stands for any entry of an array of tables.",
+        "the key. `[]` stands for any entry of an array of tables, `<name>` for a name of the",
+        "model's variables. A key read only on a path that no bundled problem takes (another",
+        "law's option, say) is not listed; the readers' docstrings describe those.",
         "",
     ]
     if sections_text:

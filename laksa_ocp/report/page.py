@@ -38,15 +38,23 @@ def _b64(a: np.ndarray) -> str:
     return base64.b64encode(np.ascontiguousarray(a, dtype="<f4").tobytes()).decode("ascii")
 
 
-def _series(traj: Trajectory, max_samples: int) -> tuple[np.ndarray, list[dict[str, str]]]:
-    """Time grid and every drawable series (angles in degrees), subsampled."""
+def _series(
+    traj: Trajectory, max_samples: int, first: Sequence[str] = ()
+) -> tuple[np.ndarray, list[dict[str, str]]]:
+    """Time grid and the drawable series (angles in degrees), subsampled: the signals
+    named in ``first`` (``"name"`` or ``"name[i]"``), then the scalar outputs and
+    controls, the scalar states, and the components of small vectors, up to
+    :data:`MAX_SERIES` in all."""
     from ..scene import frame_indices
 
     idx = frame_indices(traj.t, max_samples)
     out = []
+    states = set(traj.state_names)
+    wanted = [n.split("[", 1)[0] for n in first if n.split("[", 1)[0] in traj]
     scalars = [n for n in traj.names if np.ndim(traj[n]) == 1]
     vectors = [n for n in traj.names if np.ndim(traj[n]) == 2 and traj[n].shape[1] <= MAX_COMPONENTS]
-    for name in scalars + vectors:
+    ordered = wanted + [n for n in scalars if n not in states] + [n for n in scalars if n in states] + vectors
+    for name in dict.fromkeys(ordered):
         values = np.asarray(traj[name], dtype=float)[idx]
         unit = traj.units.get(name, "")
         if unit in ("rad", "rad/s"):
@@ -147,9 +155,9 @@ def report_data(
             }
         )
         legend.setdefault(p.legend, (p.color, p.kind))
-    t, series = _series(traj, MAX_SERIES_SAMPLES)
-    names = {s["name"] for s in series}
     chosen = list(panels) or default_panels(traj)
+    t, series = _series(traj, MAX_SERIES_SAMPLES, [s for pn in chosen for s in pn.signals])
+    names = {s["name"] for s in series}
     panel_data = [
         {"title": pn.title or pn.name, "signals": [s for s in pn.signals if s in names]} for pn in chosen
     ]

@@ -246,3 +246,18 @@ def test_cli_report_no_report_and_animate(tmp_path, capsys):
     assert report_folder(out, tmp_path / "other.html").exists()
     assert main(["report", str(tmp_path / "missing")]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+def test_report_of_a_large_system_keeps_its_panels(runs, tmp_path):
+    from laksa_ocp.plotting import Panel
+    from laksa_ocp.report.page import MAX_SERIES
+
+    _, traj = runs["kite_elastic"]
+    panels = [Panel("tensions", ("kite2_tension", "tether1_tensions[0]"))]
+    _, data = _page_data(write_report(tmp_path / "r.html", traj, panels=panels, max_frames=10))
+    names = [s["name"] for s in data["series"]["signals"]]
+    assert len(names) <= MAX_SERIES
+    assert data["series"]["panels"] == [
+        {"title": "tensions", "signals": ["kite2_tension", "tether1_tensions[0]"]}
+    ]
+    assert names[:2] == ["kite2_tension", "tether1_tensions[0]"]
