@@ -42,7 +42,7 @@
   // ---- state --------------------------------------------------------------------------
   const view = { az: -0.6, el: 0.35, zoom: 1.0, follow: false };
   let frame = 0, playing = false, speed = 1.0, lastStamp = null, playTime = frameT[0];
-  const stats = { drawnParts: 0, focusScreen: [NaN, NaN], draws: 0 };
+  const stats = { drawnParts: 0, partCentres: {}, focusScreen: [NaN, NaN], draws: 0 };
 
   // ---- 3-D projection -------------------------------------------------------------------
   const canvas = document.getElementById("scene");
@@ -129,9 +129,11 @@
     }
     items.sort((a, b) => b.depth - a.depth);
     let drawn = 0;
+    const centres = {};
     for (const { p, pts } of items) {
       if (pts.some((s) => !Number.isFinite(s[0]) || !Number.isFinite(s[1]))) continue;
       drawn++;
+      centres[p.name] = [pts.reduce((a, s) => a + s[0], 0) / pts.length / dpr, pts.reduce((a, s) => a + s[1], 0) / pts.length / dpr];
       ctx.lineWidth = p.width * dpr;
       ctx.strokeStyle = p.color;
       ctx.fillStyle = p.color;
@@ -148,7 +150,7 @@
       ctx.stroke();
     }
     ctx.restore();
-    return { drawn, focus: P(focus[3 * frame], focus[3 * frame + 1], focus[3 * frame + 2]) };
+    return { drawn, centres, focus: P(focus[3 * frame], focus[3 * frame + 1], focus[3 * frame + 2]) };
   }
 
   function drawScene() {
@@ -167,6 +169,7 @@
     ctx.fillStyle = "#666"; ctx.font = `${11 * dpr}px sans-serif`;
     ctx.fillText(view.follow ? "whole system" : "close-up", inset.x + 6 * dpr, inset.y + inset.h - 6 * dpr);
     stats.drawnParts = res.drawn;
+    stats.partCentres = res.centres; // screen centre [CSS px] of each part drawn in the main view
     stats.focusScreen = [res.focus[0] / dpr, res.focus[1] / dpr];
     stats.draws++;
   }

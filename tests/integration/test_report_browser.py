@@ -103,7 +103,8 @@ def test_report_loads_draws_and_follows_the_slider(browser, report_file):
     assert browser.execute_script("return window.laksaReport.charts()") >= 1
 
     n_frames = browser.execute_script("return window.laksaReport.nFrames")
-    x0, y0 = browser.execute_script("return window.laksaReport.stats.focusScreen")
+    x0, y0 = browser.execute_script("return window.laksaReport.stats.partCentres.wing")
+    bar0 = browser.execute_script("return window.laksaReport.stats.partCentres['control bar']")
     label0 = browser.find_element(By.ID, "time").text
 
     slider = browser.find_element(By.ID, "slider")
@@ -113,9 +114,14 @@ def test_report_loads_draws_and_follows_the_slider(browser, report_file):
         lambda d: d.execute_script("return window.laksaReport.frame") == n_frames - 1
     )
 
-    x1, y1 = browser.execute_script("return window.laksaReport.stats.focusScreen")
-    # the pull-up climbs the kite several metres: many pixels on screen
+    x1, y1 = browser.execute_script("return window.laksaReport.stats.partCentres.wing")
+    # the pull-up moves the kite several metres: many pixels on screen; the drawn wing
+    # stays on the kite's centre of mass (within a span: a few tens of pixels)
     assert ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 > 5.0
+    fx, fy = browser.execute_script("return window.laksaReport.stats.focusScreen")
+    assert ((x1 - fx) ** 2 + (y1 - fy) ** 2) ** 0.5 < 40.0
+    # the bar is drawn where the bar is at the last sample (it moves with the power ratio)
+    assert browser.execute_script("return window.laksaReport.stats.partCentres['control bar']") != bar0
     assert browser.find_element(By.ID, "time").text != label0
     assert _canvas_signature(browser)[1] != sum0
     severe = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
