@@ -14,18 +14,69 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from . import checks
 from .cli_law import add_floquet_parser, add_law_arguments
 from .cli_report import add_report_arguments, add_report_parser, write_run_outputs
-from .exceptions import LaksaError
-from .plotting import write_plots
+from .exceptions import ConvergenceError, LaksaError, SimulationError
+from .output import StagedFolder, check_output_file, check_output_folder, write_json
+from .plotting import default_panels, save_panels
 from .problems import Problem, load_problem
 from .resources import bundled_problems
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+EPILOG = """exit codes:
+  0    success
+  2    bad input (a flag, a problem file, a parameter, an output path, a saved
+       result): one line names it and the allowed range; nothing is computed
+  3    the computation failed (no convergence, integration stopped early) or its
+       result is physically impossible (compressive or slack lines, the vehicle at
+       or below the ground, non-finite numbers); the partial result goes to
+       <out>.failed/ (a --json file to <name>.failed.json) and a good result
+       already there is kept
+  130  interrupted (Ctrl-C): nothing is written
+  1    internal error (a bug): rerun with --debug to see the traceback
+
+Results are written to a temporary folder beside --out and renamed into place
+only when complete; JSON files are strict JSON (non-finite numbers are null,
+listed under "non_finite")."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """Argument errors in one line (flag, value, allowed range), exit code 2."""
+
+    def error(self, message: str):
+        print(f"{self.prog}: error: {message} (see {self.prog} -h)", file=sys.stderr)
+        sys.exit(EXIT_INPUT)
+
+
+def _arg_type(check, *args):
+    """An argparse ``type`` running ``check(name, value, *args)`` on the parsed number."""
+
+    def convert(text: str):
+        try:
+            value = float(text) if check is not checks.integer else int(text)
+        except ValueError:
+            kind = "an integer" if check is checks.integer else "a number"
+            raise argparse.ArgumentTypeError(f"expected {kind}, got '{text}'") from None
+        try:
+            return check("value", value, *args)
+        except checks.ArgumentError as exc:
+            raise argparse.ArgumentTypeError(str(exc).split(": ", 1)[1]) from None
+
+    convert.__name__ = "number"
+    return convert
+
+
+POSITIVE = _arg_type(checks.positive_number)
 
 
 def _apply_sets(prob: Problem, sets: list[str]) -> Problem:
@@ -35,14 +86,48 @@ def _apply_sets(prob: Problem, sets: list[str]) -> Problem:
     changes = {}
     for item in sets:
         if "=" not in item:
-            raise LaksaError(f"--set expects key=value, got '{item}'")
+            raise checks.ArgumentError("--set", f"expected key=value, got '{item}'")
         k, v = item.split("=", 1)
         try:
-            changes[k.strip()] = float(v)
+            value = float(v)
         except ValueError:
-            raise LaksaError(f"--set {k}: '{v}' is not a number") from None
+            raise checks.ArgumentError(f"--set {k.strip()}", f"'{v}' is not a number") from None
+        if not math.isfinite(value):
+            raise checks.ArgumentError(f"--set {k.strip()}", f"expected a finite number, got {v}")
+        changes[k.strip()] = value
     prob.parameters = prob.parameters.replace(changes, source=f"{prob.parameters.source} with --set")
     return prob
+
+
+def _write_json_result(path: Path, data: dict, good: bool) -> None:
+    """Write a ``--json`` result; one that is not good goes beside the file, as
+    ``<name>.failed.json``, and leaves a previous good one as it was."""
+    if not good:
+        path = path.with_name(f"{path.stem}.failed{path.suffix or '.json'}")
+    write_json(path, data)
+    print(f"wrote {path}")
+
+
+def _print_warnings(warnings: list[str]) -> None:
+    for w in warnings:
+        print(f"WARNING: {w}")
+
+
+def _plots(panels, traj, staged: StagedFolder) -> list[str]:
+    """Draw the plots into the staged folder; their file names."""
+    return [p.name for p in save_panels(traj, list(panels) or default_panels(traj), staged.path)]
+
+
+def _finish(staged: StagedFolder, good: bool, what: str, plots: list[str] = ()) -> int:
+    """Commit a staged result folder and say where it went; the exit code."""
+    dest = staged.commit(good)
+    for name in plots:
+        print(f"  plot {dest / name}")
+    if good:
+        print(f"{what} written to {dest}")
+        return EXIT_OK
+    print(f"{what} kept in {dest} (not a good result: {staged.target} left as it was)")
+    return EXIT_FAILED
 
 
 def _progress_printer(label: str):
@@ -84,6 +169,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_trim(args: argparse.Namespace) -> int:
+    json_path = check_output_file(args.json) if args.json else None
     prob = _apply_sets(load_problem(args.target), args.set)
     t0 = time.perf_counter()
     eq = prob.equilibrium(laksa_quirk=args.laksa_quirk or None)
@@ -91,9 +177,11 @@ def cmd_trim(args: argparse.Namespace) -> int:
     print(f"Problem {prob.name} (model {prob.model.name}), parameters from {prob.parameters.source}")
     print(eq.summary())
     print(f"(equilibrium + eigenvalues: {dt:.3f} s)")
-    if args.json:
+    if json_path:
         out = {
             "problem": prob.name,
+            "status": eq.status,
+            "warnings": eq.warnings,
             "state_names": eq.state_names,
             "y": eq.y.tolist(),
             "residual": eq.residual,
@@ -103,9 +191,8 @@ def cmd_trim(args: argparse.Namespace) -> int:
             "outputs": {k: np.asarray(v).tolist() for k, v in eq.outputs.items()},
             "units": eq.units,
         }
-        Path(args.json).write_text(json.dumps(out, indent=1))
-        print(f"wrote {args.json}")
-    return 0
+        _write_json_result(json_path, out, not eq.warnings)
+    return EXIT_FAILED if eq.warnings else EXIT_OK
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -113,18 +200,23 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from .cli_law import simulate_law
 
         return simulate_law(args)
-    prob = _apply_sets(load_problem(args.target), args.set)
-    out = Path(args.out or Path("laksa_output") / prob.name.replace("/", "_"))
-    out.mkdir(parents=True, exist_ok=True)
-    print(f"Simulating {prob.name} (model {prob.model.name}) to tau = {args.end or prob.tau_end:g}")
+    prob = load_problem(args.target)
+    out = check_output_folder(args.out or Path("laksa_output") / prob.name.replace("/", "_"))
+    prob = _apply_sets(prob, args.set)
+    try:
+        grid = prob.tau_grid(args.end)
+    except checks.ArgumentError as exc:
+        raise exc.renamed("--end") from None
+    print(f"Simulating {prob.name} (model {prob.model.name}) to tau = {grid[-1]:g}")
     t0 = time.perf_counter()
-    traj = prob.simulate(end=args.end, progress=_progress_printer("integration"))
+    options = replace(prob.sim_options, max_wall_time=args.time_limit)
+    traj = prob.simulate(end=args.end, options=options, progress=_progress_printer("integration"))
     wall = time.perf_counter() - t0
-    traj.save(out / "trajectory.npz")
     summary = {
         "problem": prob.name,
         "status": traj.status,
         "message": traj.message,
+        "warnings": traj.warnings,
         "t_end_s": float(traj.t[-1]),
         "tau_end": float(traj.tau[-1]),
         "samples": len(traj),
@@ -132,29 +224,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "real_time_factor": float(traj.t[-1] - traj.t[0]) / wall,
         "final_state": dict(zip(traj.state_names, traj.y[-1].tolist(), strict=True)),
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
     print(f"  {traj.status}: {traj.message}")
     print(
         f"  {len(traj)} samples, t = {traj.t[-1]:.3f} s in {wall:.2f} s wall "
         f"(real-time factor {summary['real_time_factor']:.1f})"
     )
-    if not args.no_plots:
-        write_plots(prob.plots, traj, out)
-    write_run_outputs(args, traj, summary, out, prob.plots)
-    print(f"Results written to {out.resolve()} (trajectory.npz: SI signals, named; summary.json)")
-    return 0 if traj.completed else 3
+    _print_warnings(traj.warnings)
+    with StagedFolder(out) as staged:
+        traj.save(staged.path / "trajectory.npz")
+        write_json(staged.path / "summary.json", summary)
+        plots = [] if args.no_plots else _plots(prob.plots, traj, staged)
+        write_run_outputs(args, traj, summary, staged.path, prob.plots)
+        what = "Results (trajectory.npz: SI signals, named; summary.json)"
+        return _finish(staged, traj.completed and traj.plausible, what, plots)
 
 
 def cmd_periodic(args: argparse.Namespace) -> int:
     from .periodic import orbit_state_si
 
+    json_path = check_output_file(args.json) if args.json else None
     prob = _apply_sets(load_problem(args.target), args.set)
     print(f"Periodic orbit of {prob.name} (model {prob.model.name}), shooting from its initial state")
     orbit = prob.periodic_orbit(with_trajectory=bool(args.json))
     print(orbit.summary(orbit_state_si(prob.system, prob.p, orbit.x0)))
     mono = orbit.timings.get("monodromy", [])
     print(f"({len(mono)} monodromy evaluation(s), {orbit.timings.get('total', 0.0):.2f} s in total)")
-    if args.json:
+    if json_path:
         fl = orbit.floquet
         out = {
             "problem": prob.name,
@@ -170,16 +265,18 @@ def cmd_periodic(args: argparse.Namespace) -> int:
             "multipliers_im": [] if fl is None else fl.multipliers.imag.tolist(),
             "stable": None if fl is None else fl.stable,
         }
-        Path(args.json).write_text(json.dumps(out, indent=1))
-        print(f"wrote {args.json}")
-    return 0 if orbit.converged else 3
+        _write_json_result(json_path, out, orbit.converged)
+    return EXIT_OK if orbit.converged else EXIT_FAILED
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
-    prob = _apply_sets(load_problem(args.target), args.set)
+    from .ocp.monitor import progress_lines
+
+    prob = load_problem(args.target)
     if prob.ocp is None:
         raise LaksaError(f"problem '{prob.name}' has no [ocp] section ({prob.file})")
-    out = Path(args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_ocp"))
+    out = check_output_folder(args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_ocp"))
+    prob = _apply_sets(prob, args.set)
     grid = prob.ocp.spec.collocation
     print(
         f"Optimal control of {prob.name} (model {prob.model.name}): "
@@ -189,12 +286,13 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     passes = refinement.passes if args.refine is None else args.refine
     if passes:
         print(f"  then up to {passes} mesh refinement passes to a {refinement.tolerance:g} interval mismatch")
-    sol = prob.solve(
-        intervals=args.intervals,
-        degree=args.degree,
-        print_level=5 if args.verbose else 0,
-        refine=args.refine,
-    )
+    with progress_lines(None if args.verbose else PROGRESS_EVERY):
+        sol = prob.solve(
+            intervals=args.intervals,
+            degree=args.degree,
+            print_level=5 if args.verbose else 0,
+            refine=args.refine,
+        )
     print(sol.summary())
     for st in sol.stats.get("stages", []):
         grid = f" [{st['intervals']} intervals]" if "intervals" in st else ""
@@ -205,17 +303,37 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         )
     for spec_term, value in zip(prob.ocp.spec.objective, sol.terms, strict=True):
         print(f"  term {spec_term.kind} ({spec_term.sense}): {value:.6g}")
-    sol.save(out)
-    if not args.no_plots:
-        write_plots(prob.plots, sol.trajectory, out)
-    write_run_outputs(args, sol.trajectory, json.loads((out / "summary.json").read_text()), out, prob.plots)
-    print(f"Solution written to {out.resolve()} (trajectory.npz, nodes.npz, summary.json)")
-    return 0 if sol.success else 3
+    with StagedFolder(out) as staged:
+        sol.write_files(staged.path)
+        plots = [] if args.no_plots else _plots(prob.plots, sol.trajectory, staged)
+        summary = json.loads((staged.path / "summary.json").read_text())
+        write_run_outputs(args, sol.trajectory, summary, staged.path, prob.plots)
+        return _finish(staged, sol.good, "Solution (trajectory.npz, nodes.npz, summary.json)", plots)
+
+
+#: seconds between IPOPT progress lines when ``--verbose`` is off
+PROGRESS_EVERY = 5.0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="laksa-ocp", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(
+        prog="laksa-ocp",
+        description=__doc__.splitlines()[0],
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    debug = _Parser(add_help=False)
+    debug.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _sub_add = sub.add_parser
+
+    def add_parser(name, **kw):
+        kw.setdefault("epilog", EPILOG)
+        kw.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
+        return _sub_add(name, parents=[debug], **kw)
+
+    sub.add_parser = add_parser
     sub.add_parser("list", help="list bundled models and problems").set_defaults(func=cmd_list)
     p = sub.add_parser("info", help="states, controls, outputs of a model or problem")
     p.add_argument("target")
@@ -240,7 +358,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="integrate a problem, write results and plots")
     p.add_argument("target", help="bundled problem (e.g. kite_surf/pull_up) or TOML path")
     p.add_argument("--out", help="output folder (default laksa_output/<problem>)")
-    p.add_argument("--end", type=float, help="end time (dimensionless tau), overrides the problem")
+    p.add_argument("--end", type=POSITIVE, help="end time (dimensionless tau, > 0), overrides the problem")
+    p.add_argument(
+        "--time-limit",
+        type=POSITIVE,
+        metavar="SECONDS",
+        help="stop the integration after this wall-clock time (status time_limit, exit 3)",
+    )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--no-plots", action="store_true")
     add_report_arguments(p)
@@ -255,13 +379,27 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("optimize", help="solve a problem's [ocp] optimal-control problem")
     p.add_argument("target", help="bundled problem (e.g. kite_surf/optimal_steering) or TOML path")
     p.add_argument("--out", help="output folder (default laksa_output/<problem>_ocp)")
-    p.add_argument("--intervals", type=int, help="collocation intervals (overrides the problem)")
-    p.add_argument("--degree", type=int, help="collocation degree (overrides the problem)")
     p.add_argument(
-        "--refine", type=int, help="mesh refinement passes (overrides [ocp.refinement] passes; 0: none)"
+        "--intervals",
+        type=_arg_type(checks.integer, 1, checks.MAX_INTERVALS),
+        help=f"collocation intervals, 1..{checks.MAX_INTERVALS} (overrides the problem)",
+    )
+    p.add_argument(
+        "--degree",
+        type=_arg_type(checks.integer, 1, checks.MAX_DEGREE),
+        help=f"collocation degree, 1..{checks.MAX_DEGREE} (overrides the problem)",
+    )
+    p.add_argument(
+        "--refine",
+        type=_arg_type(checks.integer, 0, checks.MAX_REFINE_PASSES),
+        help=f"mesh refinement passes, 0..{checks.MAX_REFINE_PASSES} (overrides [ocp.refinement] passes)",
     )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
+    p.add_argument(
+        "--verbose",
+        action="store_true",
+        help=f"print IPOPT's iterations (otherwise one progress line every {PROGRESS_EVERY:g} s)",
+    )
     p.add_argument("--no-plots", action="store_true")
     add_report_arguments(p)
     p.set_defaults(func=cmd_optimize)
@@ -270,12 +408,33 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code (see ``EPILOG``)."""
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except LaksaError as exc:
+    except KeyboardInterrupt:
+        print("interrupted: nothing was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except (ConvergenceError, SimulationError) as exc:
+        if args.debug:
+            raise
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_FAILED
+    except LaksaError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except Exception as exc:
+        if args.debug:
+            raise
+        text = str(exc).strip().splitlines()
+        print(
+            f"internal error: {type(exc).__name__}: {text[-1] if text else ''} "
+            "(a bug; rerun with --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -10,15 +10,16 @@ prints the Floquet multipliers of the optimal orbit, open and closed loop.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path
 
 import numpy as np
 
+from . import checks
 from .exceptions import LaksaError
 from .mechanics.wind import WIND_TYPES
+from .output import StagedFolder, check_output_file, check_output_folder, write_json
 
 FEEDBACKS = ("none", "lqr")
 
@@ -28,7 +29,9 @@ def add_law_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("flying a saved optimal law")
     g.add_argument("--law", metavar="FOLDER", help="solution folder written by `laksa-ocp optimize`")
     g.add_argument("--feedback", choices=FEEDBACKS, default="none", help="none: open loop; lqr: TV-LQR")
-    g.add_argument("--periods", type=float, default=None, help="periods to fly (default 1; --end overrides)")
+    g.add_argument(
+        "--periods", type=_positive, default=None, help="periods to fly, > 0 (default 1; --end overrides)"
+    )
     g.add_argument("--wind", choices=WIND_TYPES, help="plant wind model (default: the problem's)")
     g.add_argument(
         "--saturate",
@@ -38,9 +41,30 @@ def add_law_arguments(p: argparse.ArgumentParser) -> None:
     _add_weights(g)
 
 
+def _positive(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        return checks.positive_number("value", float(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got '{text}'") from None
+
+
+def _tolerance(text: str) -> float:
+    """argparse type: a number in (0, 1)."""
+    try:
+        v = checks.positive_number("value", float(text), high=1.0)
+    except ValueError:
+        v = 1.0
+    if v >= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got '{text}'")
+    return v
+
+
 def _add_weights(g) -> None:
-    g.add_argument("--state-weight", type=float, default=None, help="TV-LQR state weight q (scaled states)")
-    g.add_argument("--input-weight", type=float, default=None, help="TV-LQR decision weight r")
+    g.add_argument(
+        "--state-weight", type=_positive, default=None, help="TV-LQR state weight q > 0 (scaled states)"
+    )
+    g.add_argument("--input-weight", type=_positive, default=None, help="TV-LQR decision weight r > 0")
 
 
 def add_floquet_parser(sub) -> None:
@@ -49,7 +73,9 @@ def add_floquet_parser(sub) -> None:
     p.add_argument("folder", help="solution folder written by `laksa-ocp optimize`")
     p.add_argument("--problem", help="problem it solves (default: the one recorded in the folder)")
     p.add_argument("--feedback", choices=FEEDBACKS, default="lqr", help="closed loop law (none: skip)")
-    p.add_argument("--rtol", type=float, default=1e-8, help="CVODES relative tolerance of the monodromy")
+    p.add_argument(
+        "--rtol", type=_tolerance, default=1e-8, help="CVODES relative tolerance of the monodromy, in (0, 1)"
+    )
     p.add_argument("--json", help="also write the multipliers to this JSON file")
     _add_weights(p)
     p.set_defaults(func=cmd_floquet)
@@ -60,14 +86,16 @@ def _orbit(folder: str, problem_name: str | None):
     from .ocp.solve import load_solution
     from .problems import load_problem
 
-    try:
-        saved = load_solution(folder)
-    except FileNotFoundError as exc:
-        raise LaksaError(str(exc)) from None
+    saved = load_solution(folder)
     name = problem_name or saved.problem
     if not name:
         raise LaksaError(f"{folder}: no problem recorded; give it with --problem")
     prob = load_problem(name)
+    if saved.problem and prob.name != saved.problem and Path(name).suffix != ".toml":
+        raise LaksaError(
+            f"{folder}: the law was computed for problem '{saved.problem}', not '{prob.name}'; "
+            "fly it on its own problem (change the plant with --set or --wind)"
+        )
     try:
         return prob, OptimalOrbit.from_saved(saved, prob)
     except ValueError as exc:
@@ -97,12 +125,13 @@ def _gains(orbit, args):
 
 def simulate_law(args: argparse.Namespace) -> int:
     """``simulate --law``: fly the saved law, write trajectory, summary and plots."""
-    from .cli import _apply_sets
+    from .cli import _apply_sets, _finish, _plots, _print_warnings
     from .cli_report import write_run_outputs
     from .ocp.flight import FlightOptions, tracking_run
     from .ocp.optimal_law import OptimalControlLaw, decision_limits
-    from .plotting import write_plots
 
+    if args.out:
+        check_output_folder(args.out)
     prob, orbit = _orbit(args.law, args.target)
     plant = _apply_sets(prob, args.set) if args.set else None
     changes = {}
@@ -116,8 +145,7 @@ def simulate_law(args: argparse.Namespace) -> int:
     T = orbit.period
     end = args.end if args.end is not None else (args.periods or 1.0) * T
     periods = end / T
-    out = Path(args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_law"))
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_folder(args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_law"))
     print(
         f"Flying the optimal law of {args.law} on {prob.name} for {periods:.3g} period(s) "
         f"({end * orbit.time_scale:.3g} s), feedback: {args.feedback}"
@@ -142,7 +170,6 @@ def simulate_law(args: argparse.Namespace) -> int:
     )
     wall = time.perf_counter() - t0
     traj = rep.flight.trajectory
-    traj.save(out / "trajectory.npz")
     summary = {
         "problem": prob.name,
         "law": str(Path(args.law).resolve()),
@@ -151,6 +178,7 @@ def simulate_law(args: argparse.Namespace) -> int:
         "plant": rep.perturbation,
         "status": traj.status,
         "message": traj.message,
+        "warnings": traj.warnings,
         "t_end_s": float(traj.t[-1]),
         "tau_end": float(traj.tau[-1]),
         "periods": rep.periods,
@@ -165,13 +193,15 @@ def simulate_law(args: argparse.Namespace) -> int:
         "lqr_build_s": None if gains is None else gains.build_s,
         "final_state": dict(zip(traj.state_names, traj.y[-1].tolist(), strict=True)),
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     print(rep.summary())
-    if not args.no_plots:
-        write_plots(prob.plots, traj, out)
-    write_run_outputs(args, traj, summary, out, prob.plots)
-    print(f"Results written to {out.resolve()} (trajectory.npz: SI signals, named; summary.json)")
-    return 0 if traj.completed else 3
+    _print_warnings(traj.warnings)
+    with StagedFolder(out) as staged:
+        traj.save(staged.path / "trajectory.npz")
+        write_json(staged.path / "summary.json", summary)
+        plots = [] if args.no_plots else _plots(prob.plots, traj, staged)
+        write_run_outputs(args, traj, summary, staged.path, prob.plots)
+        good = traj.completed and traj.plausible
+        return _finish(staged, good, "Results (trajectory.npz: SI signals, named; summary.json)", plots)
 
 
 def cmd_floquet(args: argparse.Namespace) -> int:
@@ -179,6 +209,7 @@ def cmd_floquet(args: argparse.Namespace) -> int:
     from .ocp.flight import FlightOptions, orbit_multipliers
     from .ocp.optimal_law import OptimalControlLaw
 
+    json_path = check_output_file(args.json) if args.json else None
     prob, orbit = _orbit(args.folder, args.problem)
     opts = FlightOptions(rtol=args.rtol, atol=args.rtol * 1e-2)
     print(f"Floquet multipliers of the optimal orbit {args.folder} ({prob.name}), T = {orbit.period:.6g} tau")
@@ -195,7 +226,7 @@ def cmd_floquet(args: argparse.Namespace) -> int:
         print(f"Closed loop (periodic TV-LQR), {time.perf_counter() - t0:.1f} s:")
         print(fl.summary())
         result["closed_loop"] = fl
-    if args.json:
+    if json_path:
         data = {
             k: {
                 "multipliers_re": np.real(v.multipliers).tolist(),
@@ -205,6 +236,6 @@ def cmd_floquet(args: argparse.Namespace) -> int:
             }
             for k, v in result.items()
         }
-        Path(args.json).write_text(json.dumps({"problem": prob.name, **data}, indent=1))
-        print(f"wrote {args.json}")
+        write_json(json_path, {"problem": prob.name, **data})
+        print(f"wrote {json_path}")
     return 0

@@ -12,6 +12,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from .checks import integer
 from .exceptions import LaksaError
 
 
@@ -22,6 +23,14 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
     _add_animate(g)
 
 
+def _frames(text: str) -> int:
+    """argparse type of ``--frames`` (checked before any work): an integer >= 2."""
+    try:
+        return integer("value", int(text), 2)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got '{text}'") from None
+
+
 def _add_animate(g) -> None:
     g.add_argument(
         "--animate",
@@ -29,7 +38,7 @@ def _add_animate(g) -> None:
         help="also write the 3-D scene as animation.mp4 (needs ffmpeg) or animation.gif",
     )
     g.add_argument(
-        "--frames", type=int, default=120, metavar="N", help="frames of the animation (default 120)"
+        "--frames", type=_frames, default=120, metavar="N", help="frames of the animation, >= 2 (default 120)"
     )
 
 

@@ -48,6 +48,12 @@ class ProblemError(ParameterError):
     """A problem description (``problems/*.toml``) is invalid."""
 
 
+class ResultFileError(LaksaError):
+    """A saved result (trajectory, solution folder, summary) that cannot be read: missing,
+    truncated, corrupt or written by something else. The message names the file and what
+    is missing."""
+
+
 class ConvergenceError(LaksaError):
     """A nonlinear solve (trim, optimisation) did not converge.
 

@@ -42,6 +42,10 @@ def read_signal(r: Reader) -> Signal:
     if shape == "constant":
         s: Signal = Constant(si_value(r, "value", value_units))
     elif shape == "tanh_ramp":
+        if "rise" in r.data and not si_value(r, "rise", ("s",)) > 0:
+            raise ProblemError(
+                "the rise time must be > 0 s (a step at t = start otherwise)", file=r.file, key=r.key("rise")
+            )
         s = TanhRamp(
             initial=si_value(r, "initial", value_units),
             final=si_value(r, "final", value_units),

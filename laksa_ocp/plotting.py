@@ -51,6 +51,22 @@ def signal_series(traj: Trajectory, spec: str) -> tuple[np.ndarray, str]:
     return values, unit
 
 
+def unknown_signal(spec: str, sizes: dict[str, int]) -> str | None:
+    """Why ``spec`` (``"name"`` or ``"name[i]"``) names no plottable series among
+    ``sizes`` (signal name -> number of components), or ``None`` if it does."""
+    m = _COMPONENT.match(spec)
+    name = m.group("name") if m else spec
+    if name not in sizes:
+        return f"no signal '{name}'"
+    if m and not int(m.group("index")) < sizes[name]:
+        return (
+            f"'{name}' has {sizes[name]} component(s): index {m.group('index')} outside 0..{sizes[name] - 1}"
+        )
+    if not m and sizes[name] > 1:
+        return f"'{name}' is a vector; give a component, e.g. '{name}[0]'"
+    return None
+
+
 def plot_panel(traj: Trajectory, panel: Panel, ax=None):
     """Draw one panel on ``ax`` (a new figure if ``None``); returns the axes."""
     if ax is None:

@@ -43,6 +43,8 @@ from typing import Any
 
 import numpy as np
 
+from . import checks
+from .checks import ArgumentError, structure_limits
 from .control_laws import ConstantControls, ControlLaw
 from .dynamics import MODELS, build_model, parameter_format
 from .exceptions import ProblemError
@@ -51,7 +53,7 @@ from .model import Model
 from .ocp.problem_setup import OcpSetup, read_ocp, solve_problem
 from .parameters import ParameterSet, parse_quantity, read_toml
 from .periodic import PeriodicOrbit, PeriodicSettings, problem_periodic_orbit, read_periodic_settings
-from .plotting import Panel
+from .plotting import Panel, unknown_signal
 from .resources import data_dir, model_file
 from .results import Equilibrium, Trajectory
 from .simulate import SimulationOptions, simulate
@@ -170,6 +172,20 @@ class Problem:
         ``controls``, ``guess`` nor ``free_states`` is given.
         """
         quirk = self.laksa_quirk if laksa_quirk is None else laksa_quirk
+        tau0 = checks.finite_number("tau0", tau0)
+        if guess is not None:
+            guess = np.asarray(guess, dtype=float).ravel()
+            n = self.model.n_states
+            if guess.size != n or not np.all(np.isfinite(guess)):
+                names = ", ".join(self.model.state_names)
+                raise ArgumentError("guess", f"expected {n} finite numbers ({names})")
+        if controls is not None:
+            unknown = [c for c in controls if c not in self.model.control_names]
+            if unknown:
+                names = ", ".join(self.model.control_names)
+                raise ArgumentError("controls", f"unknown control(s) {', '.join(unknown)}; controls: {names}")
+            for c, v in controls.items():
+                checks.finite_number(f"controls[{c!r}]", v)
         procedure = self.law.equilibrium_procedure()
         if procedure is not None and controls is None and guess is None and free_states is None:
             return procedure(self, tau0=tau0)
@@ -207,6 +223,9 @@ class Problem:
         Returns an :class:`~laksa_ocp.ocp.OcpSolution` (check ``success``; a failed
         solve keeps its last iterate and names the worst-violated constraints).
         """
+        intervals = checks.optional(checks.integer, "intervals", intervals, 1, checks.MAX_INTERVALS)
+        degree = checks.optional(checks.integer, "degree", degree, 1, checks.MAX_DEGREE)
+        refine = checks.optional(checks.integer, "refine", refine, 0, checks.MAX_REFINE_PASSES)
         return solve_problem(self, intervals=intervals, degree=degree, print_level=print_level, refine=refine)
 
     def periodic_orbit(
@@ -222,6 +241,10 @@ class Problem:
         Settings from the ``[periodic_orbit]`` section, the period from it or from the law
         (see :func:`laksa_ocp.periodic.problem_periodic_orbit`).
         """
+        if period is not None:
+            period = checks.positive_number("period", period)
+        if guess is not None and not np.all(np.isfinite(np.asarray(guess, dtype=float))):
+            raise ArgumentError("guess", "not finite")
         return problem_periodic_orbit(
             self, guess=guess, period=period, free_period=free_period, with_trajectory=with_trajectory
         )
@@ -234,9 +257,22 @@ class Problem:
         return np.concatenate([eq.y, self.law.initial_states()])
 
     def tau_grid(self, end: float | None = None, step: float | None = None) -> np.ndarray:
-        """Output grid ``0:step:end`` (dimensionless)."""
-        end = self.tau_end if end is None else end
-        step = self.tau_step if step is None else step
+        """Output grid ``0:step:end`` (dimensionless).
+
+        Raises
+        ------
+        ArgumentError
+            If ``end`` or ``step`` is not a finite number > 0, or the grid would have
+            more than :data:`~laksa_ocp.checks.MAX_OUTPUT_POINTS` points.
+        """
+        end = self.tau_end if end is None else checks.positive_number("end", end)
+        step = self.tau_step if step is None else checks.positive_number("step", step)
+        if end / step > checks.MAX_OUTPUT_POINTS:
+            raise ArgumentError(
+                "end", f"{end:g} gives {end / step:.3g} output points of {step:g}; at most 1e7"
+            )
+        if round(end / step) < 1:
+            raise ArgumentError("end", f"{end:g} is shorter than one output step ({step:g})")
         n = int(round(end / step))
         return np.linspace(0.0, n * step, n + 1)
 
@@ -249,17 +285,39 @@ class Problem:
         options: SimulationOptions | None = None,
         progress=None,
     ) -> Trajectory:
-        """Integrate the problem (dimensionless ``end``/``step`` override the file)."""
-        x0 = self.initial_state() if x0 is None else np.asarray(x0, float)
+        """Integrate the problem (dimensionless ``end``/``step`` override the file).
+
+        Raises
+        ------
+        ArgumentError
+            For a bad ``end``, ``step`` or ``x0`` (checked before any work).
+        """
+        grid = self.tau_grid(end, step)
+        if x0 is not None:
+            x0 = np.asarray(x0, float).ravel()
+            n = self.system.n_states
+            if x0.size != n or not np.all(np.isfinite(x0)):
+                raise ArgumentError(
+                    "x0", f"expected {n} finite numbers ({', '.join(self.system.state_names)})"
+                )
+        x0 = self.initial_state() if x0 is None else x0
         return simulate(
             self.system,
             self.p,
             x0,
-            self.tau_grid(end, step),
+            grid,
             options or self.sim_options,
             progress=progress,
             meta={"problem": self.name},
         )
+
+
+def signal_sizes(model: Model, law: ControlLaw) -> dict[str, int]:
+    """Every signal of a trajectory of ``model`` closed by ``law`` (states, law states,
+    controls, outputs) and its number of components."""
+    sizes = {n: 1 for n in (*model.state_names, *law.state_names, *model.control_names)}
+    sizes.update({v.name: v.size for v in model.outputs})
+    return sizes
 
 
 def _default_problem(model_name: str) -> Problem:
@@ -318,6 +376,10 @@ def load_problem(name_or_path: str | Path) -> Problem:
     ProblemError
         For an unknown name or an invalid file (the message names file and key).
     """
+    if not isinstance(name_or_path, (str, Path)):
+        raise ArgumentError(
+            "name_or_path", f"expected a problem or model name or a path, got {name_or_path!r}"
+        )
     name = str(name_or_path)
     path = _resolve(name_or_path)
     if path is None:
@@ -343,6 +405,10 @@ def load_problem(name_or_path: str | Path) -> Problem:
     bundled = "/" not in pfile and not pfile.endswith(".toml")
     ppath = model_file(model_name, pfile) if bundled else path.parent / pfile
     opts = {**fmt.structure_options(ppath), **dict(mr.get("options", dict, {}))}
+    try:
+        structure_limits(model_name, opts)
+    except ArgumentError as exc:
+        raise ProblemError(str(exc), file=file, key="model.options") from None
     try:
         model = build_model(model_name, **opts)
     except (TypeError, ValueError) as exc:
@@ -394,6 +460,11 @@ def load_problem(name_or_path: str | Path) -> Problem:
         n = model.n_states + len(law.state_names)
         if len(vec) != n or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vec):
             raise ProblemError(f"expected a list of {n} numbers", file=file, key="initial_state.laksa_state")
+        bad = [i for i, v in enumerate(vec) if not np.isfinite(v)]
+        if bad:
+            raise ProblemError(
+                f"entries {bad} are not finite numbers", file=file, key="initial_state.laksa_state"
+            )
         initial["laksa_state"] = [float(v) for v in vec]
     ir.finish()
 
@@ -412,11 +483,16 @@ def load_problem(name_or_path: str | Path) -> Problem:
         raise ProblemError(str(exc), file=file, key="simulation") from None
     sr.finish()
     plots = []
+    sizes = signal_sizes(model, law)
     for k, entry in enumerate(root.get("plots", list, [])):
         pr = Reader(entry, file, f"plots[{k}]")
         names = pr.get("signals", list)
         if not names or not all(isinstance(n, str) for n in names):
             raise ProblemError("expected a non-empty list of signal names", file=file, key=pr.key("signals"))
+        for n in names:
+            why = unknown_signal(n, sizes)
+            if why:
+                raise ProblemError(f"{why}; signals: {', '.join(sizes)}", file=file, key=pr.key("signals"))
         plots.append(Panel(pr.get("name", str), tuple(names), pr.get("title", str, "")))
         pr.finish()
     expected = root.get("expected", dict, {})

@@ -7,12 +7,18 @@ descriptions); they load with ``allow_pickle=False`` in any NumPy-capable tool.
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .exceptions import ResultFileError
+from .output import json_ready, replacing
+from .physical import physical_warnings
 
 FORMAT_VERSION = 1
 
@@ -37,11 +43,16 @@ class Trajectory:
     units, descriptions
         Per signal.
     status
-        ``"completed"``, ``"ground_contact"``, ``"non_finite"`` or ``"integrator_failure"``.
+        ``"completed"``, ``"ground_contact"``, ``"non_finite"``, ``"integrator_failure"``,
+        ``"step_collapse"`` or ``"time_limit"``.
     message
         Human-readable report of how the integration ended.
     meta
         Free metadata (problem name, integrator settings, timings...).
+    warnings
+        Physically impossible findings along the trajectory (compressive lines, the
+        vehicle below ground, non-finite values; see :mod:`laksa_ocp.physical`); empty
+        when there is none.
     """
 
     tau: np.ndarray
@@ -54,6 +65,7 @@ class Trajectory:
     status: str = "completed"
     message: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def t(self) -> np.ndarray:
@@ -62,7 +74,13 @@ class Trajectory:
 
     @property
     def completed(self) -> bool:
+        """The integration reached its end time."""
         return self.status == "completed"
+
+    @property
+    def plausible(self) -> bool:
+        """No physically impossible finding (:attr:`warnings` is empty)."""
+        return not self.warnings
 
     @property
     def names(self) -> list[str]:
@@ -121,43 +139,62 @@ class Trajectory:
             "message": self.message,
             "signal_names": list(self.signals),
             "meta": self.meta,
+            "warnings": list(self.warnings),
         }
         arrays = {f"signal/{k}": np.asarray(v) for k, v in self.signals.items()}
-        np.savez_compressed(
-            path,
-            tau=self.tau,
-            y=self.y,
-            metadata=np.frombuffer(json.dumps(meta, default=_json_default).encode(), dtype=np.uint8),
-            **arrays,
-        )
-        return path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+        path = path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+        metadata = np.frombuffer(json.dumps(json_ready(meta), allow_nan=False).encode(), dtype=np.uint8)
+        # written beside the target and renamed: an interrupted save leaves the old file
+        with replacing(path) as f:
+            np.savez_compressed(f, tau=self.tau, y=self.y, metadata=metadata, **arrays)
+        return path
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
-        """Read a file written by :meth:`save`."""
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(bytes(data["metadata"]).decode())
-            signals = {k: data[f"signal/{k}"] for k in meta["signal_names"]}
-            return cls(
-                tau=data["tau"],
-                y=data["y"],
-                state_names=meta["state_names"],
-                time_scale=meta["time_scale"],
-                signals=signals,
-                units=meta["units"],
-                descriptions=meta["descriptions"],
-                status=meta["status"],
-                message=meta["message"],
-                meta=meta["meta"],
-            )
+        """Read a file written by :meth:`save`.
 
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    return str(obj)
+        Raises
+        ------
+        ResultFileError
+            If the file is missing, truncated, corrupt or not a laksa-ocp trajectory (the
+            message names the file and what is missing).
+        """
+        path = Path(path)
+        try:
+            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
+                if "metadata" not in data.files:
+                    raise ResultFileError(f"{path}: not a laksa-ocp trajectory (no 'metadata' entry)")
+                meta = json.loads(bytes(data["metadata"]).decode())
+                if not isinstance(meta, dict) or meta.get("format") != "laksa-ocp trajectory":
+                    raise ResultFileError(f"{path}: not a laksa-ocp trajectory (metadata format)")
+                missing = [k for k in ("tau", "y") if k not in data.files]
+                missing += [f"signal/{k}" for k in meta["signal_names"] if f"signal/{k}" not in data.files]
+                if missing:
+                    raise ResultFileError(f"{path}: missing {', '.join(missing)}")
+                signals = {k: data[f"signal/{k}"] for k in meta["signal_names"]}
+                traj = cls(
+                    tau=data["tau"],
+                    y=data["y"],
+                    state_names=meta["state_names"],
+                    time_scale=meta["time_scale"],
+                    signals=signals,
+                    units=meta["units"],
+                    descriptions=meta["descriptions"],
+                    status=meta["status"],
+                    message=meta["message"],
+                    meta=meta["meta"],
+                    warnings=list(meta.get("warnings", [])),
+                )
+        except FileNotFoundError:
+            raise ResultFileError(f"{path}: missing") from None
+        except KeyError as exc:
+            raise ResultFileError(f"{path}: metadata without {exc}") from None
+        except (OSError, EOFError, ValueError, TypeError, zipfile.BadZipFile, zlib.error) as exc:
+            raise ResultFileError(f"{path}: unreadable (truncated or corrupt?): {exc}") from None
+        n = len(traj.tau)
+        if traj.y.ndim != 2 or traj.y.shape[0] != n or any(len(v) != n for v in traj.signals.values()):
+            raise ResultFileError(f"{path}: arrays of inconsistent lengths (corrupt?)")
+        return traj
 
 
 @dataclass
@@ -209,6 +246,10 @@ class Equilibrium:
     state_si
         Optional ``(factor, unit)`` per state turning ``y`` into SI; without it states
         are taken as angles (rad) and, if named ``*_dot``, angular rates.
+    warnings
+        Physically impossible findings (compressive or slack lines, the vehicle at or
+        below the ground, non-finite values; see :mod:`laksa_ocp.physical`); computed
+        from ``outputs`` and ``y`` when not given.
     """
 
     y: np.ndarray
@@ -226,6 +267,16 @@ class Equilibrium:
     time_scale: float
     history: list[float] = field(default_factory=list)
     state_si: list[tuple[float, str]] | None = None
+    warnings: list[str] | None = None
+
+    def __post_init__(self) -> None:
+        if self.warnings is None:
+            self.warnings = physical_warnings(self.outputs, self.y)
+
+    @property
+    def status(self) -> str:
+        """``"ok"``, or ``"unphysical"`` when :attr:`warnings` is not empty."""
+        return "unphysical" if self.warnings else "ok"
 
     @property
     def stable(self) -> bool:
@@ -273,6 +324,8 @@ class Equilibrium:
         verdict = "STABLE" if self.stable else "UNSTABLE"
         lines.append(f"Linear stability: {verdict}")
         lines.append(self.modes_table())
+        for w in self.warnings:
+            lines.append(f"WARNING: not a physical equilibrium: {w}")
         return "\n".join(lines)
 
 

@@ -25,6 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .checks import ArgumentError
 from .exceptions import ConvergenceError
 from .model import Model
 from .results import Equilibrium
@@ -262,7 +263,7 @@ def trim(
     """
     y0 = np.asarray(model.trim_guess if guess is None else guess, dtype=float)
     if y0.size != model.n_states:
-        raise ValueError(f"guess has {y0.size} entries, model has {model.n_states} states")
+        raise ArgumentError("guess", f"{y0.size} entries, the model has {model.n_states} states")
     u = np.asarray(u, float)
     p = np.asarray(p, float)
     if free_states is None and residuals is None:
@@ -314,7 +315,9 @@ def equilibrium(
     -------
     Equilibrium
         State, eigenvalues and modes of the exact Jacobian, named ``StateSpace``,
-        outputs in SI.
+        outputs in SI; ``warnings`` (and ``status`` ``"unphysical"``) when the root is
+        not a physical equilibrium (compressive or slack lines, the vehicle at or below
+        the ground, non-finite values).
     """
     from .stability import jacobians, modes, state_space
 

@@ -8,6 +8,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from ..checks import structure_limits
 from ..model import Model
 from ..parameters import ParameterSet, ParameterSpec, load_parameters
 from . import kite_elastic_config, kite_flex_params
@@ -82,9 +83,12 @@ def build_model(name: str, **options: Any) -> Model:
     ------
     KeyError
         If no model of that name is registered.
+    ArgumentError
+        If a structural option exceeds its documented limit (:mod:`laksa_ocp.checks`).
     """
     if name not in MODELS:
         raise KeyError(f"unknown model '{name}'; registered: {', '.join(sorted(MODELS))}")
+    structure_limits(name, options)
     return _build(name, tuple(sorted(options.items())))
 
 

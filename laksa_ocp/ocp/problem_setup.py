@@ -59,6 +59,7 @@ from typing import Any
 
 import numpy as np
 
+from ..checks import MAX_DEGREE, MAX_INTERVALS, MAX_REFINE_PASSES, ArgumentError, integer
 from ..exceptions import ProblemError
 from ..model import Model
 from ..parameters import UNIT_ALTERNATIVES
@@ -138,7 +139,7 @@ def _si(r: Reader, k: str, q: str, default: float) -> float:
     allowed = _allowed_units(q)
     if not isinstance(v, dict):
         if quantity(q).unit == "-":
-            return float(v)
+            return r.number(k)
         raise ProblemError(
             f'give a value with its unit, e.g. {{ value = {v}, unit = "{quantity(q).unit}" }}; '
             f"allowed units: {', '.join(allowed)}",
@@ -146,7 +147,7 @@ def _si(r: Reader, k: str, q: str, default: float) -> float:
             key=r.key(k),
         )
     sub = Reader(v, r.file, r.key(k))
-    val = sub.get("value", (int, float))
+    val = sub.number("value")
     unit = sub.get("unit", str, choices=tuple(allowed))
     sub.finish()
     return float(val) * allowed[unit]
@@ -256,6 +257,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
                     file=r.file,
                     key=tr.key(key),
                 )
+        _check_projection(tr, model, options)
         terms.append(Term(kind, weight=weight, sense=sense, options=options))
     if not terms:
         raise ProblemError("at least one objective term is needed", file=r.file, key=r.key("objective"))
@@ -287,11 +289,11 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         waypoints.append(Waypoint(frac, name, lo, hi))
 
     cr = r.sub("collocation", {})
+    n_intervals = _integer(cr, "intervals", 40, 1, MAX_INTERVALS)
+    degree = _integer(cr, "degree", 3, 1, MAX_DEGREE)
     try:
         collocation = Collocation(
-            intervals=int(cr.number("intervals", 40, minimum=1)),
-            degree=int(cr.number("degree", 3, minimum=1)),
-            scheme=cr.get("scheme", str, "radau", choices=SCHEMES),
+            intervals=n_intervals, degree=degree, scheme=cr.get("scheme", str, "radau", choices=SCHEMES)
         )
     except ValueError as exc:
         raise ProblemError(str(exc), file=r.file, key=cr.key("degree")) from None
@@ -323,6 +325,14 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
 
     hmr = r.sub("homotopy", {})
     stages = hmr.get("stages", list, [])
+    if "stages" in hmr.data and not stages:
+        raise ProblemError(
+            "an empty list; give the stages ending at 1.0 (e.g. [0.0, 1.0]), or [1.0] to solve directly",
+            file=r.file,
+            key=hmr.key("stages"),
+        )
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in stages):
+        raise ProblemError("expected a list of finite numbers in [0, 1]", file=r.file, key=hmr.key("stages"))
     coarse = hmr.number("coarse_intervals", None, minimum=1)
     coarse = None if coarse is None else int(coarse)
     try:
@@ -352,7 +362,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
             key=rr.key("split_target"),
         )
     refinement = Refinement(
-        passes=int(rr.number("passes", 0, minimum=0)),
+        passes=_integer(rr, "passes", 0, 0, MAX_REFINE_PASSES),
         tolerance=rr.number("tolerance", 1e-4, positive=True, minimum=0.0),
         max_split=int(rr.number("max_split", 4, minimum=2)),
         max_intervals=int(rr.number("max_intervals", 1000, minimum=1)),
@@ -388,6 +398,36 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         phase_from_guess=phase_from_guess,
         expected=expected,
     )
+
+
+def _check_projection(r: Reader, model: Model, options: dict[str, Any]) -> None:
+    """An objective term's ``projection`` (a vector as long as its output) and
+    ``component`` (an index of it)."""
+    name = options.get("output")
+    if name not in model.output_names:
+        return
+    size = model.output(name).size
+    if "projection" in options:
+        v = options["projection"]
+        ok = isinstance(v, list) and all(
+            isinstance(e, (int, float)) and not isinstance(e, bool) and math.isfinite(e) for e in v
+        )
+        if not ok or len(v) != size:
+            raise ProblemError(
+                f"expected {size} finite numbers (output '{name}' has {size} components), got {v!r}",
+                file=r.file,
+                key=r.key("projection"),
+            )
+    if "component" in options:
+        _integer(r, "component", 0, 0, size - 1)
+
+
+def _integer(r: Reader, k: str, default: int, low: int, high: int) -> int:
+    """An integer key within ``[low, high]`` (errors name file and key)."""
+    try:
+        return integer(r.key(k), r.get(k, (int, float), default), low, high)
+    except ArgumentError as exc:
+        raise ProblemError(str(exc).split(": ", 1)[1], file=r.file, key=r.key(k)) from None
 
 
 def _read_circle(gr: Reader) -> CircularOrbit:

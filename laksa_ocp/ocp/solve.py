@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import time
+import zipfile
+import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -12,10 +14,22 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..exceptions import ResultFileError
+from ..output import StagedFolder, json_text
+from ..physical import physical_warnings
 from ..results import Trajectory
 from .collocation import Guess, Transcription
+from .monitor import IterationMonitor, watched
 from .native import limit_blas_threads
 from .spec import MUMPS_ORDERINGS, SolverOptions
+
+#: an interval re-simulation mismatch above this (relative to each state's range) means
+#: the collocation polynomials do not describe a trajectory of the model at all (mesh
+#: refinement aims at 1e-4; a declared grid before refinement is typically 1e-3 to 1e-2)
+MAX_INTERVAL_ERROR = 0.1
+
+#: format tag of ``nodes.npz``
+NODES_FORMAT = "laksa-ocp solution nodes"
 
 
 @dataclass
@@ -80,6 +94,28 @@ class OcpSolution:
     transcription: Transcription | None = field(default=None, repr=False)
     multipliers: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
+    @property
+    def warnings(self) -> list[str]:
+        """Why the solution is not physically meaningful, if it is not: impossible states
+        at the nodes (compressive lines, the vehicle below ground, non-finite values) or
+        an interval re-simulation mismatch above :data:`MAX_INTERVAL_ERROR` (the grid
+        does not resolve the solution). Empty when nothing is wrong."""
+        out = list(self.trajectory.warnings)
+        if not np.isfinite(self.objective):
+            out.append(f"the objective is not finite ({self.objective})")
+        err = self.interval_error
+        if np.isinf(err) or (np.isfinite(err) and err > MAX_INTERVAL_ERROR):
+            out.append(
+                f"interval re-simulation mismatch {err:.2e} > {MAX_INTERVAL_ERROR:g}: "
+                "the collocation grid does not resolve this solution"
+            )
+        return out
+
+    @property
+    def good(self) -> bool:
+        """Converged and physically meaningful (no :attr:`warnings`)."""
+        return self.success and not self.warnings
+
     def summary(self) -> str:
         lines = [
             f"{'converged' if self.success else 'FAILED'}: {self.status}",
@@ -96,14 +132,25 @@ class OcpSolution:
             lines.append(f"  grid refined {grids} intervals: {ref['stopped']}")
         if self.violations:
             lines.append("  worst violations: " + "; ".join(f"{n} {v:.2e}" for n, v in self.violations))
+        lines.extend(f"  WARNING: {w}" for w in self.warnings)
         return "\n".join(lines)
 
     def save(self, folder: str | Path) -> Path:
         """Write the solution to ``folder``: ``trajectory.npz`` (SI signals at every
         node, named), ``nodes.npz`` (the raw NLP solution, enough to rebuild the optimal
-        law with the problem) and ``summary.json``. Returns the folder."""
+        law with the problem) and ``summary.json``.
+
+        The files are written beside ``folder`` and renamed into place
+        (:class:`~laksa_ocp.output.StagedFolder`): a solution that is not :attr:`good`
+        goes to ``<folder>.failed`` and leaves ``folder`` as it was. Returns where the
+        files went."""
+        with StagedFolder(folder) as staged:
+            self.write_files(staged.path)
+            return staged.commit(self.good)
+
+    def write_files(self, folder: str | Path) -> None:
+        """Write the three files of :meth:`save` into the existing folder ``folder``."""
         folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
         self.trajectory.save(folder / "trajectory.npz")
         tr = self.transcription
         extra = {}
@@ -120,6 +167,7 @@ class OcpSolution:
             }
         np.savez(
             folder / "nodes.npz",
+            format=NODES_FORMAT,
             X=self.nodes.X,
             XN=self.nodes.XN,
             V=self.nodes.V,
@@ -137,10 +185,10 @@ class OcpSolution:
             "resimulation_error": self.resimulation_error,
             "interval_error": self.interval_error,
             "violations": self.violations,
+            "warnings": self.warnings,
             "stats": self.stats,
         }
-        (folder / "summary.json").write_text(json.dumps(info, indent=1, default=str))
-        return folder
+        (folder / "summary.json").write_text(json_text(info))
 
 
 @dataclass
@@ -160,18 +208,39 @@ def load_solution(folder: str | Path) -> SavedSolution:
 
     Raises
     ------
-    FileNotFoundError
-        If ``folder`` lacks ``nodes.npz``, ``trajectory.npz`` or ``summary.json``.
+    ResultFileError
+        If ``folder`` lacks ``nodes.npz``, ``trajectory.npz`` or ``summary.json``, or one
+        of them is truncated, corrupt or foreign (the message names the file and what
+        is missing).
     """
     folder = Path(folder)
+    if not folder.is_dir():
+        raise ResultFileError(f"{folder}: no such folder (not a saved optimal-control solution)")
     for name in ("nodes.npz", "trajectory.npz", "summary.json"):
         if not (folder / name).exists():
-            raise FileNotFoundError(f"{folder / name}: missing (not a saved optimal-control solution?)")
-    with np.load(folder / "nodes.npz", allow_pickle=False) as z:
-        nodes = Guess(X=z["X"], XN=z["XN"], V=z["V"], T=float(z["T"]))
-        grid = {k: z[k] for k in z.files if k not in ("X", "XN", "V", "T")}
+            raise ResultFileError(f"{folder / name}: missing (not a saved optimal-control solution?)")
+    path = folder / "nodes.npz"
+    try:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
+            missing = [k for k in ("X", "XN", "V", "T") if k not in z.files]
+            if missing:
+                raise ResultFileError(
+                    f"{path}: missing {', '.join(missing)} (not the nodes of an optimal-control solution)"
+                )
+            nodes = Guess(X=z["X"], XN=z["XN"], V=z["V"], T=float(z["T"]))
+            grid = {k: z[k] for k in z.files if k not in ("X", "XN", "V", "T", "format")}
+    except (OSError, EOFError, ValueError, TypeError, zipfile.BadZipFile, zlib.error) as exc:
+        raise ResultFileError(f"{path}: unreadable (truncated or corrupt?): {exc}") from None
+    if nodes.X.ndim != 3 or nodes.V.ndim != 2 or nodes.X.shape[0] != nodes.V.shape[0]:
+        raise ResultFileError(f"{path}: node arrays of inconsistent shapes (corrupt?)")
     grid = {k: (v.tolist() if v.ndim else v.item()) for k, v in grid.items()}
-    summary = json.loads((folder / "summary.json").read_text())
+    path = folder / "summary.json"
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ResultFileError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(summary, dict):
+        raise ResultFileError(f"{path}: expected a JSON object (the solution's summary)")
     return SavedSolution(
         problem=str(grid.pop("problem", summary.get("problem", ""))),
         nodes=nodes,
@@ -234,7 +303,11 @@ def build_solver(
     t0 = time.perf_counter()
     limit_blas_threads(o.blas_threads)
     opts.update(structured_derivatives(tr) if derivatives is None else derivatives)
-    solver_fn = ca.nlpsol("ocp", "ipopt", tr.nlp, opts)
+    nlp = tr.nlp
+    monitor = IterationMonitor(nlp["x"].numel(), nlp["g"].numel(), nlp["p"].numel(), tr.lbg, tr.ubg)
+    opts["iteration_callback"] = monitor
+    solver_fn = ca.nlpsol("ocp", "ipopt", nlp, opts)
+    solver_fn.monitor = monitor  # kept alive with the solver; see laksa_ocp.ocp.monitor
     return solver_fn, time.perf_counter() - t0
 
 
@@ -254,7 +327,8 @@ def run_stage(
     args = {"x0": np.clip(w0, lbw, ubw), "p": params, "lbx": lbw, "ubx": ubw, "lbg": tr.lbg, "ubg": tr.ubg}
     if multipliers is not None:
         args["lam_x0"], args["lam_g0"] = multipliers
-    res = solver_fn(**args)
+    with watched(getattr(solver_fn, "monitor", None), f"[{tr.N} intervals] "):
+        res = solver_fn(**args)
     stats = dict(solver_fn.stats())
     stats["solve_s"] = time.perf_counter() - t0
     stats["g"] = np.asarray(res["g"]).ravel()
@@ -373,6 +447,7 @@ def node_trajectory(tr: Transcription, nodes: Guess) -> Trajectory:
         a = np.asarray(arr).T.reshape(n, v.size) * tr.si(v.quantity)
         signals[v.name] = a[:, 0] if v.size == 1 else a
         units[v.name], desc[v.name] = v.unit, v.description
+    outputs_si = {v.name: signals[v.name] for v in m.outputs}
     return Trajectory(
         tau=tau,
         y=X,
@@ -383,6 +458,7 @@ def node_trajectory(tr: Transcription, nodes: Guess) -> Trajectory:
         descriptions=desc,
         status="completed",
         message="optimal-control solution at the collocation nodes",
+        warnings=physical_warnings(outputs_si, X, tau * tr.time_scale, slack=False),
     )
 
 
