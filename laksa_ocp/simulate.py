@@ -194,6 +194,8 @@ def simulate(
         try:
             res = F(x0=X[-1], p=np.append(p, tau[k]))
         except RuntimeError as exc:
+            if "KeyboardInterrupt" in str(exc):  # Ctrl-C inside the integrator: not a failure
+                raise KeyboardInterrupt from None
             if not step_by_step and end > k + 1:
                 step_by_step = True
                 continue

@@ -550,7 +550,9 @@ def solve(
             per_interval = interval_mismatch(tr, nodes, ends)
             if resimulation != "intervals":
                 err, _ = resimulate(tr, nodes)
-        except RuntimeError:
+        except RuntimeError as exc:
+            if "KeyboardInterrupt" in str(exc):  # Ctrl-C inside CVODES: not a failure
+                raise KeyboardInterrupt from None
             err = local = float("inf")
     info = {
         **tr.size,
