@@ -72,9 +72,11 @@ def test_free_pumping_refined_grid_resimulates_within_1e4(free_declared):
     # one kind), so only the side of the tolerance is asserted
     assert passes[0]["intervals"] == 40 and passes[0]["interval_error"] > 1e-4
     assert info["stopped"] == "every interval within 0.0001"
-    # the 40-interval optimum of the first pass is the unrefined regression value
-    ex = prob.ocp.expected
-    assert passes[0]["objective"] == pytest.approx(ex["objective_40"], rel=ex["rel_tol"])
+    # the 40-interval optimum of the first pass is an intermediate figure of the IPOPT
+    # path: which local optimum it lands on depends on the machine (544.1 W recorded as
+    # objective_40, 503.9 W on a fresh clone of the unchanged code on another machine),
+    # so only that it is a power-producing cycle is asserted
+    assert passes[0]["objective"] > 0
     tr = sol.transcription
     # refined (more intervals than declared), within the refinement's own cap; how many
     # depends on the optimum's path (100 on one machine), so no count is asserted
