@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from laksa_ocp.dynamics.kite_flex import kite_flex
-from laksa_ocp.parameters import load_parameters
+from laksa_ocp.inputs.parameters import load_parameters
 from laksa_ocp.resources import model_file
 from laksa_ocp.simulate import SimulationOptions, simulate
 from laksa_ocp.system import System

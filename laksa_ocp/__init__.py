@@ -8,8 +8,6 @@ Typical use::
     traj = prob.simulate()
 """
 
-from .control_laws import ConstantControls, OpenLoop, RatePID, Sinusoid, TanhRamp
-from .dynamics import MODELS, build_model
 from .exceptions import (
     ConvergenceError,
     LaksaError,
@@ -18,8 +16,10 @@ from .exceptions import (
     ProblemError,
     SimulationError,
 )
+from .inputs.parameters import load_parameters
+from .laws import ConstantControls, OpenLoop, RatePID, Sinusoid, TanhRamp
 from .model import Model, Variable
-from .parameters import ParameterSet, ParameterSpec, load_parameters
+from .parameters import ParameterSet, ParameterSpec
 from .periodic import (
     Floquet,
     PeriodicOptions,
@@ -29,6 +29,7 @@ from .periodic import (
     monodromy,
 )
 from .problems import Problem, load_problem
+from .registry import MODELS, build_model
 from .results import Equilibrium, Trajectory
 from .simulate import SimulationOptions, simulate
 from .system import System

@@ -32,6 +32,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from .exceptions import LaksaError
+from .inputs.kite_elastic import read_configuration, resolve_configuration
 
 MAX_RODS = 40
 MAX_ROTORS = 8
@@ -127,8 +128,6 @@ def structure_limits(model_name: str, options: Mapping[str, Any]) -> None:
         if "rotors" in options:
             integer("rotors", options["rotors"], 0, MAX_ROTORS)
     elif model_name == "kite_elastic" and "configuration" in options:
-        from .dynamics.kite_elastic_config import read_configuration, resolve_configuration
-
         n = read_configuration(resolve_configuration(options["configuration"])).topology.n_states
         if n > MAX_ELASTIC_STATES:
             raise ArgumentError(

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from dataclasses import replace
@@ -23,15 +22,20 @@ from pathlib import Path
 import numpy as np
 
 from . import checks
-from .cli_law import add_floquet_parser, add_law_arguments
+from .cli_common import EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK
+from .cli_common import apply_sets as _apply_sets
+from .cli_common import finish as _finish
+from .cli_common import plots as _plots
+from .cli_common import print_warnings as _print_warnings
+from .cli_law import add_floquet_parser, add_law_arguments, simulate_law
 from .cli_report import add_report_arguments, add_report_parser, write_run_outputs
 from .exceptions import ConvergenceError, LaksaError, SimulationError
+from .ocp.monitor import progress_lines
 from .output import StagedFolder, check_output_file, check_output_folder, write_json
-from .plotting import default_panels, save_panels
-from .problems import Problem, load_problem
+from .periodic import orbit_state_si
+from .problems import load_problem
+from .registry import MODELS
 from .resources import bundled_problems
-
-EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 EPILOG = """exit codes:
   0    success
@@ -79,26 +83,6 @@ def _arg_type(check, *args):
 POSITIVE = _arg_type(checks.positive_number)
 
 
-def _apply_sets(prob: Problem, sets: list[str]) -> Problem:
-    """Apply ``--set table.key=value`` overrides (value in the schema's SI unit)."""
-    if not sets:
-        return prob
-    changes = {}
-    for item in sets:
-        if "=" not in item:
-            raise checks.ArgumentError("--set", f"expected key=value, got '{item}'")
-        k, v = item.split("=", 1)
-        try:
-            value = float(v)
-        except ValueError:
-            raise checks.ArgumentError(f"--set {k.strip()}", f"'{v}' is not a number") from None
-        if not math.isfinite(value):
-            raise checks.ArgumentError(f"--set {k.strip()}", f"expected a finite number, got {v}")
-        changes[k.strip()] = value
-    prob.parameters = prob.parameters.replace(changes, source=f"{prob.parameters.source} with --set")
-    return prob
-
-
 def _write_json_result(path: Path, data: dict, good: bool) -> None:
     """Write a ``--json`` result; one that is not good goes beside the file, as
     ``<name>.failed.json``, and leaves a previous good one as it was."""
@@ -106,28 +90,6 @@ def _write_json_result(path: Path, data: dict, good: bool) -> None:
         path = path.with_name(f"{path.stem}.failed{path.suffix or '.json'}")
     write_json(path, data)
     print(f"wrote {path}")
-
-
-def _print_warnings(warnings: list[str]) -> None:
-    for w in warnings:
-        print(f"WARNING: {w}")
-
-
-def _plots(panels, traj, staged: StagedFolder) -> list[str]:
-    """Draw the plots into the staged folder; their file names."""
-    return [p.name for p in save_panels(traj, list(panels) or default_panels(traj), staged.path)]
-
-
-def _finish(staged: StagedFolder, good: bool, what: str, plots: list[str] = ()) -> int:
-    """Commit a staged result folder and say where it went; the exit code."""
-    dest = staged.commit(good)
-    for name in plots:
-        print(f"  plot {dest / name}")
-    if good:
-        print(f"{what} written to {dest}")
-        return EXIT_OK
-    print(f"{what} kept in {dest} (not a good result: {staged.target} left as it was)")
-    return EXIT_FAILED
 
 
 def _progress_printer(label: str):
@@ -143,8 +105,6 @@ def _progress_printer(label: str):
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from .dynamics import MODELS
-
     print("Models:   " + ", ".join(sorted(MODELS)))
     print("Problems: " + ", ".join(bundled_problems()))
     return 0
@@ -197,8 +157,6 @@ def cmd_trim(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     if getattr(args, "law", None):
-        from .cli_law import simulate_law
-
         return simulate_law(args)
     prob = load_problem(args.target)
     out = check_output_folder(args.out or Path("laksa_output") / prob.name.replace("/", "_"))
@@ -240,8 +198,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_periodic(args: argparse.Namespace) -> int:
-    from .periodic import orbit_state_si
-
     json_path = check_output_file(args.json) if args.json else None
     prob = _apply_sets(load_problem(args.target), args.set)
     print(f"Periodic orbit of {prob.name} (model {prob.model.name}), shooting from its initial state")
@@ -270,8 +226,6 @@ def cmd_periodic(args: argparse.Namespace) -> int:
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
-    from .ocp.monitor import progress_lines
-
     prob = load_problem(args.target)
     if prob.ocp is None:
         raise LaksaError(f"problem '{prob.name}' has no [ocp] section ({prob.file})")

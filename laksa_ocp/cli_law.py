@@ -17,9 +17,18 @@ from pathlib import Path
 import numpy as np
 
 from . import checks
+from .cli_common import apply_sets, finish, print_warnings
+from .cli_common import plots as draw_plots
+from .cli_report import write_run_outputs
 from .exceptions import LaksaError
 from .mechanics.wind import WIND_TYPES
+from .ocp.flight import FlightOptions, orbit_multipliers, tracking_run
+from .ocp.optimal_law import OptimalControlLaw, decision_limits
+from .ocp.reference import OptimalOrbit
+from .ocp.solve import load_solution
+from .ocp.tvlqr import LqrOptions, periodic_lqr
 from .output import StagedFolder, check_output_file, check_output_folder, write_json
+from .problems import load_problem
 
 FEEDBACKS = ("none", "lqr")
 
@@ -82,9 +91,6 @@ def add_floquet_parser(sub) -> None:
 
 
 def _orbit(folder: str, problem_name: str | None):
-    from .ocp.reference import OptimalOrbit
-    from .ocp.solve import load_solution
-    from .problems import load_problem
 
     saved = load_solution(folder)
     name = problem_name or saved.problem
@@ -103,7 +109,6 @@ def _orbit(folder: str, problem_name: str | None):
 
 
 def _gains(orbit, args):
-    from .ocp.tvlqr import LqrOptions, periodic_lqr
 
     kw = {}
     if args.state_weight is not None:
@@ -125,15 +130,11 @@ def _gains(orbit, args):
 
 def simulate_law(args: argparse.Namespace) -> int:
     """``simulate --law``: fly the saved law, write trajectory, summary and plots."""
-    from .cli import _apply_sets, _finish, _plots, _print_warnings
-    from .cli_report import write_run_outputs
-    from .ocp.flight import FlightOptions, tracking_run
-    from .ocp.optimal_law import OptimalControlLaw, decision_limits
 
     if args.out:
         check_output_folder(args.out)
     prob, orbit = _orbit(args.law, args.target)
-    plant = _apply_sets(prob, args.set) if args.set else None
+    plant = apply_sets(prob, args.set) if args.set else None
     changes = {}
     if plant is not None:
         nominal = dict(zip(orbit.model.parameter_names, orbit.p.tolist(), strict=True))
@@ -194,20 +195,18 @@ def simulate_law(args: argparse.Namespace) -> int:
         "final_state": dict(zip(traj.state_names, traj.y[-1].tolist(), strict=True)),
     }
     print(rep.summary())
-    _print_warnings(traj.warnings)
+    print_warnings(traj.warnings)
     with StagedFolder(out) as staged:
         traj.save(staged.path / "trajectory.npz")
         write_json(staged.path / "summary.json", summary)
-        plots = [] if args.no_plots else _plots(prob.plots, traj, staged)
+        plots = [] if args.no_plots else draw_plots(prob.plots, traj, staged)
         write_run_outputs(args, traj, summary, staged.path, prob.plots)
         good = traj.completed and traj.plausible
-        return _finish(staged, good, "Results (trajectory.npz: SI signals, named; summary.json)", plots)
+        return finish(staged, good, "Results (trajectory.npz: SI signals, named; summary.json)", plots)
 
 
 def cmd_floquet(args: argparse.Namespace) -> int:
     """``floquet``: multipliers of the saved orbit, open loop and with the feedback law."""
-    from .ocp.flight import FlightOptions, orbit_multipliers
-    from .ocp.optimal_law import OptimalControlLaw
 
     json_path = check_output_file(args.json) if args.json else None
     prob, orbit = _orbit(args.folder, args.problem)

@@ -31,7 +31,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .exceptions import SimulationError
+from .exceptions import ProblemError, SimulationError
+from .options import option
 from .results import Trajectory
 from .simulate import SimulationOptions, simulate, trajectory_from_states
 from .system import System
@@ -113,7 +114,7 @@ class FlowMap:
     Notes
     -----
     The segment boundaries are ``tau0``, the law's breakpoints inside the period
-    (:meth:`~laksa_ocp.control_laws.ControlLaw.breakpoints`) and ``tau0 + T``.
+    (:meth:`~laksa_ocp.laws.base.ControlLaw.breakpoints`) and ``tau0 + T``.
     """
 
     def __init__(self, system: System, options: PeriodicOptions | None = None):
@@ -684,7 +685,7 @@ class PeriodicSettings:
     Attributes
     ----------
     period
-        Period in tau; ``None``: the law's (:meth:`~laksa_ocp.control_laws.ControlLaw.period`).
+        Period in tau; ``None``: the law's (:meth:`~laksa_ocp.laws.base.ControlLaw.period`).
     free_period
         Solve for the period (autonomous systems); ``period`` is then the guess.
     tau0
@@ -695,59 +696,11 @@ class PeriodicSettings:
         Integration and Newton settings.
     """
 
-    period: float | None = None
+    period: float | None = option(None, read=False)
     free_period: bool = False
-    tau0: float = 0.0
-    step: float | None = None
-    options: PeriodicOptions = field(default_factory=PeriodicOptions)
-
-
-def read_periodic_settings(r, time_scale: float) -> PeriodicSettings:
-    """Read ``[periodic_orbit]``::
-
-        [periodic_orbit]
-        period = "law"                          # or { value = 5.4, unit = "tau" } (or "s")
-        free_period = false                     # true: autonomous system, period is a guess
-        start = { value = 0.0, unit = "tau" }   # tau0
-        step = { value = 0.005, unit = "tau" }  # output step of the trajectory
-        tol = 1e-9                              # on max|x(T) - x(0)| (dimensionless)
-        max_iter = 10
-        rtol = 1e-10
-        atol = 1e-10
-
-    Parameters
-    ----------
-    r
-        A :class:`~laksa_ocp.toml_reader.Reader` on the section.
-    time_scale
-        Seconds per tau (for values given in seconds).
-    """
-    from .exceptions import ProblemError
-    from .toml_reader import time_value
-
-    period: float | None = None
-    if isinstance(r.data.get("period", "law"), str):
-        r.get("period", str, "law", choices=("law",))
-    else:
-        period = time_value(r, "period", time_scale, None, positive=True)
-    kw = {
-        "period": period,
-        "free_period": r.get("free_period", bool, False),
-        "tau0": time_value(r, "start", time_scale, 0.0),
-        "step": time_value(r, "step", time_scale, None, positive=True),
-    }
-    d = PeriodicOptions()
-    try:
-        opts = PeriodicOptions(
-            rtol=r.number("rtol", d.rtol, positive=True, minimum=0.0),
-            atol=r.number("atol", d.atol, positive=True, minimum=0.0),
-            tol=r.number("tol", d.tol, positive=True, minimum=0.0),
-            max_iter=int(r.get("max_iter", int, d.max_iter)),
-        )
-    except ValueError as exc:
-        raise ProblemError(str(exc), file=r.file, key=r.prefix) from None
-    r.finish()
-    return PeriodicSettings(options=opts, **kw)
+    tau0: float = option(0.0, key="start", unit="time")
+    step: float | None = option(None, unit="time", positive=True, minimum=0.0)
+    options: PeriodicOptions = option(read=False, default_factory=PeriodicOptions)
 
 
 def problem_periodic_orbit(
@@ -770,8 +723,6 @@ def problem_periodic_orbit(
     ProblemError
         If no period is given and the law is not periodic.
     """
-    from .exceptions import ProblemError
-
     s: PeriodicSettings = getattr(problem, "periodic", None) or PeriodicSettings()
     T = period if period is not None else s.period
     if T is None:

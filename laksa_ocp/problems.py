@@ -1,36 +1,6 @@
-"""Declarative problems (``problems/*.toml``): model, parameters, law, initial state,
-integration span; loaded by name or path into a :class:`Problem`.
-
-Format (every key is checked; unknown keys are errors)::
-
-    extends = "kite_flex/pumping_cycle"   optional: start from that problem (or a path
-                                  relative to this file); each key of this file's sections
-                                  replaces the base's (sub-tables as a whole)
-    [about]                       free text: title, source
-    [model]
-    name = "kite_surf"            registered model
-    parameters = "default"        models/<name>/<file>.toml, or a path relative to this file
-    options = { wind = "uniform" } build options of the model
-    [model.set]                   parameter overrides, same format as parameter files
-    "environment.wind_speed" = { value = 8.0, unit = "m/s" }
-    [control]
-    law = "constant" | "open_loop" | "rate_pid"
-    ...                           see the law readers below
-    [equilibrium]
-    laksa_quirk = false           true: keep the law's control rates at tau = 0 (LAKSA)
-    [equilibrium.laksa_solve]     optional: LAKSA's own unknowns/equations (subset trim,
-    free_states = [...]           see laksa_ocp.trim), used when laksa_quirk is true
-    residuals = [...]
-    [initial_state]
-    from = "equilibrium" | "laksa_state"
-    laksa_state = [...]           LAKSA's dimensionless state vector (closed-loop order)
-    [simulation]
-    end = { value = 15.0, unit = "tau" }   or unit = "s"
-    step = { value = 0.001, unit = "tau" }
-    method = "cvodes"; rtol = 1e-8; atol = 1e-10
-    [expected]                    reference numbers for the regression tests
-    [ocp]                         an optimal-control problem, see laksa_ocp.ocp.problem_setup
-    [periodic_orbit]              periodic-orbit shooting, see laksa_ocp.periodic.read_periodic_settings
+"""Declarative problems: model, parameters, law, initial state, integration span (and
+optionally an optimal-control problem and a periodic orbit), loaded by name or path into
+a :class:`Problem`. The file format is that of :mod:`laksa_ocp.inputs.problem`.
 """
 
 from __future__ import annotations
@@ -43,36 +13,33 @@ from typing import Any
 
 import numpy as np
 
-from . import checks
-from .checks import ArgumentError, structure_limits
-from .control_laws import ConstantControls, ControlLaw
-from .dynamics import MODELS, build_model, parameter_format
+from .checks import (
+    MAX_DEGREE,
+    MAX_INTERVALS,
+    MAX_OUTPUT_POINTS,
+    MAX_REFINE_PASSES,
+    ArgumentError,
+    finite_number,
+    integer,
+    optional,
+    positive_number,
+)
 from .exceptions import ProblemError
-from .law_readers import read_law
+from .inputs.problem import read_problem, resolve_problem
+from .laws.base import ControlLaw
+from .laws.open_loop import ConstantControls
 from .model import Model
-from .ocp.problem_setup import OcpSetup, read_ocp, solve_problem
-from .parameters import ParameterSet, parse_quantity, read_toml
-from .periodic import PeriodicOrbit, PeriodicSettings, problem_periodic_orbit, read_periodic_settings
-from .plotting import Panel, unknown_signal
-from .resources import data_dir, model_file
+from .ocp.problem_setup import OcpSetup, solve_problem
+from .options import default_of
+from .parameters import ParameterSet
+from .periodic import PeriodicOrbit, PeriodicSettings, problem_periodic_orbit
+from .plotting import Panel
+from .registry import MODELS, build_model, parameter_format
+from .resources import bundled_problems, model_file
 from .results import Equilibrium, Trajectory
 from .simulate import SimulationOptions, simulate
 from .system import System
-from .toml_reader import Reader, time_value
-from .trim import TrimOptions, equilibrium, subset_residual_functions
-
-SECTIONS = (
-    "about",
-    "model",
-    "control",
-    "equilibrium",
-    "initial_state",
-    "simulation",
-    "plots",
-    "expected",
-    "ocp",
-    "periodic_orbit",
-)
+from .trim import TrimOptions, equilibrium
 
 
 @dataclass
@@ -172,7 +139,7 @@ class Problem:
         ``controls``, ``guess`` nor ``free_states`` is given.
         """
         quirk = self.laksa_quirk if laksa_quirk is None else laksa_quirk
-        tau0 = checks.finite_number("tau0", tau0)
+        tau0 = finite_number("tau0", tau0)
         if guess is not None:
             guess = np.asarray(guess, dtype=float).ravel()
             n = self.model.n_states
@@ -185,7 +152,7 @@ class Problem:
                 names = ", ".join(self.model.control_names)
                 raise ArgumentError("controls", f"unknown control(s) {', '.join(unknown)}; controls: {names}")
             for c, v in controls.items():
-                checks.finite_number(f"controls[{c!r}]", v)
+                finite_number(f"controls[{c!r}]", v)
         procedure = self.law.equilibrium_procedure()
         if procedure is not None and controls is None and guess is None and free_states is None:
             return procedure(self, tau0=tau0)
@@ -223,9 +190,9 @@ class Problem:
         Returns an :class:`~laksa_ocp.ocp.OcpSolution` (check ``success``; a failed
         solve keeps its last iterate and names the worst-violated constraints).
         """
-        intervals = checks.optional(checks.integer, "intervals", intervals, 1, checks.MAX_INTERVALS)
-        degree = checks.optional(checks.integer, "degree", degree, 1, checks.MAX_DEGREE)
-        refine = checks.optional(checks.integer, "refine", refine, 0, checks.MAX_REFINE_PASSES)
+        intervals = optional(integer, "intervals", intervals, 1, MAX_INTERVALS)
+        degree = optional(integer, "degree", degree, 1, MAX_DEGREE)
+        refine = optional(integer, "refine", refine, 0, MAX_REFINE_PASSES)
         return solve_problem(self, intervals=intervals, degree=degree, print_level=print_level, refine=refine)
 
     def periodic_orbit(
@@ -242,7 +209,7 @@ class Problem:
         (see :func:`laksa_ocp.periodic.problem_periodic_orbit`).
         """
         if period is not None:
-            period = checks.positive_number("period", period)
+            period = positive_number("period", period)
         if guess is not None and not np.all(np.isfinite(np.asarray(guess, dtype=float))):
             raise ArgumentError("guess", "not finite")
         return problem_periodic_orbit(
@@ -263,11 +230,11 @@ class Problem:
         ------
         ArgumentError
             If ``end`` or ``step`` is not a finite number > 0, or the grid would have
-            more than :data:`~laksa_ocp.checks.MAX_OUTPUT_POINTS` points.
+            more than :data:`~laksa_ocp.MAX_OUTPUT_POINTS` points.
         """
-        end = self.tau_end if end is None else checks.positive_number("end", end)
-        step = self.tau_step if step is None else checks.positive_number("step", step)
-        if end / step > checks.MAX_OUTPUT_POINTS:
+        end = self.tau_end if end is None else positive_number("end", end)
+        step = self.tau_step if step is None else positive_number("step", step)
+        if end / step > MAX_OUTPUT_POINTS:
             raise ArgumentError(
                 "end", f"{end:g} gives {end / step:.3g} output points of {step:g}; at most 1e7"
             )
@@ -312,59 +279,12 @@ class Problem:
         )
 
 
-def signal_sizes(model: Model, law: ControlLaw) -> dict[str, int]:
-    """Every signal of a trajectory of ``model`` closed by ``law`` (states, law states,
-    controls, outputs) and its number of components."""
-    sizes = {n: 1 for n in (*model.state_names, *law.state_names, *model.control_names)}
-    sizes.update({v.name: v.size for v in model.outputs})
-    return sizes
-
-
 def _default_problem(model_name: str) -> Problem:
     fmt = parameter_format(model_name)
     ppath = model_file(model_name, fmt.default_file)
     model = build_model(model_name, **fmt.structure_options(ppath))
     params = fmt.read(ppath, model.parameters)
     return Problem(name=model_name, model=model, parameters=params, law=ConstantControls())
-
-
-def _resolve(name_or_path: str | Path) -> Path | None:
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        return p
-    candidate = data_dir("problems") / f"{name_or_path}.toml"
-    return candidate if candidate.exists() else None
-
-
-def merge_tables(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
-    """``base`` updated by ``override`` section by section: a section of both keeps the
-    base's keys and takes the override's; each key (a value, a sub-table such as
-    ``[ocp.homotopy]``, an array of tables such as ``[[ocp.bounds]]``) is replaced as a
-    whole, so an override never inherits half of a sub-table."""
-    out = dict(base)
-    for k, v in override.items():
-        out[k] = {**out[k], **v} if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
-def read_problem_data(path: Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
-    """A problem file's tables, with ``extends = "<problem or path>"`` resolved: the
-    file is the named problem with its own keys merged over it (:func:`merge_tables`).
-    A relative path in ``extends`` is taken from the file's folder."""
-    data = read_toml(path)
-    base = data.pop("extends", None)
-    if base is None:
-        return data
-    file = str(path)
-    if not isinstance(base, str):
-        raise ProblemError(f"expected a problem name or path, got {base!r}", file=file, key="extends")
-    base_path = path.parent / base if base.endswith(".toml") else _resolve(base)
-    if base_path is None or not base_path.exists():
-        raise ProblemError(f"no problem called '{base}'", file=file, key="extends")
-    chain = (*_chain, path.resolve())
-    if base_path.resolve() in chain:
-        raise ProblemError(f"circular extends through '{base}'", file=file, key="extends")
-    return merge_tables(read_problem_data(base_path, chain), data)
 
 
 def load_problem(name_or_path: str | Path) -> Problem:
@@ -381,139 +301,14 @@ def load_problem(name_or_path: str | Path) -> Problem:
             "name_or_path", f"expected a problem or model name or a path, got {name_or_path!r}"
         )
     name = str(name_or_path)
-    path = _resolve(name_or_path)
+    path = resolve_problem(name_or_path)
     if path is None:
         if name in MODELS:
             return _default_problem(name)
-        from .resources import bundled_problems
-
         raise ProblemError(
             f"no problem or model called '{name}'; bundled problems: "
             f"{', '.join(bundled_problems())}; models: {', '.join(sorted(MODELS))}"
         )
-    file = str(path)
-    data = read_problem_data(path)
-    for k in data:
-        if k not in SECTIONS:
-            raise ProblemError(f"unknown section; allowed: {', '.join(SECTIONS)}", file=file, key=k)
-    root = Reader(data, file, "")
-    about = root.get("about", dict, {})
-    mr = root.sub("model")
-    model_name = mr.get("name", str, choices=tuple(sorted(MODELS)))
-    fmt = parameter_format(model_name)
-    pfile = mr.get("parameters", str, fmt.default_file)
-    bundled = "/" not in pfile and not pfile.endswith(".toml")
-    ppath = model_file(model_name, pfile) if bundled else path.parent / pfile
-    opts = {**fmt.structure_options(ppath), **dict(mr.get("options", dict, {}))}
-    try:
-        structure_limits(model_name, opts)
-    except ArgumentError as exc:
-        raise ProblemError(str(exc), file=file, key="model.options") from None
-    try:
-        model = build_model(model_name, **opts)
-    except (TypeError, ValueError) as exc:
-        raise ProblemError(f"invalid model options: {exc}", file=file, key="model.options") from None
-    params = fmt.read(ppath, model.parameters)
-    overrides = mr.get("set", dict, {})
-    if overrides:
-        specs = {s.name: s for s in model.parameters}
-        given = {n: params[n] for n in specs}
-        for dotted, entry in overrides.items():
-            if dotted not in specs:
-                raise ProblemError(
-                    f"unknown parameter; allowed: {', '.join(specs)}",
-                    file=file,
-                    key=f"model.set.{dotted}",
-                )
-            given[dotted] = parse_quantity(entry, specs[dotted], file=file)
-        params = ParameterSet(model.parameters, given, source=file, sources=params.sources)
-    mr.finish()
-
-    law: ControlLaw = ConstantControls()
-    if "control" in data:
-        law = read_law(root.sub("control"), model)
-
-    eqr = root.sub("equilibrium", {})
-    quirk = eqr.get("laksa_quirk", bool, False)
-    laksa_solve = None
-    if "laksa_solve" in eqr.data:
-        ls = eqr.sub("laksa_solve")
-        laksa_solve = {}
-        for k in ("free_states", "residuals"):
-            v = ls.get(k, list)
-            if not all(isinstance(e, str) for e in v):
-                raise ProblemError("expected a list of strings", file=file, key=ls.key(k))
-            laksa_solve[k] = tuple(v)
-        ls.finish()
-        try:
-            subset_residual_functions(model, laksa_solve["free_states"], laksa_solve["residuals"])
-        except (KeyError, ValueError) as exc:
-            raise ProblemError(str(exc).strip("\"'"), file=file, key=ls.key("residuals")) from None
-    eqr.finish()
-
-    ir = root.sub("initial_state", {})
-    initial: dict[str, Any] = {
-        "from": ir.get("from", str, "equilibrium", choices=("equilibrium", "laksa_state"))
-    }
-    if initial["from"] == "laksa_state":
-        vec = ir.get("laksa_state", list)
-        n = model.n_states + len(law.state_names)
-        if len(vec) != n or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vec):
-            raise ProblemError(f"expected a list of {n} numbers", file=file, key="initial_state.laksa_state")
-        bad = [i for i, v in enumerate(vec) if not np.isfinite(v)]
-        if bad:
-            raise ProblemError(
-                f"entries {bad} are not finite numbers", file=file, key="initial_state.laksa_state"
-            )
-        initial["laksa_state"] = [float(v) for v in vec]
-    ir.finish()
-
-    T = model.reference_scales(params.vector())[1]
-    sr = root.sub("simulation", {})
-
-    tau_end = time_value(sr, "end", T, 10.0, positive=True)
-    tau_step = time_value(sr, "step", T, 0.01, positive=True)
-    try:
-        sim_opts = SimulationOptions(
-            method=sr.get("method", str, "cvodes", choices=("cvodes", "idas")),
-            rtol=sr.number("rtol", 1e-8, positive=True, minimum=0.0),
-            atol=sr.number("atol", 1e-10, positive=True, minimum=0.0),
-        )
-    except ValueError as exc:
-        raise ProblemError(str(exc), file=file, key="simulation") from None
-    sr.finish()
-    plots = []
-    sizes = signal_sizes(model, law)
-    for k, entry in enumerate(root.get("plots", list, [])):
-        pr = Reader(entry, file, f"plots[{k}]")
-        names = pr.get("signals", list)
-        if not names or not all(isinstance(n, str) for n in names):
-            raise ProblemError("expected a non-empty list of signal names", file=file, key=pr.key("signals"))
-        for n in names:
-            why = unknown_signal(n, sizes)
-            if why:
-                raise ProblemError(f"{why}; signals: {', '.join(sizes)}", file=file, key=pr.key("signals"))
-        plots.append(Panel(pr.get("name", str), tuple(names), pr.get("title", str, "")))
-        pr.finish()
-    expected = root.get("expected", dict, {})
-    ocp = read_ocp(root.sub("ocp"), model, T) if "ocp" in data else None
-    periodic = read_periodic_settings(root.sub("periodic_orbit"), T) if "periodic_orbit" in data else None
-    problem_name = name if _resolve(name) and not Path(name).suffix else path.stem
-    return Problem(
-        name=problem_name,
-        model=model,
-        parameters=params,
-        law=law,
-        file=file,
-        about=dict(about),
-        laksa_quirk=quirk,
-        laksa_solve=laksa_solve,
-        initial=initial,
-        tau_end=tau_end,
-        tau_step=tau_step,
-        sim_options=sim_opts,
-        expected=dict(expected),
-        plots=plots,
-        ocp=ocp,
-        periodic=periodic,
-    )
+    defaults = {f: default_of(Problem, f) for f in ("tau_end", "tau_step")}
+    problem_name = name if resolve_problem(name) and not Path(name).suffix else path.stem
+    return Problem(name=problem_name, **read_problem(path, defaults))

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import casadi as ca
-import control
 import numpy as np
 
 from .model import Model
 from .results import Mode
+
+if TYPE_CHECKING:
+    import control
 
 
 def jacobians(
@@ -24,6 +28,8 @@ def jacobians(
 
 def state_space(model: Model, A: np.ndarray, B: np.ndarray) -> control.StateSpace:
     """Named ``control.StateSpace`` (dimensionless time; outputs = states)."""
+    import control  # python-control (with scipy.signal) takes seconds to import: only when used
+
     n = model.n_states
     return control.ss(
         A,

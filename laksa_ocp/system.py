@@ -12,7 +12,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from .control_laws import ConstantControls, ControlLaw, LawContext
+from .laws.base import ControlLaw, LawContext
+from .laws.open_loop import ConstantControls
 from .model import Model
 
 

@@ -29,6 +29,7 @@ from .checks import ArgumentError
 from .exceptions import ConvergenceError
 from .model import Model
 from .results import Equilibrium
+from .stability import jacobians, modes, state_space
 
 
 @dataclass(frozen=True)
@@ -319,28 +320,49 @@ def equilibrium(
         not a physical equilibrium (compressive or slack lines, the vehicle at or below
         the ground, non-finite values).
     """
-    from .stability import jacobians, modes, state_space
-
     p = np.asarray(p, float)
     u = np.asarray(u, float)
     r = trim(model, p, u, guess, tau0=tau0, options=options, free_states=free_states, residuals=residuals)
-    A, B = jacobians(model, tau0, r.y, u, p)
+    return equilibrium_result(
+        model, p, r.y, u, tau0=tau0, iterations=r.iterations, history=r.history, residual=r.residual
+    )
+
+
+def equilibrium_result(
+    model: Model,
+    p: np.ndarray,
+    y: np.ndarray,
+    u: np.ndarray,
+    *,
+    tau0: float = 0.0,
+    iterations: int = 0,
+    history: Sequence[float] = (),
+    residual: float | None = None,
+) -> Equilibrium:
+    """The :class:`Equilibrium` at the state ``y`` with controls ``u``: exact-Jacobian
+    stability, named ``StateSpace``, outputs in SI.
+
+    ``residual``: the norm of the equations solved (default ``|dy/dtau|_inf`` at ``y``).
+    """
+    A, B = jacobians(model, tau0, y, u, p)
     T = model.reference_scales(p)[1]
     lam, mode_list = modes(A, model.state_names, T)
+    if residual is None:
+        residual = float(np.max(np.abs(model.rhs(tau0, y, u, p))))
     return Equilibrium(
-        y=r.y,
+        y=y,
         controls=u,
         state_names=model.state_names,
         control_names=model.control_names,
-        residual=r.residual,
-        iterations=r.iterations,
+        residual=residual,
+        iterations=iterations,
         eigenvalues=lam,
         modes=mode_list,
-        outputs=model.evaluate_outputs(tau0, r.y, u, p),
+        outputs=model.evaluate_outputs(tau0, y, u, p),
         units={v.name: v.unit for v in model.outputs},
         jacobian=A,
         statespace=state_space(model, A, B),
         time_scale=T,
-        history=r.history,
+        history=list(history),
         state_si=[(model.si_factor(v.quantity, p), v.unit) for v in model.states],
     )

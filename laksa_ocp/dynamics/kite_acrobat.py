@@ -39,11 +39,24 @@ import casadi as ca
 from ..mechanics import aero as aero_mod
 from ..mechanics.drawing import wing_outline_output
 from ..mechanics.lagrange import generalized_forces, lagrange_equations, total_derivative
-from ..mechanics.rotations import body_angular_velocity, euler_321, rot_x, rot_y, rot_z, unit_vectors
-from ..mechanics.wind import WIND_TYPES, wind_velocity
+from ..mechanics.linalg import spd_solve
+from ..mechanics.rotations import body_angular_velocity, rot_x, rot_y, rot_z, unit_vectors
+from ..mechanics.tether import two_line_tensions
+from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
+from ..model_builder import ModelBuilder, gravity_scales
 from ..parameters import ParameterSpec
-from .common_parameters import rigid_kite_specs, stability_derivative_specs
+from .rigid_kite import (
+    environment_groups,
+    environment_specs,
+    flight_limit_specs,
+    kite_groups,
+    newton_euler_error,
+    rigid_kite_outputs,
+    rigid_kite_specs,
+    stability_derivative_specs,
+    wind_field,
+)
 
 CITATION = (
     "G. Sanchez-Arriaga, M. Garcia-Villalba, R. Schmehl, Modeling and dynamics of a two-line kite, "
@@ -55,16 +68,8 @@ _P = ParameterSpec
 PARAMETERS: tuple[ParameterSpec, ...] = (
     *rigid_kite_specs("kite."),
     *stability_derivative_specs("aero."),
-    _P("aero.reference_speed", "m/s", "reference speed V_ref scaling p, q, r", 0, positive=True),
-    _P("aero.stall_angle", "rad", "stall angle (limit for checks and constraints)", 0),
-    _P("aero.max_sideslip", "rad", "maximum sideslip (limit for constraints; unused by LAKSA)", 0),
-    _P("environment.gravity", "m/s^2", "gravitational acceleration g", 0, positive=True),
-    _P("environment.air_density", "kg/m^3", "air density rho", 0),
-    _P("environment.wind_speed", "m/s", "wind speed V_w (at the reference height)", 0),
-    _P("environment.shear_exponent", "-", "wind shear exponent (shear_gust wind)", 0, 1),
-    _P("environment.reference_height", "m", "wind reference height H_0", 0, positive=True),
-    _P("environment.gust_amplitude", "-", "relative gust amplitude", 0, 1),
-    _P("environment.gust_frequency", "rad/s", "gust angular frequency", 0),
+    *flight_limit_specs("aero."),
+    *environment_specs(),
     _P("lines.length", "m", "reference line length L0 (length scale)", 0, positive=True),
     _P("lines.XA", "m", "x_B of attachment A+ (ahead of G)"),
     _P("lines.YA", "m", "y_B of attachment A+ (half the distance A+ A-)", 0, positive=True),
@@ -130,24 +135,9 @@ def nominal_median_length(line_length: float, YA: float) -> float:
 
 def dimensionless_groups(p: dict[str, ca.SX]) -> dict[str, ca.SX]:
     """LAKSA's dimensionless parameters (``Fun_PND_KA``) from the SI ones."""
-    g = p["environment.gravity"]
-    m = p["kite.mass"]
     L = p["lines.length"]
-    d: dict[str, ca.SX] = {}
-    d["mu"] = p["environment.air_density"] * p["kite.area"] * L / (2 * m)
-    d["c"] = p["kite.chord"] / L
-    d["b"] = p["kite.span"] / L
-    s = m * L**2
-    d["iota"] = ca.vertcat(
-        ca.horzcat(p["kite.Ix"] / s, 0, p["kite.Ixz"] / s),
-        ca.horzcat(0, p["kite.Iy"] / s, 0),
-        ca.horzcat(p["kite.Ixz"] / s, 0, p["kite.Iz"] / s),
-    )
-    v_ref = ca.sqrt(g * L)
-    d["vt"] = p["aero.reference_speed"] / v_ref
-    d["vw"] = p["environment.wind_speed"] / v_ref
-    d["h0"] = p["environment.reference_height"] / L
-    d["Omega_w"] = p["environment.gust_frequency"] * ca.sqrt(L / g)
+    d: dict[str, ca.SX] = {**kite_groups(p, L), **environment_groups(p, L)}
+    d["vt"] = p["aero.reference_speed"] / ca.sqrt(p["environment.gravity"] * L)
     for k in ("XA", "YA", "ZA"):
         d[k.lower()] = p[f"lines.{k}"] / L
     d["l0"] = ca.sqrt(1 - d["ya"] ** 2)
@@ -157,22 +147,8 @@ def dimensionless_groups(p: dict[str, ca.SX]) -> dict[str, ca.SX]:
 def _aero_table(p: dict[str, ca.SX]) -> aero_mod.AeroTable:
     # KiteAcrobat steers through the line lengths only: no control-surface deflections, so
     # the control derivatives of LAKSA's table (all zero, "not implemented") are left out.
-    return aero_mod.table_from_derivatives(
-        {
-            ("CX", "bias", 0): p["aero.Cx0"],
-            ("CX", "bias", 1): p["aero.Cxalpha"],
-            ("CY", "beta", 0): p["aero.Cybeta"],
-            ("CZ", "bias", 0): p["aero.Cz0"],
-            ("CZ", "bias", 1): p["aero.Czalpha"],
-            ("Cl", "beta", 0): p["aero.Clbeta"],
-            ("Cl", "p", 0): p["aero.Clp"],
-            ("Cm", "bias", 0): p["aero.Cm0"],
-            ("Cm", "bias", 1): p["aero.Cmalpha"],
-            ("Cm", "q", 0): p["aero.Cmq"],
-            ("Cn", "beta", 0): p["aero.Cnbeta"],
-            ("Cn", "r", 0): p["aero.Cnr"],
-        }
-    )
+    names = ("Cx0", "Cxalpha", "Cybeta", "Cz0", "Czalpha", "Clbeta", "Clp", "Cm0", "Cmalpha", "Cmq")
+    return aero_mod.laksa_table({n: p[f"aero.{n}"] for n in names + ("Cnbeta", "Cnr")})
 
 
 _STATES = (
@@ -191,33 +167,6 @@ _CONTROLS = (
     Variable("median_length_accel", "acceleration", "d2 l / dt2", derivative_of="median_length_rate"),
     Variable("delta_accel", "angular_acceleration", "d2 delta / dt2", derivative_of="delta_rate"),
 )
-
-
-def _linear_solve(M: ca.SX, F: ca.SX) -> ca.SX:
-    """``M^-1 F`` for the symmetric positive definite mass matrix, by a symbolic LDL^T.
-
-    The mass matrix mixes entries of order 1 (swing of G on the lines) and 1e-4 (pitch
-    about the attachment line), cond ~ 4e4. A Jacobi-scaled Cholesky ``LDL^T`` keeps
-    round-off at the level of a numeric LU (CasADi's generic SX ``solve`` loses about
-    two more digits here).
-    """
-    n = M.size1()
-    s = [1 / ca.sqrt(M[i, i]) for i in range(n)]
-    A = [[M[i, j] * s[i] * s[j] for j in range(n)] for i in range(n)]
-    b = [F[i] * s[i] for i in range(n)]
-    L = [[ca.SX(0)] * n for _ in range(n)]
-    D = [ca.SX(0)] * n
-    for j in range(n):
-        D[j] = A[j][j] - sum(L[j][k] ** 2 * D[k] for k in range(j))
-        for i in range(j + 1, n):
-            L[i][j] = (A[i][j] - sum(L[i][k] * L[j][k] * D[k] for k in range(j))) / D[j]
-    z = [ca.SX(0)] * n
-    for i in range(n):
-        z[i] = b[i] - sum(L[i][k] * z[k] for k in range(i))
-    x = [ca.SX(0)] * n
-    for i in reversed(range(n)):
-        x[i] = z[i] / D[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))
-    return ca.vertcat(*[x[i] * s[i] for i in range(n)])
 
 
 def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
@@ -240,11 +189,10 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
     elif kwargs:
         options = KiteAcrobatOptions(**{**asdict(options), **kwargs})
 
-    t = ca.SX.sym("tau")
-    y = ca.SX.sym("y", 8)
-    u = ca.SX.sym("u", 6)
-    pvec = ca.SX.sym("p", len(PARAMETERS))
-    p = {s.name: pvec[i] for i, s in enumerate(PARAMETERS)}
+    b = ModelBuilder(
+        "kite_acrobat", states=_STATES, controls=_CONTROLS, parameters=PARAMETERS, citation=CITATION
+    )
+    t, y, u, p = b.t, b.y, b.u, b.p
     d = dimensionless_groups(p)
     q, qd = y[:4], y[4:]
     varphi, gamma, eta, theta = (q[i] for i in range(4))
@@ -274,20 +222,10 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
     U_pot = -r_G[2]
 
     # --- aerodynamics ----------------------------------------------------------------
-    vw_E = wind_velocity(
-        options.wind,
-        t,
-        -r_G[2],
-        speed=d["vw"],
-        shear_exponent=p["environment.shear_exponent"],
-        reference_height=d["h0"],
-        gust_amplitude=p["environment.gust_amplitude"],
-        gust_frequency=d["Omega_w"],
-    )
-    v_air = v_G - RBE @ vw_E
+    vw_E = wind_field(options.wind, t, p, d)(r_G)
     aero = aero_mod.aerodynamics(
         _aero_table(p),
-        v_air,
+        v_G - RBE @ vw_E,
         omega,
         mu=d["mu"],
         span=d["b"],
@@ -299,170 +237,77 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
 
     # --- equations of motion (line tensions are workless constraint forces) -----------
     Q = generalized_forces(qd, forces=[(aero.force, v_G)], moments=[(aero.moment, omega)])
-    eom = lagrange_equations(
-        T_kin,
-        U_pot,
-        q,
-        qd,
-        Q,
-        signals=ca.vertcat(xc, xcd),
-        signal_rates=ca.vertcat(xcd, xcdd),
-    )
-    qdd = _linear_solve(eom.M, eom.F)
-    ydot = ca.vertcat(qd, qdd)
-
+    signals, signal_rates = ca.vertcat(xc, xcd), ca.vertcat(xcd, xcdd)
+    eom = lagrange_equations(T_kin, U_pot, q, qd, Q, signals=signals, signal_rates=signal_rates)
     # generalised momenta and their rate dp/dtau = Q + dL/dq (Hamilton's equations)
     momentum = ca.gradient(T_kin, qd)
     momentum_rate = Q + ca.gradient(T_kin, q) - ca.gradient(U_pot, q)
     hamiltonian = ca.dot(momentum, qd) - T_kin + U_pot
 
-    # --- post-processing -------------------------------------------------------------
-    # written with the state derivative as an input (collocation passes its polynomial's
-    # derivative, so no mass matrix is solved inside an NLP); the explicit outputs
-    # substitute the ODE's right-hand side
-    ydot_in = ca.SX.sym("ydot", 8)
+    # --- post-processing: with the accelerations of b.ydot ----------------------------
     chain_vars = [q, qd, xc, xcd]
-    chain_rates = [qd, ydot_in[4:], xcd, xcdd]
+    chain_rates = [qd, b.ydot[4:], xcd, xcdd]
     a_G_E = total_derivative(v_G_E, chain_vars, chain_rates)
     omega_dot = total_derivative(omega, chain_vars, chain_rates)
-    omega_E = RBE.T @ omega
-    omega_dot_E = RBE.T @ omega_dot
     F_A_E = RBE.T @ aero.force
-    M_A_E = RBE.T @ aero.moment
     W = ca.vertcat(0, 0, 1)
-    len_p = ca.norm_2(r_Ap)
-    len_m = ca.norm_2(r_Am)
-    uAp = -r_Ap / len_p  # from A+ towards O_E
-    uAm = -r_Am / len_m
-    rhs_lines = a_G_E - F_A_E - W
-    c = ca.dot(uAp, uAm)
-    bp, bm = ca.dot(uAp, rhs_lines), ca.dot(uAm, rhs_lines)
-    lam_p = (bp - c * bm) / (1 - c**2)
-    lam_m = (bm - c * bp) / (1 - c**2)
-    F_Ap = lam_p * uAp
-    F_Am = lam_m * uAm
+    len_p, len_m = ca.norm_2(r_Ap), ca.norm_2(r_Am)
+    uAp, uAm = -r_Ap / len_p, -r_Am / len_m  # from A+- towards O_E
+    lam_p, lam_m = two_line_tensions(uAp, uAm, a_G_E - F_A_E - W)
+    F_Ap, F_Am = lam_p * uAp, lam_m * uAm
     M_Ap = ca.cross(r_Ap - r_G, F_Ap)
     M_Am = ca.cross(r_Am - r_G, F_Am)
-    err_force = ca.mmax(ca.fabs(a_G_E - (W + F_A_E + F_Ap + F_Am)))
-    moments_B = aero.moment + RBE @ (M_Ap + M_Am)
-    err_moment = ca.mmax(ca.fabs(iota @ omega_dot + ca.cross(omega, iota @ omega) - moments_B))
-    newton_euler_error = ca.fmax(err_force, err_moment)
-
-    V = ca.sqrt(aero.airspeed_squared)
-    outputs: list[tuple[Variable, ca.SX]] = [
-        (Variable("position_G", "length", "kite centre of mass, Earth axes from O_E", 3), r_G),
-        (Variable("velocity_G", "velocity", "velocity of G, Earth axes", 3), v_G_E),
-        (Variable("acceleration_G", "acceleration", "acceleration of G, Earth axes", 3), a_G_E),
-        (Variable("altitude", "length", "altitude of G above O_E"), -r_G[2]),
-        (Variable("euler_angles", "angle", "yaw, pitch, roll (3-2-1) of the body", 3), euler_321(RBE)),
-        (Variable("angular_velocity", "angular_velocity", "kite angular velocity, Earth axes", 3), omega_E),
-        (
-            Variable(
-                "angular_velocity_body", "angular_velocity", "kite angular velocity (p, q, r), body axes", 3
-            ),
-            omega,
-        ),
-        (
-            Variable(
-                "angular_acceleration", "angular_acceleration", "kite angular acceleration, Earth axes", 3
-            ),
-            omega_dot_E,
-        ),
-        (Variable("alpha", "angle", "angle of attack"), aero.alpha),
-        (Variable("beta", "angle", "sideslip angle"), aero.beta),
-        (Variable("airspeed", "velocity", "airspeed |v_A|"), V),
-        (Variable("wind_velocity", "velocity", "wind at G, Earth axes", 3), vw_E),
-        (Variable("aero_force", "force", "aerodynamic force, Earth axes", 3), F_A_E),
-        (Variable("aero_moment", "moment", "aerodynamic moment about G, Earth axes", 3), M_A_E),
-        (Variable("tension_A+", "force", "tension of the A+ line (Newton's law; < 0: compression)"), lam_p),
-        (Variable("tension_A-", "force", "tension of the A- line (Newton's law; < 0: compression)"), lam_m),
-        (Variable("force_A+", "force", "line force on the kite at A+, Earth axes", 3), F_Ap),
-        (Variable("force_A-", "force", "line force on the kite at A-, Earth axes", 3), F_Am),
-        (
-            Variable("line_pull", "force", "pull of both lines on the ground point O_E, Earth axes", 3),
-            -(F_Ap + F_Am),
-        ),
-        (Variable("moment_A+", "moment", "moment about G of the A+ line force, Earth axes", 3), M_Ap),
-        (Variable("moment_A-", "moment", "moment about G of the A- line force, Earth axes", 3), M_Am),
-        (Variable("line_length_A+", "length", "length of the line O_E A+"), len_p),
-        (Variable("line_length_A-", "length", "length of the line O_E A-"), len_m),
-        (Variable("median_length", "length", "median length l"), ell),
-        (Variable("delta", "angle", "median angle delta"), delta),
-        (Variable("position_O2", "length", "midpoint O_2 of A+ A-, Earth axes", 3), r_O2),
-        (Variable("position_A+", "length", "point A+, Earth axes", 3), r_Ap),
-        (Variable("position_A-", "length", "point A-, Earth axes", 3), r_Am),
-        (Variable("rotation_BE", "dimensionless", "R_BE, row-major (body <- Earth)", 9), ca.vec(RBE.T)),
-        wing_outline_output(
-            r_G,
-            RBE,
-            d["b"],
-            d["c"],
-            p["kite.height"] / p["lines.length"],
-            p["kite.tip_height"] / p["lines.length"],
-        ),
-        (Variable("kinetic_energy", "energy", "kinetic energy"), T_kin),
-        (Variable("potential_energy", "energy", "gravitational potential energy"), U_pot),
-        (
-            Variable("hamiltonian", "energy", "Hamiltonian p . qdot - L (= T + U with fixed lines)"),
-            hamiltonian,
-        ),
-        (
-            Variable(
-                "momentum", "angular_momentum", "generalised momenta dT/dqdot (varphi, gamma, eta, theta)", 4
-            ),
-            momentum,
-        ),
-        (
-            Variable("momentum_rate", "moment", "dp/dt = Q + dL/dq (Hamilton's equations)", 4),
-            momentum_rate,
-        ),
-        (
-            Variable("newton_euler_error", "dimensionless", "max Newton-Euler residual with the tensions"),
-            newton_euler_error,
-        ),
-    ]
-
-    args = [t, y, u, pvec]
-    names_in = ["tau", "y", "u", "p"]
-    ode = ca.Function("kite_acrobat_ode", args, [ydot], names_in, ["ydot"])
-    E = ca.diagcat(ca.SX.eye(4), eom.M)
-    implicit = ca.Function("kite_acrobat_implicit", args, [E, ca.vertcat(qd, eom.F)], names_in, ["E", "f"])
-    out_names = [v.name for v, _ in outputs]
-    output_function_implicit = ca.Function(
-        "kite_acrobat_outputs_implicit",
-        [*args, ydot_in],
-        [e for _, e in outputs],
-        [*names_in, "ydot"],
-        out_names,
+    error = newton_euler_error(
+        a_G_E, W + F_A_E + F_Ap + F_Am, iota, omega, omega_dot, aero.moment + RBE @ (M_Ap + M_Am)
     )
-    output_function = ca.Function(
-        "kite_acrobat_outputs", args, output_function_implicit(*args, ydot), names_in, out_names
+    b.outputs(rigid_kite_outputs("O_E", r_G, v_G_E, a_G_E, RBE, omega, omega_dot, aero, vw_E))
+    b.outputs(
+        [
+            ("tension_A+", "force", "tension of the A+ line (Newton's law; < 0: compression)", lam_p),
+            ("tension_A-", "force", "tension of the A- line (Newton's law; < 0: compression)", lam_m),
+            ("force_A+", "force", "line force on the kite at A+, Earth axes", F_Ap),
+            ("force_A-", "force", "line force on the kite at A-, Earth axes", F_Am),
+            ("line_pull", "force", "pull of both lines on the ground point O_E, Earth axes", -(F_Ap + F_Am)),
+            ("moment_A+", "moment", "moment about G of the A+ line force, Earth axes", M_Ap),
+            ("moment_A-", "moment", "moment about G of the A- line force, Earth axes", M_Am),
+            ("line_length_A+", "length", "length of the line O_E A+", len_p),
+            ("line_length_A-", "length", "length of the line O_E A-", len_m),
+            ("median_length", "length", "median length l", ell),
+            ("delta", "angle", "median angle delta", delta),
+            ("position_O2", "length", "midpoint O_2 of A+ A-, Earth axes", r_O2),
+            ("position_A+", "length", "point A+, Earth axes", r_Ap),
+            ("position_A-", "length", "point A-, Earth axes", r_Am),
+            ("rotation_BE", "dimensionless", "R_BE, row-major (body <- Earth)", ca.vec(RBE.T)),
+            wing_outline_output(
+                r_G,
+                RBE,
+                d["b"],
+                d["c"],
+                p["kite.height"] / p["lines.length"],
+                p["kite.tip_height"] / p["lines.length"],
+            ),
+            ("kinetic_energy", "energy", "kinetic energy", T_kin),
+            ("potential_energy", "energy", "gravitational potential energy", U_pot),
+            ("hamiltonian", "energy", "Hamiltonian p . qdot - L (= T + U with fixed lines)", hamiltonian),
+            (
+                "momentum",
+                "angular_momentum",
+                "generalised momenta dT/dqdot (varphi, gamma, eta, theta)",
+                momentum,
+            ),
+            ("momentum_rate", "moment", "dp/dt = Q + dL/dq (Hamilton's equations)", momentum_rate),
+            ("newton_euler_error", "dimensionless", "max Newton-Euler residual with the tensions", error),
+        ]
     )
-    energy = ca.Function("kite_acrobat_energy", args, [T_kin, U_pot], names_in, ["kinetic", "potential"])
-    L = p["lines.length"]
-    g = p["environment.gravity"]
-    scales = ca.Function(
-        "kite_acrobat_scales",
-        [pvec],
-        [L, ca.sqrt(L / g), p["kite.mass"] * g],
-        ["p"],
-        ["length", "time", "force"],
-    )
-    return Model(
-        name="kite_acrobat",
-        states=_STATES,
-        controls=_CONTROLS,
-        parameters=PARAMETERS,
-        outputs=tuple(v for v, _ in outputs),
-        ode=ode,
-        implicit=implicit,
-        output_function=output_function,
-        scales=scales,
-        energy=energy,
-        output_function_implicit=output_function_implicit,
+    # the mass matrix mixes entries of order 1 (swing of G on the lines) and 1e-4 (pitch
+    # about the attachment line), cond ~ 4e4: a Jacobi-scaled Cholesky keeps the digits
+    return b.build(
+        ode=ca.vertcat(qd, spd_solve(eom.M, eom.F)),
+        implicit=(ca.diagcat(ca.SX.eye(4), eom.M), ca.vertcat(qd, eom.F)),
+        energy=(T_kin, U_pot),
+        scales=gravity_scales(p["lines.length"], p["environment.gravity"], p["kite.mass"]),
         n_coordinates=4,
         nominal_controls={"median_length": options.nominal_median_length, "delta": 0.0},
         trim_guess=(0.0, math.radians(20.0), 0.0, math.radians(-10.0), 0, 0, 0, 0),
         options=asdict(options),
-        citation=CITATION,
     )

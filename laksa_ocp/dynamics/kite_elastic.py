@@ -27,20 +27,16 @@ from dataclasses import asdict, dataclass
 
 import casadi as ca
 
+from ..exceptions import ModelError
 from ..mechanics import aero as aero_mod
 from ..mechanics.drawing import wing_outline_output
 from ..mechanics.rotations import rot_x, rot_y, rot_z
 from ..mechanics.tether import SLACK_RULES, spring_damper_tension
 from ..mechanics.wind import WIND_TYPES, wind_velocity
 from ..model import Model, Variable
-from .kite_elastic_config import (
-    Configuration,
-    TetherLink,
-    Topology,
-    initial_guess,
-    read_configuration,
-    resolve_configuration,
-)
+from ..model_builder import ModelBuilder, gravity_scales
+from .kite_elastic_config import Configuration, TetherLink, Topology, initial_guess
+from .rigid_kite import environment_groups, inertia_tensor
 
 CITATION = (
     "G. Sanchez-Arriaga, I. Serrano-Iglesias, J. Leuthold, M. Diehl, Modeling and natural mode "
@@ -146,9 +142,7 @@ def dimensionless_groups(p: dict[str, ca.SX], topology: Topology) -> dict[str, o
     rho = p["environment.air_density"]
     v_ref = ca.sqrt(g * L0)
     d: dict[str, object] = {
-        "vw": p["environment.wind_speed"] / v_ref,
-        "h0": p["environment.reference_height"] / L0,
-        "Omega_w": p["environment.gust_frequency"] * ca.sqrt(L0 / g),
+        **environment_groups(p, L0),
         "alpha_w": p["environment.shear_exponent"],
         "eps_w": p["environment.gust_amplitude"],
     }
@@ -194,28 +188,9 @@ def dimensionless_groups(p: dict[str, ca.SX], topology: Topology) -> dict[str, o
 
 
 def _aero_table(p: dict[str, ca.SX], k: int, options: KiteElasticOptions) -> aero_mod.AeroTable:
-    q = lambda key: p[f"kite_{k}.{key}"]  # noqa: E731
-    cy_slot = "delta_e" if options.laksa_cy_slot else "delta_r"
-    return aero_mod.table_from_derivatives(
-        {
-            ("CX", "bias", 0): q("Cx0"),
-            ("CX", "bias", 1): q("Cxalpha"),
-            ("CY", "beta", 0): q("Cybeta"),
-            ("CY", cy_slot, 0): q("Cydelta_r"),
-            ("CZ", "bias", 0): q("Cz0"),
-            ("CZ", "bias", 1): q("Czalpha"),
-            ("Cl", "beta", 0): q("Clbeta"),
-            ("Cl", "p", 0): q("Clp"),
-            ("Cl", "delta_a", 0): q("Cldelta_a"),
-            ("Cl", "delta_r", 0): q("Cldelta_r"),
-            ("Cm", "bias", 0): q("Cm0"),
-            ("Cm", "bias", 1): q("Cmalpha"),
-            ("Cm", "q", 0): q("Cmq"),
-            ("Cm", "delta_e", 0): q("Cmdelta_e"),
-            ("Cn", "beta", 0): q("Cnbeta"),
-            ("Cn", "r", 0): q("Cnr"),
-            ("Cn", "delta_r", 0): q("Cndelta_r"),
-        }
+    return aero_mod.laksa_table(
+        {n: p[f"kite_{k}.{n}"] for n in aero_mod.LAKSA_SLOTS},
+        cy_rudder_in_elevator_slot=options.laksa_cy_slot,
     )
 
 
@@ -258,66 +233,8 @@ def _inertia_times(k: dict, vec: ca.SX) -> ca.SX:
     )
 
 
-def load_configuration(configuration: str | Configuration) -> Configuration:
-    """A :class:`Configuration` from a bundled name, a path, or itself."""
-    if isinstance(configuration, Configuration):
-        return configuration
-    return read_configuration(resolve_configuration(configuration))
-
-
-def kite_elastic(
-    options: KiteElasticOptions | None = None, *, configuration_object: Configuration | None = None, **kwargs
-) -> Model:
-    """Build the KiteElastic model of a configuration.
-
-    Parameters
-    ----------
-    options
-        Build options; keyword arguments override its fields.
-    configuration_object
-        A :class:`Configuration` made in code (e.g.
-        :func:`~laksa_ocp.dynamics.kite_elastic_config.laksa_train`); overrides
-        ``options.configuration``.
-
-    Returns
-    -------
-    Model
-        States in LAKSA's order (see the module docstring), controls per kite
-        ``kite<k>_delta_{a,r,e}`` and per tether ``tether<j>_length_ratio`` (+ rate),
-        parameters ``reference.*``, ``environment.*``, ``kite_<k>.*``, ``tether_<j>.*``.
-    """
-    if options is None:
-        options = KiteElasticOptions(**kwargs)
-    elif kwargs:
-        options = KiteElasticOptions(**{**asdict(options), **kwargs})
-    cfg = configuration_object or load_configuration(options.configuration)
-    topo = cfg.topology
-    specs = cfg.specs
-    NK, NT, NM = topo.n_kites, topo.n_tethers, topo.n_masses
-    nx = topo.n_states
-
-    t = ca.SX.sym("tau")
-    y = ca.SX.sym("y", nx)
-    u = ca.SX.sym("u", 3 * NK + 2 * NT)
-    pvec = ca.SX.sym("p", len(specs))
-    p = {s.name: pvec[i] for i, s in enumerate(specs)}
-    d = dimensionless_groups(p, topo)
-    ez = ca.vertcat(0, 0, 1)
-
-    def wind_at(r: ca.SX) -> ca.SX:
-        return wind_velocity(
-            options.wind,
-            t,
-            -r[2],
-            speed=d["vw"],
-            shear_exponent=d["alpha_w"],
-            reference_height=d["h0"],
-            gust_amplitude=d["eps_w"],
-            gust_frequency=d["Omega_w"],
-            min_altitude=options.min_altitude,
-        )
-
-    # --- kites: kinematics -------------------------------------------------------------
+def _kites(y: ca.SX, NK: int) -> list[dict]:
+    """Position, velocity, attitude and rates of every kite, with zero load sums."""
     K = []
     for k in range(NK):
         b = 12 * k
@@ -325,15 +242,16 @@ def kite_elastic(
         phi, theta, psi = ang[0], ang[1], ang[2]
         R = rot_x(phi) @ rot_y(theta) @ rot_z(psi)  # Earth -> body
         K.append({"r": r, "v": v, "phi": phi, "theta": theta, "w": w, "R": R})
-        K[k]["F"] = ca.SX.zeros(3)
-        K[k]["M"] = ca.SX.zeros(3)
-        K[k]["TU"] = ca.SX.zeros(3)
-        K[k]["TD"] = ca.SX.zeros(3)
-    rM = [y[12 * NK + 3 * m : 12 * NK + 3 * m + 3] for m in range(NM)]
-    vM = [y[12 * NK + 3 * NM + 3 * m : 12 * NK + 3 * NM + 3 * m + 3] for m in range(NM)]
-    fM = [ca.SX.zeros(3) for _ in range(NM)]
+        for load in ("F", "M", "TU", "TD"):
+            K[k][load] = ca.SX.zeros(3)
+    return K
 
-    # --- tethers: tension-only Kelvin-Voigt segments ------------------------------------
+
+def _tethers(u: ca.SX, d: dict, topo: Topology, K: list, rM: list, vM: list, fM: list, options) -> tuple:
+    """Tension-only Kelvin-Voigt segments of every tether: adds their forces to the
+    kites (``F``, ``M``, ``TU``, ``TD``) and to the masses ``fM``; returns the tensions
+    and strains per tether and the elastic energy."""
+    NK = topo.n_kites
     offsets = topo.mass_offsets()
     tether_out = []
     elastic_energy = 0
@@ -382,11 +300,15 @@ def kite_elastic(
                     kk["M"] = kk["M"] + ca.cross(g, FB)
                     kk[end] = kk[end] + FB
         tether_out.append((ca.vertcat(*tensions), ca.vertcat(*strains), ca.vertcat(*[nd[3] for nd in nodes])))
+    return tether_out, elastic_energy
 
-    # --- kites: aerodynamics and Newton-Euler --------------------------------------------
+
+def _kite_equations(p: dict, d: dict, K: list, u: ca.SX, wind_at, options) -> tuple[list, list]:
+    """Aerodynamics and Newton-Euler of every kite: ``(explicit, implicit)`` rows."""
+    ez = ca.vertcat(0, 0, 1)
     dK, fK = [], []
-    for k in range(NK):
-        kk, kd = K[k], d["kites"][k]
+    for k, kk in enumerate(K):
+        kd = d["kites"][k]
         R, v, w = kk["R"], kk["v"], kk["w"]
         v_air = v - R @ wind_at(kk["r"])
         ctrl = {"delta_a": u[3 * k], "delta_r": u[3 * k + 1], "delta_e": u[3 * k + 2]}
@@ -415,8 +337,134 @@ def kite_elastic(
         r_dot = R.T @ v
         dK.append(ca.vertcat(r_dot, v_dot, euler_dot, w_dot))
         fK.append(ca.vertcat(r_dot, kd["sigma"] * (R @ ez - ca.cross(w, v)) + force, euler_dot, gyro))
+    return dK, fK
 
-    # --- lumped masses --------------------------------------------------------------------
+
+def _mass_matrix(d: dict, NK: int, NM: int, sig_m: list) -> ca.SX:
+    """``E`` of the implicit form: identity, kite masses and inertias, tether masses."""
+    E_blocks = []
+    for k in range(NK):
+        kd = d["kites"][k]
+        iota = inertia_tensor(kd["ixx"], kd["iyy"], kd["izz"], kd["ixz"])
+        E_blocks += [ca.SX.eye(3), kd["sigma"] * ca.SX.eye(3), ca.SX.eye(3), iota]
+    E_blocks += [ca.SX.eye(3 * NM)] if NM else []
+    E_blocks += [ca.diag(ca.vertcat(*[ca.vertcat(s, s, s) for s in sig_m]))] if NM else []
+    return ca.diagcat(*E_blocks)
+
+
+def _kite_outputs(k: int, kk: dict, y: ca.SX, p: dict, d: dict) -> list[tuple]:
+    a = kk["aero"]
+    n, i = f"kite{k + 1}", k + 1
+    TU = kk["TU"]
+    return [
+        (f"{n}_position", "length", f"G of kite {i}, Earth axes", kk["r"]),
+        wing_outline_output(
+            kk["r"],
+            kk["R"],
+            d["kites"][k]["b"],
+            d["kites"][k]["c"],
+            p[f"kite_{i}.height"] / p["reference.length"],
+            p[f"kite_{i}.tip_height"] / p["reference.length"],
+            name=f"{n}_wing_outline",
+            what=f"kite {i}",
+        ),
+        (f"{n}_velocity", "velocity", f"velocity of G of kite {i}, Earth axes", kk["R"].T @ kk["v"]),
+        (f"{n}_euler_angles", "angle", f"roll, pitch, yaw of kite {i}", y[12 * k + 6 : 12 * k + 9]),
+        (f"{n}_alpha", "angle", f"angle of attack of kite {i}", a.alpha),
+        (f"{n}_beta", "angle", f"sideslip angle of kite {i}", a.beta),
+        (f"{n}_airspeed", "velocity", f"airspeed of kite {i}", ca.sqrt(a.airspeed_squared)),
+        (f"{n}_aero_force", "force", f"aerodynamic force on kite {i}, body axes", a.force),
+        (f"{n}_aero_moment", "moment", f"aerodynamic moment about G of kite {i}, body axes", a.moment),
+        (f"{n}_tether_force", "force", f"sum of tether forces on kite {i}, body axes", kk["F"]),
+        (
+            f"{n}_tether_moment",
+            "moment",
+            f"moment about G of the tether forces on kite {i}, body axes",
+            kk["M"],
+        ),
+        (
+            f"{n}_force_from_below",
+            "force",
+            f"force of the tethers whose upper end is on kite {i} (LAKSA T_U), body axes",
+            TU,
+        ),
+        (
+            f"{n}_force_from_above",
+            "force",
+            f"force of the tethers whose lower end is on kite {i} (LAKSA T_D), body axes",
+            kk["TD"],
+        ),
+        (f"{n}_tension", "force", f"LAKSA's tension indicator |T_U|/2 of kite {i}", ca.norm_2(TU) / 2),
+    ]
+
+
+def kite_elastic(
+    options: KiteElasticOptions | None = None, *, configuration_object: Configuration | None = None, **kwargs
+) -> Model:
+    """Build the KiteElastic model of a configuration.
+
+    Parameters
+    ----------
+    options
+        Build options; keyword arguments override its fields.
+    configuration_object
+        The structure and parameter values, e.g. read by
+        :func:`laksa_ocp.inputs.kite_elastic.read_configuration` or made in code by
+        :func:`~laksa_ocp.dynamics.kite_elastic_config.laksa_train`.
+        (:func:`laksa_ocp.build_model` reads ``options.configuration`` for you.)
+
+    Returns
+    -------
+    Model
+        States in LAKSA's order (see the module docstring), controls per kite
+        ``kite<k>_delta_{a,r,e}`` and per tether ``tether<j>_length_ratio`` (+ rate),
+        parameters ``reference.*``, ``environment.*``, ``kite_<k>.*``, ``tether_<j>.*``.
+    """
+    if options is None:
+        options = KiteElasticOptions(**kwargs)
+    elif kwargs:
+        options = KiteElasticOptions(**{**asdict(options), **kwargs})
+    if configuration_object is None:
+        raise ModelError(
+            "kite_elastic needs its configuration: pass configuration_object (a Configuration), "
+            "or build it by name with laksa_ocp.build_model('kite_elastic', configuration=...)"
+        )
+    cfg = configuration_object
+    topo = cfg.topology
+    NK, NT, NM = topo.n_kites, topo.n_tethers, topo.n_masses
+    b = ModelBuilder(
+        "kite_elastic",
+        states=_state_variables(topo),
+        controls=_controls(topo),
+        parameters=cfg.specs,
+        citation=CITATION,
+    )
+    y, u, p = b.y, b.u, b.p
+    d = dimensionless_groups(p, topo)
+    ez = ca.vertcat(0, 0, 1)
+
+    def wind_at(r: ca.SX) -> ca.SX:
+        return wind_velocity(
+            options.wind,
+            b.t,
+            -r[2],
+            speed=d["vw"],
+            shear_exponent=d["alpha_w"],
+            reference_height=d["h0"],
+            gust_amplitude=d["eps_w"],
+            gust_frequency=d["Omega_w"],
+            min_altitude=options.min_altitude,
+        )
+
+    # --- kinematics, tether forces, kite equations -------------------------------------
+    K = _kites(y, NK)
+    rM = [y[12 * NK + 3 * m : 12 * NK + 3 * m + 3] for m in range(NM)]
+    vM = [y[12 * NK + 3 * NM + 3 * m : 12 * NK + 3 * NM + 3 * m + 3] for m in range(NM)]
+    fM = [ca.SX.zeros(3) for _ in range(NM)]
+    tether_out, elastic_energy = _tethers(u, d, topo, K, rM, vM, fM, options)
+    dK, fK = _kite_equations(p, d, K, u, wind_at, options)
+
+    # --- lumped masses: gravity, drag, segment forces -----------------------------------
     sig_m, xi_m = [], []
     for td in d["tethers"]:
         sig_m += td["sigma"]
@@ -430,26 +478,10 @@ def kite_elastic(
         aM.append(f / sig_m[m])
         fMass.append(f)
 
-    ydot = ca.vertcat(*dK, *vM, *aM)
-    f_impl = ca.vertcat(*fK, *vM, *fMass)
-    E_blocks = []
-    for k in range(NK):
-        kd = d["kites"][k]
-        iota = ca.vertcat(
-            ca.horzcat(kd["ixx"], 0, kd["ixz"]),
-            ca.horzcat(0, kd["iyy"], 0),
-            ca.horzcat(kd["ixz"], 0, kd["izz"]),
-        )
-        E_blocks += [ca.SX.eye(3), kd["sigma"] * ca.SX.eye(3), ca.SX.eye(3), iota]
-    E_blocks += [ca.SX.eye(3 * NM)] if NM else []
-    E_blocks += [ca.diag(ca.vertcat(*[ca.vertcat(s, s, s) for s in sig_m]))] if NM else []
-    E = ca.diagcat(*E_blocks)
-
     # --- energies and outputs --------------------------------------------------------------
     kinetic = 0
     potential = elastic_energy
-    for k in range(NK):
-        kk, kd = K[k], d["kites"][k]
+    for kk, kd in zip(K, d["kites"], strict=True):
         kinetic = (
             kinetic
             + 0.5 * kd["sigma"] * ca.dot(kk["v"], kk["v"])
@@ -460,162 +492,37 @@ def kite_elastic(
         kinetic = kinetic + 0.5 * sig_m[m] * ca.dot(vM[m], vM[m])
         potential = potential - sig_m[m] * rM[m][2]
 
-    outputs: list[tuple[Variable, ca.SX]] = []
     heights = [-kk["r"][2] for kk in K] + [-r[2] for r in rM]
-    outputs.append(
-        (
-            Variable("altitude", "length", "lowest altitude of any kite centre of mass or tether mass"),
-            ca.mmin(ca.vertcat(*heights)),
+    b.output(
+        "altitude",
+        "length",
+        "lowest altitude of any kite centre of mass or tether mass",
+        ca.mmin(ca.vertcat(*heights)),
+    )
+    for k, kk in enumerate(K):
+        b.outputs(_kite_outputs(k, kk, y, p, d))
+    for j, (tens, strains, points) in enumerate(tether_out, start=1):
+        b.output(f"tether{j}_nodes", "length", f"nodes of tether {j}, lower end first, Earth axes", points)
+        b.output(f"tether{j}_tensions", "force", f"segment tensions of tether {j}, lower end first", tens)
+        b.output(
+            f"tether{j}_strains", "dimensionless", f"segment strains of tether {j}, lower end first", strains
         )
-    )
-    for k in range(NK):
-        kk = K[k]
-        a = kk["aero"]
-        n = f"kite{k + 1}"
-        TU = kk["TU"]
-        outputs += [
-            (Variable(f"{n}_position", "length", f"G of kite {k + 1}, Earth axes", 3), kk["r"]),
-            wing_outline_output(
-                kk["r"],
-                kk["R"],
-                d["kites"][k]["b"],
-                d["kites"][k]["c"],
-                p[f"kite_{k + 1}.height"] / p["reference.length"],
-                p[f"kite_{k + 1}.tip_height"] / p["reference.length"],
-                name=f"{n}_wing_outline",
-                what=f"kite {k + 1}",
-            ),
-            (
-                Variable(f"{n}_velocity", "velocity", f"velocity of G of kite {k + 1}, Earth axes", 3),
-                kk["R"].T @ kk["v"],
-            ),
-            (
-                Variable(f"{n}_euler_angles", "angle", f"roll, pitch, yaw of kite {k + 1}", 3),
-                y[12 * k + 6 : 12 * k + 9],
-            ),
-            (Variable(f"{n}_alpha", "angle", f"angle of attack of kite {k + 1}"), a.alpha),
-            (Variable(f"{n}_beta", "angle", f"sideslip angle of kite {k + 1}"), a.beta),
-            (Variable(f"{n}_airspeed", "velocity", f"airspeed of kite {k + 1}"), ca.sqrt(a.airspeed_squared)),
-            (
-                Variable(f"{n}_aero_force", "force", f"aerodynamic force on kite {k + 1}, body axes", 3),
-                a.force,
-            ),
-            (
-                Variable(
-                    f"{n}_aero_moment", "moment", f"aerodynamic moment about G of kite {k + 1}, body axes", 3
-                ),
-                a.moment,
-            ),
-            (
-                Variable(f"{n}_tether_force", "force", f"sum of tether forces on kite {k + 1}, body axes", 3),
-                kk["F"],
-            ),
-            (
-                Variable(
-                    f"{n}_tether_moment",
-                    "moment",
-                    f"moment about G of the tether forces on kite {k + 1}, body axes",
-                    3,
-                ),
-                kk["M"],
-            ),
-            (
-                Variable(
-                    f"{n}_force_from_below",
-                    "force",
-                    f"force of the tethers whose upper end is on kite {k + 1} (LAKSA T_U), body axes",
-                    3,
-                ),
-                TU,
-            ),
-            (
-                Variable(
-                    f"{n}_force_from_above",
-                    "force",
-                    f"force of the tethers whose lower end is on kite {k + 1} (LAKSA T_D), body axes",
-                    3,
-                ),
-                kk["TD"],
-            ),
-            (
-                Variable(f"{n}_tension", "force", f"LAKSA's tension indicator |T_U|/2 of kite {k + 1}"),
-                ca.norm_2(TU) / 2,
-            ),
-        ]
-    for j, (tens, strains, points) in enumerate(tether_out):
-        n = f"tether{j + 1}"
-        ns = tens.numel()
-        outputs += [
-            (
-                Variable(
-                    f"{n}_nodes",
-                    "length",
-                    f"nodes of tether {j + 1}, lower end first, Earth axes",
-                    3 * (ns + 1),
-                ),
-                points,
-            ),
-            (
-                Variable(
-                    f"{n}_tensions", "force", f"segment tensions of tether {j + 1}, lower end first", ns
-                ),
-                tens,
-            ),
-            (
-                Variable(
-                    f"{n}_strains", "dimensionless", f"segment strains of tether {j + 1}, lower end first", ns
-                ),
-                strains,
-            ),
-        ]
-    outputs += [
-        (Variable("kinetic_energy", "energy", "kinetic energy of kites and tether masses"), kinetic),
-        (Variable("potential_energy", "energy", "gravitational plus elastic potential energy"), potential),
-    ]
+    b.output("kinetic_energy", "energy", "kinetic energy of kites and tether masses", kinetic)
+    b.output("potential_energy", "energy", "gravitational plus elastic potential energy", potential)
 
-    args = [t, y, u, pvec]
-    names_in = ["tau", "y", "u", "p"]
-    ode = ca.Function("kite_elastic_ode", args, [ydot], names_in, ["ydot"])
-    implicit = ca.Function("kite_elastic_implicit", args, [E, f_impl], names_in, ["E", "f"])
-    output_function = ca.Function(
-        "kite_elastic_outputs", args, [e for _, e in outputs], names_in, [v.name for v, _ in outputs]
-    )
-    energy = ca.Function(
-        "kite_elastic_energy", args, [kinetic, potential], names_in, ["kinetic", "potential"]
-    )
-    L0, g = p["reference.length"], p["environment.gravity"]
-    scales = ca.Function(
-        "kite_elastic_scales",
-        [pvec],
-        [L0, ca.sqrt(L0 / g), p["kite_1.mass"] * g],
-        ["p"],
-        ["length", "time", "force"],
-    )
-    states = tuple(_state_variables(topo))
-    nominal = {f"tether{j}_length_ratio": 1.0 for j in range(1, NT + 1)}
-    guess = initial_guess(topo, dict(cfg.values))
     opts = asdict(options)
-    if configuration_object is not None:
-        opts["configuration"] = cfg.file or "<in code>"
+    opts["configuration"] = cfg.file or "<in code>"
     opts["n_kites"] = NK
     opts["tethers"] = tuple((tl.down, tl.up, tl.masses) for tl in topo.tethers)
-    return Model(
-        name="kite_elastic",
-        states=states,
-        controls=_controls(topo),
-        parameters=specs,
-        outputs=tuple(v for v, _ in outputs),
-        ode=ode,
-        implicit=implicit,
-        output_function=output_function,
-        scales=scales,
-        energy=energy,
-        n_coordinates=0,
-        nominal_controls=nominal,
-        trim_guess=tuple(float(x) for x in guess),
+    return b.build(
+        ode=ca.vertcat(*dK, *vM, *aM),
+        implicit=(_mass_matrix(d, NK, NM, sig_m), ca.vertcat(*fK, *vM, *fMass)),
+        energy=(kinetic, potential),
+        scales=gravity_scales(p["reference.length"], p["environment.gravity"], p["kite_1.mass"]),
+        nominal_controls={f"tether{j}_length_ratio": 1.0 for j in range(1, NT + 1)},
+        trim_guess=initial_guess(topo, dict(cfg.values)),
         trim_presolve=laksa_equilibrium_unknowns(topo),
         options=opts,
-        citation=CITATION,
     )
 
 

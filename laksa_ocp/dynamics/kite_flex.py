@@ -37,14 +37,24 @@ import casadi as ca
 
 from ..mechanics import aero as aero_mod
 from ..mechanics import aero_polynomial as aero_poly
+from ..mechanics.atmosphere import ATMOSPHERES, isa_density_ratio
 from ..mechanics.drawing import wing_outline_output
 from ..mechanics.lagrange import generalized_forces, lagrange_equations
+from ..mechanics.linalg import spd_solve
 from ..mechanics.rotations import euler_321, rot_x, rot_y, rot_z
-from ..mechanics.wind import WIND_TYPES, wind_velocity
+from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
+from ..model_builder import ModelBuilder, gravity_scales
 from ..parameters import ParameterSpec
-from . import kite_flex_laws  # noqa: F401  (registers the KiteFlex control-law readers)
-from .common_parameters import inertia_specs, stability_derivative_specs
+from .rigid_kite import (
+    environment_groups,
+    environment_specs,
+    flight_limit_specs,
+    inertia_specs,
+    kite_groups,
+    stability_derivative_specs,
+    wind_field,
+)
 
 CITATION = (
     "G. Sanchez-Arriaga, A. Pastor-Rodriguez, M. Sanjurjo-Rivo, R. Schmehl, A Lagrangian flight "
@@ -72,16 +82,8 @@ BASE_PARAMETERS: tuple[ParameterSpec, ...] = (
     _P("tail.fin_lift_slope", "-", "corrected lift slope of the fin a_v (1/rad)", 0),
     _P("tail.aileron_lift_slope", "-", "corrected lift slope of the ailerons a_a (1/rad)", 0),
     *stability_derivative_specs("aero."),
-    _P("aero.reference_speed", "m/s", "reference speed V_ref scaling p, q, r", 0, positive=True),
-    _P("aero.stall_angle", "rad", "stall angle (limit for constraints; unused by LAKSA)", 0),
-    _P("aero.max_sideslip", "rad", "maximum sideslip (limit for constraints; unused by LAKSA)", 0),
-    _P("environment.gravity", "m/s^2", "gravitational acceleration g", 0, positive=True),
-    _P("environment.air_density", "kg/m^3", "air density rho", 0),
-    _P("environment.wind_speed", "m/s", "wind speed V_w (at the reference height)", 0),
-    _P("environment.shear_exponent", "-", "wind shear exponent (shear_gust wind)", 0, 1),
-    _P("environment.reference_height", "m", "wind reference height H_0", 0, positive=True),
-    _P("environment.gust_amplitude", "-", "relative gust amplitude", 0, 1),
-    _P("environment.gust_frequency", "rad/s", "gust angular frequency", 0),
+    *flight_limit_specs("aero."),
+    *environment_specs(),
     _P("tether.length", "m", "reference tether length L0 (total length at zero reel-out)", 0, positive=True),
     _P("tether.density", "kg/m^3", "tether material density rho_t", 0),
     _P("tether.diameter", "m", "tether diameter d_t", 0, positive=True),
@@ -251,8 +253,8 @@ class KiteFlexOptions:
             raise ValueError(f"drag_points must be an integer >= 1, got {self.drag_points!r}")
         if self.attitude not in ATTITUDE_FRAMES:
             raise ValueError(f"attitude must be one of {ATTITUDE_FRAMES}, got {self.attitude!r}")
-        if self.atmosphere not in ("constant", "isa"):
-            raise ValueError(f"atmosphere must be 'constant' or 'isa', got {self.atmosphere!r}")
+        if self.atmosphere not in ATMOSPHERES:
+            raise ValueError(f"atmosphere must be one of {ATMOSPHERES}, got {self.atmosphere!r}")
 
 
 def dimensionless_groups(p: dict[str, ca.SX], n_rotors: int) -> dict[str, ca.SX]:
@@ -263,21 +265,10 @@ def dimensionless_groups(p: dict[str, ca.SX], n_rotors: int) -> dict[str, ca.SX]
     rho = p["environment.air_density"]
     A = p["kite.area"]
     c, b = p["kite.chord"], p["kite.span"]
-    d: dict[str, ca.SX] = {}
-    d["mu"] = rho * A * L / (2 * m)
-    d["c"] = c / L
-    d["b"] = b / L
-    s = m * L**2
-    d["iK"] = ca.vertcat(
-        ca.horzcat(p["kite.Ix"] / s, 0, p["kite.Ixz"] / s),
-        ca.horzcat(0, p["kite.Iy"] / s, 0),
-        ca.horzcat(p["kite.Ixz"] / s, 0, p["kite.Iz"] / s),
-    )
-    v_ref = ca.sqrt(g * L)
-    d["vw"] = p["environment.wind_speed"] / v_ref
-    d["h0"] = p["environment.reference_height"] / L
-    d["Omega_w"] = p["environment.gust_frequency"] * ca.sqrt(L / g)
-    d["vt"] = p["aero.reference_speed"] / v_ref
+    d: dict[str, ca.SX] = kite_groups(p, L)
+    d["iK"] = d.pop("iota")
+    d.update(environment_groups(p, L))
+    d["vt"] = p["aero.reference_speed"] / ca.sqrt(g * L)
     d["lb0"] = p["bridle.length"] / L
     d["delta0"] = p["bridle.elevation"]
     d["sigma"] = p["tether.density"] * math.pi * (p["tether.diameter"] / 2) ** 2 * L / m
@@ -306,27 +297,12 @@ def dimensionless_groups(p: dict[str, ca.SX], n_rotors: int) -> dict[str, ca.SX]
 
 
 def _aero_table(p: dict[str, ca.SX], d: dict[str, ca.SX], options: KiteFlexOptions) -> aero_mod.AeroTable:
-    cy_slot = "delta_e" if options.laksa_cy_slot else "delta_r"
-    return aero_mod.table_from_derivatives(
-        {
-            ("CX", "bias", 0): p["aero.Cx0"],
-            ("CX", "bias", 1): p["aero.Cxalpha"],
-            ("CY", "beta", 0): p["aero.Cybeta"],
-            ("CY", cy_slot, 0): d["Cydelta_r"],
-            ("CZ", "bias", 0): p["aero.Cz0"],
-            ("CZ", "bias", 1): p["aero.Czalpha"],
-            ("Cl", "beta", 0): p["aero.Clbeta"],
-            ("Cl", "p", 0): p["aero.Clp"],
-            ("Cl", "delta_a", 0): d["Cldelta_a"],
-            ("Cl", "delta_r", 0): d["Cldelta_r"],
-            ("Cm", "bias", 0): p["aero.Cm0"],
-            ("Cm", "bias", 1): p["aero.Cmalpha"],
-            ("Cm", "q", 0): p["aero.Cmq"],
-            ("Cm", "delta_e", 0): d["Cmdelta_e"],
-            ("Cn", "beta", 0): p["aero.Cnbeta"],
-            ("Cn", "r", 0): p["aero.Cnr"],
-            ("Cn", "delta_r", 0): d["Cndelta_r"],
-        }
+    # the control derivatives come from the tail-volume formulas (dimensionless groups)
+    names = ("Cx0", "Cxalpha", "Cybeta", "Cz0", "Czalpha", "Clbeta", "Clp", "Cm0", "Cmalpha", "Cmq")
+    tail = ("Cydelta_r", "Cldelta_a", "Cldelta_r", "Cmdelta_e", "Cndelta_r")
+    return aero_mod.laksa_table(
+        {**{n: p[f"aero.{n}"] for n in names + ("Cnbeta", "Cnr")}, **{n: d[n] for n in tail}},
+        cy_rudder_in_elevator_slot=options.laksa_cy_slot,
     )
 
 
@@ -339,15 +315,6 @@ def _polynomial_groups(p: dict[str, ca.SX], n_rotors: int) -> dict[str, ca.SX]:
     if "aero.reference_speed" not in p:
         d.pop("vt")
     return d
-
-
-#: ISA troposphere: sea-level temperature (K), lapse rate (K/m), gas constant of air (J/kg/K)
-ISA_T0, ISA_LAPSE, ISA_R = 288.15, 0.0065, 287.053
-
-
-def isa_density_ratio(altitude: ca.SX, gravity: ca.SX) -> ca.SX:
-    """``rho(z)/rho(0)`` of the ISA troposphere at ``altitude`` (m) above the anchor."""
-    return (1 - ISA_LAPSE * altitude / ISA_T0) ** (gravity / (ISA_LAPSE * ISA_R) - 1)
 
 
 _ALPHA_TEXT = {
@@ -445,31 +412,436 @@ def _rod_direction(gamma: ca.SX, varphi: ca.SX) -> ca.SX:
     return ca.vertcat(ca.cos(gamma) * ca.cos(varphi), ca.cos(gamma) * ca.sin(varphi), ca.sin(gamma))
 
 
-def spd_solve(M: ca.SX, F: ca.SX) -> ca.SX:
-    """Solve ``M x = F`` for a symmetric positive definite ``M`` symbolically.
+@dataclass
+class _Pose:
+    """Kinematics of a KiteFlex build: positions (functions of ``q`` and the stand-ins
+    ``cs`` of the kinematic controls), velocities and angular velocities, Earth axes
+    unless named ``_K`` (kite axes)."""
 
-    Jacobi-scaled Cholesky (``S M S = L L^T`` with ``S = diag(M)**-1/2``), unrolled in SX.
-    Cholesky is backward stable for SPD matrices without pivoting, and the scaling removes
-    the disparity between the kite's small inertia and the tether terms; CasADi's generic
-    symbolic ``solve`` loses up to 3 more digits on these matrices.
-    """
-    n = M.shape[0]
-    s = [1 / ca.sqrt(M[i, i]) for i in range(n)]
-    A = [[M[i, j] * s[i] * s[j] for j in range(n)] for i in range(n)]
-    b = [F[i] * s[i] for i in range(n)]
-    L = [[ca.SX(0)] * n for _ in range(n)]
-    for j in range(n):
-        diag = A[j][j] - sum((L[j][k] ** 2 for k in range(j)), ca.SX(0))
-        L[j][j] = ca.sqrt(diag)
-        for i in range(j + 1, n):
-            L[i][j] = (A[i][j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
-    z = [ca.SX(0)] * n
-    for i in range(n):
-        z[i] = (b[i] - sum((L[i][k] * z[k] for k in range(i)), ca.SX(0))) / L[i][i]
-    x = [ca.SX(0)] * n
-    for i in range(n - 1, -1, -1):
-        x[i] = (z[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i][i]
-    return ca.vertcat(*[x[i] * s[i] for i in range(n)])
+    e: list  # rod directions, from the upper to the lower end
+    nodes: list  # tether nodes, the anchor first
+    centres: list  # rod centres
+    R_KE: ca.SX  # Earth -> kite axes
+    b_K: ca.SX  # bridle knot -> G, kite axes (with a minus: G -> Q is -b_K)
+    r_K: ca.SX  # kite centre of mass
+    axes: list  # rotor axes, kite axes
+    r_G: list  # rotor hubs
+    velocity: object  # r -> dr/dtau along the state and the control stand-ins
+    v_R: list
+    v_K: ca.SX
+    v_G: list
+    omega_K: ca.SX
+    omega_R: list
+    omega_G: list
+
+
+def _kinematics(q: ca.SX, w: ca.SX, cs: ca.SX, cds: ca.SX, d: dict, options: KiteFlexOptions) -> _Pose:
+    N, NG = options.n_rods, options.rotors
+    nq = 2 * N + 3
+    wq, lam_d = w[:nq], w[nq:]
+    gam, vphi = q[:N], q[N : 2 * N]
+    theta, psi, phi = q[2 * N], q[2 * N + 1], q[2 * N + 2]
+    gam_d, vphi_d = wq[:N], wq[N : 2 * N]
+    theta_d, psi_d, phi_d = wq[2 * N], wq[2 * N + 1], wq[2 * N + 2]
+    e = [_rod_direction(gam[j], vphi[j]) for j in range(N)]
+    nodes = [ca.SX.zeros(3)]
+    centres = []
+    for j in range(N):
+        centres.append(nodes[-1] - cs[0] / 2 * e[j])
+        nodes.append(nodes[-1] - cs[0] * e[j])
+    R_rel = rot_x(phi) @ rot_y(theta) @ rot_z(psi)
+    R_KE = R_rel if options.attitude == "earth" else R_rel @ tether_frame(gam[N - 1], vphi[N - 1])
+    b_K = -cs[1] * ca.vertcat(ca.cos(cs[2]) * ca.cos(cs[3]), ca.cos(cs[2]) * ca.sin(cs[3]), ca.sin(cs[2]))
+    r_K = nodes[-1] + R_KE.T @ b_K
+    axes, r_G = [], []
+    for i in range(NG):
+        nu_i = d["nu"][i]
+        axes.append(ca.vertcat(ca.cos(nu_i), 0, -ca.sin(nu_i)))
+        r_G.append(r_K + R_KE.T @ d["dG"][i])
+    z = ca.vertcat(q, cs)
+    zd = ca.vertcat(wq, cds)
+
+    def velocity(r: ca.SX) -> ca.SX:
+        return ca.jtimes(r, z, zd)
+
+    omega_K = ca.vertcat(
+        phi_d - psi_d * ca.sin(theta),
+        theta_d * ca.cos(phi) + psi_d * ca.cos(theta) * ca.sin(phi),
+        -theta_d * ca.sin(phi) + psi_d * ca.cos(theta) * ca.cos(phi),
+    )
+    if options.attitude == "tether":  # plus the rotation of the last rod's frame
+        gN, gN_d, pN_d = gam[N - 1], gam_d[N - 1], vphi_d[N - 1]
+        omega_T = ca.vertcat(-pN_d * ca.cos(gN), -gN_d, pN_d * ca.sin(gN))  # tether-frame axes
+        omega_K = omega_K + R_rel @ omega_T
+    omega_R = [
+        ca.vertcat(vphi_d[j] * ca.sin(gam[j]), -gam_d[j], vphi_d[j] * ca.cos(gam[j])) for j in range(N)
+    ]
+    return _Pose(
+        e=e,
+        nodes=nodes,
+        centres=centres,
+        R_KE=R_KE,
+        b_K=b_K,
+        r_K=r_K,
+        axes=axes,
+        r_G=r_G,
+        velocity=velocity,
+        v_R=[velocity(r) for r in centres],
+        v_K=velocity(r_K),
+        v_G=[velocity(r) for r in r_G],
+        omega_K=omega_K,
+        omega_R=omega_R,
+        omega_G=[omega_K + lam_d[i] * axes[i] for i in range(NG)],
+    )
+
+
+def _rotor_inertia(a: ca.SX) -> ca.SX:
+    """Inertia of a rotor disc about its hub, over ``m_G L_G**2``, for the axis ``a``."""
+    return (ca.DM.eye(3) - a @ a.T) / 6 + a @ a.T / 3
+
+
+def _energies(k: _Pose, cs: ca.SX, d: dict, options: KiteFlexOptions) -> tuple[ca.SX, ca.SX]:
+    """Kinetic and potential energy of the kite, the rods and the rotors."""
+    sigma, iK = d["sigma"], d["iK"]
+    T_kin = 0.5 * ca.dot(k.v_K, k.v_K) + 0.5 * ca.dot(k.omega_K, iK @ k.omega_K)
+    for j in range(options.n_rods):
+        # slender rod: inertia diag(0, 1, 1)/12 of (mass x length^2) in rod axes
+        rot = (k.omega_R[j][1] ** 2 + k.omega_R[j][2] ** 2) / 12
+        T_kin += 0.5 * sigma * cs[0] * (ca.dot(k.v_R[j], k.v_R[j]) + cs[0] ** 2 * rot)
+    U_pot = -k.r_K[2] - sigma * cs[0] * sum(r[2] for r in k.centres)
+    for i in range(options.rotors):
+        ioG = _rotor_inertia(k.axes[i])
+        T_kin += (
+            0.5
+            * d["sigmaG"]
+            * (ca.dot(k.v_G[i], k.v_G[i]) + d["lG"] ** 2 * ca.dot(k.omega_G[i], ioG @ k.omega_G[i]))
+        )
+        U_pot += -d["sigmaG"] * k.r_G[i][2]
+    return T_kin, U_pot
+
+
+@dataclass
+class _Loads:
+    """Applied forces: the kite's aerodynamics, the rod drag, the rotors, and the pairs
+    ``(force, velocity)`` / ``(moment, angular velocity)`` of the generalised forces."""
+
+    aero: aero_mod.AeroResult
+    wind_K: ca.SX
+    m_MC: ca.SX  # motor-controller torques on the kite, kite axes
+    rod_drag: list
+    rotor_thrust: list
+    rotor_torque: list
+    rotor_air_power: list
+    forces: list
+    moments: list
+
+
+def _kite_aerodynamics(
+    p: dict, d: dict, k: _Pose, wind_K: ca.SX, defl: dict, options: KiteFlexOptions, at_density
+):
+    v_air = k.R_KE @ (k.v_K - wind_K)
+    if options.aero == "laksa":
+        return aero_mod.aerodynamics(
+            _aero_table(p, d, options),
+            v_air,
+            k.omega_K,
+            mu=at_density(d["mu"], k.r_K),
+            span=d["b"],
+            chord=d["c"],
+            reference_speed=d["vt"],
+            deflections=defl,
+            full=options.aero_full,
+            atan2_alpha=options.atan2_alpha,
+        )
+    return aero_poly.polynomial_aerodynamics(
+        aero_poly.PolynomialTable.from_parameters(p, options.aero_degree),
+        v_air,
+        k.omega_K,
+        mu=at_density(d["mu"], k.r_K),
+        span=d["b"],
+        chord=d["c"],
+        reference_speed=d.get("vt"),
+        deflections={"aileron": defl["delta_a"], "elevator": defl["delta_e"], "rudder": defl["delta_r"]},
+        angles=options.aero_angles,
+        rates="airspeed" if options.aero_full else "reference_speed",
+        atan2_alpha=options.atan2_alpha,
+    )
+
+
+def _loads(
+    t: ca.SX, p: dict, d: dict, k: _Pose, cs: ca.SX, xi: ca.SX, defl: dict, options: KiteFlexOptions
+) -> _Loads:
+    N, NG = options.n_rods, options.rotors
+    wind_at = wind_field(options.wind, t, p, d, options.min_altitude)
+
+    def at_density(value: ca.SX, r: ca.SX) -> ca.SX:
+        """``value`` (proportional to the air density) at the altitude of point ``r``."""
+        if options.atmosphere == "constant":
+            return value
+        return value * isa_density_ratio(-r[2] * p["tether.length"], p["environment.gravity"])
+
+    wind_K = wind_at(k.r_K)
+    aero = _kite_aerodynamics(p, d, k, wind_K, defl, options, at_density)
+    m_MC = ca.SX.zeros(3)
+    for i in range(NG):
+        m_MC += xi[i] * k.axes[i]
+    forces = [(k.R_KE.T @ aero.force, k.v_K)]
+    moments = [(aero.moment + m_MC, k.omega_K)]
+    eps2 = options.drag_regularization**2
+    rod_drag = []
+    K = options.drag_points
+    for j in range(N):
+        tj = -k.e[j]
+        if K == 1:
+            points, piece = [(k.centres[j], k.v_R[j])], cs[0]
+        else:  # midpoints of K equal pieces, each with its own (stretching) velocity and wind
+            points = [(k.nodes[j] - (i + 0.5) / K * cs[0] * k.e[j], None) for i in range(K)]
+            points, piece = [(r, k.velocity(r)) for r, _ in points], cs[0] / K
+        pieces = []
+        for r, v in points:
+            v_a = v - wind_at(r)
+            v_n = v_a - ca.dot(v_a, tj) * tj
+            f = -at_density(d["Xi"], r) * piece * ca.sqrt(ca.dot(v_n, v_n) + eps2) * v_n
+            pieces.append(f)
+            forces.append((f, v))
+        rod_drag.append(pieces[0] if K == 1 else sum(pieces[1:], pieces[0]))
+    rotor_thrust, rotor_torque, rotor_air_power = [], [], []
+    for i in range(NG):
+        a = k.axes[i]
+        v_perp = ca.dot(a, k.R_KE @ (k.v_G[i] - wind_at(k.r_G[i])))
+        f_G = -d["chi"] * d["Cf"] * v_perp**2 * a
+        m_G = d["lG"] * d["chi"] * d["Cm"] * v_perp**2 * a
+        rotor_thrust.append(f_G)
+        rotor_torque.append(m_G)
+        # power the axial drag takes from the air-relative flow through the disc
+        rotor_air_power.append(d["chi"] * d["Cf"] * v_perp**2 * v_perp)
+        forces.append((k.R_KE.T @ f_G, k.v_G[i]))
+        moments.append((m_G - xi[i] * a, k.omega_G[i]))
+    return _Loads(aero, wind_K, m_MC, rod_drag, rotor_thrust, rotor_torque, rotor_air_power, forces, moments)
+
+
+def _accelerations(M: ca.SX, F: ca.SX, options: KiteFlexOptions) -> ca.SX:
+    """``dw/dtau`` from ``M dw/dtau = F`` (see :attr:`KiteFlexOptions.solve`)."""
+    nq, NG = 2 * options.n_rods + 3, options.rotors
+    _solve = ca.solve if options.linear_solve == "casadi" else spd_solve
+    if not (NG and options.solve == "schur"):
+        return _solve(M, F)
+    A = M[:nq, :nq]
+    B = M[:nq, nq:]
+    Dg = ca.vertcat(*[M[nq + i, nq + i] for i in range(NG)])
+    Fq, Fl = F[:nq], F[nq:]
+    Binv = B @ ca.diag(1 / Dg)
+    wq_dot = _solve(A - Binv @ B.T, Fq - Binv @ Fl)
+    wl_dot = (Fl - B.T @ wq_dot) / Dg
+    return ca.vertcat(wq_dot, wl_dot)
+
+
+@dataclass
+class _JointForces:
+    """Forces between the bodies, recovered from Newton-Euler with the accelerations."""
+
+    a_K: ca.SX
+    omega_K_dot: ca.SX
+    tension_cols: list  # joint forces, node by node from the ground
+    F_RK: ca.SX  # tether on the kite, Earth axes
+    M_RK: ca.SX  # tether moment about G, kite axes
+    F_GK: ca.SX  # rotors on the kite, Earth axes
+    M_GK: ca.SX  # rotor moments about G, kite axes
+    moment_error: ca.SX
+
+
+def _joint_forces(
+    k: _Pose, loads: _Loads, d: dict, y: ca.SX, w_dot: ca.SX, cs, cds, c_dd, xi, options
+) -> _JointForces:
+    N, NG = options.n_rods, options.rotors
+    nq = 2 * N + 3
+    q, w = y[:nq], y[nq:]
+    wq, lam_d = w[:nq], w[nq:]
+    sigma, iK = d["sigma"], d["iK"]
+    lt, lt_d = cs[0], cds[0]
+    zz = ca.vertcat(q, w, cs, cds)
+    zzd = ca.vertcat(wq, w_dot, cds, c_dd)
+
+    def acc(v: ca.SX) -> ca.SX:
+        return ca.jtimes(v, zz, zzd)
+
+    a_K = acc(k.v_K)
+    a_R = [acc(v) for v in k.v_R]
+    e_z = ca.DM([0, 0, 1])
+    F_TK = a_K - e_z - (k.R_KE.T @ loads.aero.force)
+    F_GK = ca.SX.zeros(3)
+    omega_K_dot = ca.jtimes(k.omega_K, ca.vertcat(q, w), ca.vertcat(wq, w_dot))
+    M_GK = ca.SX.zeros(3)
+    for i in range(NG):
+        a = k.axes[i]
+        F_TG = d["sigmaG"] * (acc(k.v_G[i]) - e_z) - k.R_KE.T @ (loads.rotor_thrust[i])
+        F_GK -= F_TG
+        IG = d["sigmaG"] * d["lG"] ** 2 * _rotor_inertia(a)
+        oG = k.omega_G[i]
+        oG_dot = w_dot[nq + i] * a + omega_K_dot + ca.cross(k.omega_K, lam_d[i] * a)
+        M_TG = IG @ oG_dot + ca.cross(oG, IG @ oG) - (loads.rotor_torque[i]) + xi[i] * a
+        M_GK += -M_TG - ca.cross(d["dG"][i], k.R_KE @ F_TG)
+    F_RK = F_TK - F_GK
+    F_plus = [None] * N
+    F_minus = [None] * N
+    F_plus[N - 1] = -F_RK
+    for j in range(N - 1, -1, -1):
+        F_TR = sigma * lt * (a_R[j] - e_z) - (loads.rod_drag[j]) + sigma * lt_d * k.v_R[j]
+        F_minus[j] = F_TR - F_plus[j]
+        if j > 0:
+            F_plus[j - 1] = -F_minus[j]
+    M_RK = ca.cross(-(k.b_K), k.R_KE @ F_RK)
+    M_TK = iK @ omega_K_dot + ca.cross(k.omega_K, iK @ k.omega_K) - (loads.aero.moment) - loads.m_MC
+    return _JointForces(
+        a_K=a_K,
+        omega_K_dot=omega_K_dot,
+        tension_cols=[-F_minus[0]] + F_plus,
+        F_RK=F_RK,
+        M_RK=M_RK,
+        F_GK=F_GK,
+        M_GK=M_GK,
+        moment_error=ca.norm_inf(M_TK - M_RK - M_GK),
+    )
+
+
+def _outputs(
+    b: ModelBuilder, k: _Pose, loads: _Loads, jf: _JointForces, d: dict, energies, cs, cds, xi, options
+):
+    """The named outputs of a KiteFlex build."""
+    N, NG = options.n_rods, options.rotors
+    nq = 2 * N + 3
+    lam_d = b.y[2 * nq :]
+    aero, R_KE, r_K = loads.aero, k.R_KE, k.r_K
+    tension_mag = [ca.norm_2(f) for f in jf.tension_cols]
+    T_kin, U_pot, H = energies
+    reel_speed = N * cds[0]
+    b.outputs(
+        [
+            ("tension_ground", "force", "tether tension at the ground anchor |Tension(:,1)|", tension_mag[0]),
+            ("tension_kite", "force", "tether tension at the bridle knot |Tension(:,N+1)|", tension_mag[-1]),
+            (
+                "tensions",
+                "force",
+                "tension magnitudes at the N+1 nodes, ground to kite",
+                ca.vertcat(*tension_mag),
+            ),
+            (
+                "tether_forces",
+                "force",
+                "joint forces (LAKSA Tension), Earth axes, node by node from the ground",
+                ca.vertcat(*jf.tension_cols),
+            ),
+            ("node_positions", "length", "tether nodes r_N0..r_NN, Earth axes", ca.vertcat(*k.nodes)),
+            ("rod_centres", "length", "rod centres, Earth axes", ca.vertcat(*k.centres)),
+            ("rod_drag", "force", "drag on each rod, Earth axes", ca.vertcat(*loads.rod_drag)),
+            ("position_knot", "length", "bridle knot Q, Earth axes", k.nodes[-1]),
+            ("position_kite", "length", "kite centre of mass G, Earth axes", r_K),
+            wing_outline_output(r_K, R_KE, d["b"], d["c"], what="the wing (flat planform)"),
+            ("velocity_kite", "velocity", "velocity of G, Earth axes", k.v_K),
+            ("wind_kite", "velocity", "wind velocity at G, Earth axes", loads.wind_K),
+            (
+                "tether_axis_cosine",
+                "dimensionless",
+                "cosine of the angle between the kite's up axis -z_K and the anchor-to-G direction",
+                -ca.dot(R_KE[2, :].T, r_K) / ca.norm_2(r_K),
+            ),
+            ("acceleration_kite", "acceleration", "acceleration of G, Earth axes", jf.a_K),
+            ("altitude", "length", "altitude of G above the anchor", -r_K[2]),
+            ("euler_angles", "angle", "yaw, pitch, roll (3-2-1) of the kite", euler_321(R_KE)),
+            ("angular_velocity_body", "angular_velocity", "kite angular velocity, kite axes", k.omega_K),
+            (
+                "angular_acceleration_body",
+                "angular_acceleration",
+                "kite angular acceleration, kite axes",
+                jf.omega_K_dot,
+            ),
+            ("alpha", "angle", _ALPHA_TEXT[(options.aero, options.aero_angles)], aero.alpha),
+            ("beta", "angle", "sideslip angle", aero.beta),
+            ("airspeed", "velocity", "airspeed |v_A| at G", ca.sqrt(aero.airspeed_squared)),
+            ("aero_force_body", "force", "kite aerodynamic force, kite axes (LAKSA FA_K)", aero.force),
+            ("aero_force", "force", "kite aerodynamic force, Earth axes", R_KE.T @ aero.force),
+            ("aero_moment_body", "moment", "aerodynamic moment about G, kite axes (LAKSA MA_K)", aero.moment),
+            (
+                "tether_force_on_kite",
+                "force",
+                "force of the tether on the kite, Earth axes (LAKSA FR_K)",
+                jf.F_RK,
+            ),
+            ("tether_moment_on_kite", "moment", "tether moment about G, kite axes (LAKSA MR_K)", jf.M_RK),
+            ("tether_length", "length", "total tether length N l_t", N * cs[0]),
+            ("rod_length", "length", "length of each rod l_t", cs[0]),
+            ("reel_speed", "velocity", "reel-out speed N dl_t/dt (positive out)", reel_speed),
+            (
+                "winch_power",
+                "power",
+                "mechanical winch power |T_ground| x reel speed (positive reel-out)",
+                tension_mag[0] * reel_speed,
+            ),
+            ("kinetic_energy", "energy", "kinetic energy T", T_kin),
+            ("potential_energy", "energy", "gravitational potential energy U", U_pot),
+            ("jacobi_energy", "energy", "LAKSA's H = u.dT/du - T + U", H),
+            (
+                "newton_euler_error",
+                "dimensionless",
+                "|kite Euler equation - tether and rotor moments|_inf",
+                jf.moment_error,
+            ),
+        ]
+    )
+    if options.aero == "polynomial":
+        b.output(
+            "aero_coefficients",
+            "dimensionless",
+            "CX, CY, CZ, Cl, Cm, Cn of the polynomial model (body FRD axes)",
+            aero.coefficients,
+        )
+    if not NG:
+        return
+    air_power = loads.rotor_air_power
+    b.outputs(
+        [
+            ("rotor_speeds", "angular_velocity", "rotor spin rates relative to the kite", lam_d),
+            (
+                "rotor_power",
+                "power",
+                "mechanical power of the motor-generators sum(xi_i lambda_i_dot)",
+                ca.dot(xi, lam_d),
+            ),
+            (
+                "rotor_air_power",
+                "power",
+                "power the rotors' axial drag takes from the relative air, sum(|f_G,i| v_perp,i) "
+                "(an upper bound of what the generators can extract)",
+                sum(air_power[1:], air_power[0]),
+            ),
+            (
+                "rotor_power_margins",
+                "power",
+                "per rotor: drag power |f_G,i| v_perp,i minus generator power xi_i lambda_i_dot "
+                "(>= 0: the generator takes no more than the rotor removes from the air)",
+                ca.vertcat(*[air_power[i] - xi[i] * lam_d[i] for i in range(NG)]),
+            ),
+            (
+                "rotor_thrust",
+                "force",
+                "axial rotor forces along a_i (negative: drag), per rotor",
+                ca.vertcat(*[ca.dot(k.axes[i], loads.rotor_thrust[i]) for i in range(NG)]),
+            ),
+            (
+                "rotor_aero_torque",
+                "moment",
+                "aerodynamic rotor torques along a_i, per rotor",
+                ca.vertcat(*[ca.dot(k.axes[i], loads.rotor_torque[i]) for i in range(NG)]),
+            ),
+            (
+                "rotor_force_on_kite",
+                "force",
+                "force of the rotors on the kite, Earth axes (LAKSA FG_K)",
+                jf.F_GK,
+            ),
+            ("rotor_moment_on_kite", "moment", "rotor moment about G, kite axes (LAKSA MG_K)", jf.M_GK),
+        ]
+    )
 
 
 def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
@@ -496,23 +868,16 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
         options = KiteFlexOptions(**{**asdict(options), **kwargs})
     N, NG = options.n_rods, options.rotors
     nq, nu = 2 * N + 3, 2 * N + 3 + NG
-    specs = model_parameter_specs(options)
-    controls = _controls(NG, options.deflection_rates)
-    n_controls = len(controls)
-
-    t = ca.SX.sym("tau")
-    y = ca.SX.sym("y", nq + nu)
-    uc = ca.SX.sym("u", n_controls)
-    pvec = ca.SX.sym("p", len(specs))
-    p = {s.name: pvec[i] for i, s in enumerate(specs)}
+    b = ModelBuilder(
+        "kite_flex",
+        states=_states(N, NG),
+        controls=_controls(NG, options.deflection_rates),
+        parameters=model_parameter_specs(options),
+        citation=CITATION,
+    )
+    p, uc = b.p, b.u
     d = dimensionless_groups(p, NG) if options.aero == "laksa" else _polynomial_groups(p, NG)
-    q, w = y[:nq], y[nq:]
-    wq = w[:nq]
-    gam, vphi = q[:N], q[N : 2 * N]
-    theta, psi, phi = q[2 * N], q[2 * N + 1], q[2 * N + 2]
-    gam_d, vphi_d = wq[:N], wq[N : 2 * N]
-    theta_d, psi_d, phi_d = wq[2 * N], wq[2 * N + 1], wq[2 * N + 2]
-    lam_d = w[nq:]
+    q, w = b.y[:nq], b.y[nq:]
 
     # --- controls (dimensionless) -> LAKSA's c = [l_t, l_b, delta, eta] --------------
     cv, cr, ca_ = uc[0:4], uc[4:8], uc[8:12]
@@ -526,418 +891,41 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
     # rates [c_d; c_dd], and both are replaced by the control expressions at the end.
     cs = ca.SX.sym("c", 4)
     cds = ca.SX.sym("cdot", 4)
-    lt, lt_d = cs[0], cds[0]
 
-    # --- kinematics (positions as functions of q and cs) -----------------------------
-    e = [_rod_direction(gam[j], vphi[j]) for j in range(N)]
-    nodes = [ca.SX.zeros(3)]
-    centres = []
-    for j in range(N):
-        centres.append(nodes[-1] - cs[0] / 2 * e[j])
-        nodes.append(nodes[-1] - cs[0] * e[j])
-    r_Q = nodes[-1]
-    R_rel = rot_x(phi) @ rot_y(theta) @ rot_z(psi)
-    R_KE = R_rel if options.attitude == "earth" else R_rel @ tether_frame(gam[N - 1], vphi[N - 1])
-    b_K = -cs[1] * ca.vertcat(ca.cos(cs[2]) * ca.cos(cs[3]), ca.cos(cs[2]) * ca.sin(cs[3]), ca.sin(cs[2]))
-    r_K = r_Q + R_KE.T @ b_K
-    axes = []
-    r_G = []
-    if NG:
-        for i in range(NG):
-            nu_i = d["nu"][i]
-            axes.append(ca.vertcat(ca.cos(nu_i), 0, -ca.sin(nu_i)))
-            r_G.append(r_K + R_KE.T @ d["dG"][i])
-
-    z = ca.vertcat(q, cs)
-    zd = ca.vertcat(wq, cds)
-
-    def vel(r: ca.SX) -> ca.SX:
-        return ca.jtimes(r, z, zd)
-
-    v_R = [vel(r) for r in centres]
-    v_K = vel(r_K)
-    v_G = [vel(r) for r in r_G]
-    omega_K = ca.vertcat(
-        phi_d - psi_d * ca.sin(theta),
-        theta_d * ca.cos(phi) + psi_d * ca.cos(theta) * ca.sin(phi),
-        -theta_d * ca.sin(phi) + psi_d * ca.cos(theta) * ca.cos(phi),
-    )
-    if options.attitude == "tether":  # plus the rotation of the last rod's frame
-        gN, gN_d, pN_d = gam[N - 1], gam_d[N - 1], vphi_d[N - 1]
-        omega_T = ca.vertcat(-pN_d * ca.cos(gN), -gN_d, pN_d * ca.sin(gN))  # tether-frame axes
-        omega_K = omega_K + R_rel @ omega_T
-    omega_R = [
-        ca.vertcat(vphi_d[j] * ca.sin(gam[j]), -gam_d[j], vphi_d[j] * ca.cos(gam[j])) for j in range(N)
-    ]
-    omega_G = [omega_K + lam_d[i] * axes[i] for i in range(NG)]
-
-    # --- energies --------------------------------------------------------------------
-    sigma, iK = d["sigma"], d["iK"]
-    T_kin = 0.5 * ca.dot(v_K, v_K) + 0.5 * ca.dot(omega_K, iK @ omega_K)
-    for j in range(N):
-        # slender rod: inertia diag(0, 1, 1)/12 of (mass x length^2) in rod axes
-        rot = (omega_R[j][1] ** 2 + omega_R[j][2] ** 2) / 12
-        T_kin += 0.5 * sigma * cs[0] * (ca.dot(v_R[j], v_R[j]) + cs[0] ** 2 * rot)
-    U_pot = -r_K[2] - sigma * cs[0] * sum(r[2] for r in centres)
-    for i in range(NG):
-        a = axes[i]
-        ioG = (ca.DM.eye(3) - a @ a.T) / 6 + a @ a.T / 3
-        T_kin += (
-            0.5 * d["sigmaG"] * (ca.dot(v_G[i], v_G[i]) + d["lG"] ** 2 * ca.dot(omega_G[i], ioG @ omega_G[i]))
-        )
-        U_pot += -d["sigmaG"] * r_G[i][2]
-
-    # --- forces ----------------------------------------------------------------------
-    def wind_at(r: ca.SX) -> ca.SX:
-        return wind_velocity(
-            options.wind,
-            t,
-            -r[2],
-            speed=d["vw"],
-            shear_exponent=p["environment.shear_exponent"],
-            reference_height=d["h0"],
-            gust_amplitude=p["environment.gust_amplitude"],
-            gust_frequency=d["Omega_w"],
-            min_altitude=options.min_altitude,
-        )
-
-    def at_density(value: ca.SX, r: ca.SX) -> ca.SX:
-        """``value`` (proportional to the air density) at the altitude of point ``r``."""
-        if options.atmosphere == "constant":
-            return value
-        return value * isa_density_ratio(-r[2] * p["tether.length"], p["environment.gravity"])
-
-    vw_K = wind_at(r_K)
-    v_air = R_KE @ (v_K - vw_K)
-    if options.aero == "laksa":
-        aero = aero_mod.aerodynamics(
-            _aero_table(p, d, options),
-            v_air,
-            omega_K,
-            mu=at_density(d["mu"], r_K),
-            span=d["b"],
-            chord=d["c"],
-            reference_speed=d["vt"],
-            deflections=defl,
-            full=options.aero_full,
-            atan2_alpha=options.atan2_alpha,
-        )
-    else:
-        aero = aero_poly.polynomial_aerodynamics(
-            aero_poly.PolynomialTable.from_parameters(p, options.aero_degree),
-            v_air,
-            omega_K,
-            mu=at_density(d["mu"], r_K),
-            span=d["b"],
-            chord=d["c"],
-            reference_speed=d.get("vt"),
-            deflections={"aileron": defl["delta_a"], "elevator": defl["delta_e"], "rudder": defl["delta_r"]},
-            angles=options.aero_angles,
-            rates="airspeed" if options.aero_full else "reference_speed",
-            atan2_alpha=options.atan2_alpha,
-        )
-    m_MC = ca.SX.zeros(3)
-    for i in range(NG):
-        m_MC += xi[i] * axes[i]
-    forces = [(R_KE.T @ aero.force, v_K)]
-    moments = [(aero.moment + m_MC, omega_K)]
-    eps2 = options.drag_regularization**2
-    rod_drag = []
-    K = options.drag_points
-    for j in range(N):
-        tj = -e[j]
-        if K == 1:
-            points, piece = [(centres[j], v_R[j])], cs[0]
-        else:  # midpoints of K equal pieces, each with its own (stretching) velocity and wind
-            points = [(nodes[j] - (k + 0.5) / K * cs[0] * e[j], None) for k in range(K)]
-            points, piece = [(r, vel(r)) for r, _ in points], cs[0] / K
-        pieces = []
-        for r, v in points:
-            v_a = v - wind_at(r)
-            v_n = v_a - ca.dot(v_a, tj) * tj
-            f = -at_density(d["Xi"], r) * piece * ca.sqrt(ca.dot(v_n, v_n) + eps2) * v_n
-            pieces.append(f)
-            forces.append((f, v))
-        rod_drag.append(pieces[0] if K == 1 else sum(pieces[1:], pieces[0]))
-    rotor_thrust, rotor_torque, rotor_air_power = [], [], []
-    for i in range(NG):
-        a = axes[i]
-        v_perp = ca.dot(a, R_KE @ (v_G[i] - wind_at(r_G[i])))
-        f_G = -d["chi"] * d["Cf"] * v_perp**2 * a
-        m_G = d["lG"] * d["chi"] * d["Cm"] * v_perp**2 * a
-        rotor_thrust.append(f_G)
-        rotor_torque.append(m_G)
-        # power the axial drag takes from the air-relative flow through the disc
-        rotor_air_power.append(d["chi"] * d["Cf"] * v_perp**2 * v_perp)
-        forces.append((R_KE.T @ f_G, v_G[i]))
-        moments.append((m_G - xi[i] * a, omega_G[i]))
-    Q = generalized_forces(w, forces=forces, moments=moments)
+    # --- kinematics, energies, forces ------------------------------------------------
+    k = _kinematics(q, w, cs, cds, d, options)
+    T_kin, U_pot = _energies(k, cs, d, options)
+    loads = _loads(b.t, p, d, k, cs, xi, defl, options)
+    Q = generalized_forces(w, forces=loads.forces, moments=loads.moments)
 
     # --- equations of motion by AD ---------------------------------------------------
     lam = ca.SX.sym("lambda", NG)  # cyclic rotor angles (appear nowhere)
-    q_hat = ca.vertcat(q, lam)
     # T depends on cds through the velocities, so d/dt(dT/du) contains
     # d(dT/du)/d(cds) * c_dd: the signals are [c; cdot] with rates [cdot; cddot].
     eom = lagrange_equations(
         T_kin,
         U_pot,
-        q_hat,
+        ca.vertcat(q, lam),
         w,
         Q,
         signals=ca.vertcat(cs, cds),
         signal_rates=ca.vertcat(cds, c_dd),
     )
-    M, F = eom.M, eom.F
-    _solve = ca.solve if options.linear_solve == "casadi" else spd_solve
-    if NG and options.solve == "schur":
-        A = M[:nq, :nq]
-        B = M[:nq, nq:]
-        Dg = ca.vertcat(*[M[nq + i, nq + i] for i in range(NG)])
-        Fq, Fl = F[:nq], F[nq:]
-        Binv = B @ ca.diag(1 / Dg)
-        wq_dot = _solve(A - Binv @ B.T, Fq - Binv @ Fl)
-        wl_dot = (Fl - B.T @ wq_dot) / Dg
-        w_dot = ca.vertcat(wq_dot, wl_dot)
-    else:
-        w_dot = _solve(M, F)
-    ydot = ca.vertcat(wq, w_dot)
+    ydot = ca.vertcat(w[:nq], _accelerations(eom.M, eom.F, options))
 
-    # --- post-processing -------------------------------------------------------------
-    # written with a stand-in for the accelerations: the explicit outputs substitute the
-    # solved w_dot, the implicit ones (for collocation) take it from the caller's ydot,
-    # so no mass matrix is inverted there
-    ydot_in = ca.SX.sym("ydot", nq + nu)
-    w_dot = ydot_in[nq:]
-    zz = ca.vertcat(q, w, cs, cds)
-    zzd = ca.vertcat(wq, w_dot, cds, c_dd)
-
-    def acc(v: ca.SX) -> ca.SX:
-        return ca.jtimes(v, zz, zzd)
-
-    a_K = acc(v_K)
-    a_R = [acc(v) for v in v_R]
-    e_z = ca.DM([0, 0, 1])
-    f_A_E = R_KE.T @ aero.force
-    F_TK = a_K - e_z - (f_A_E)
-    F_GK = ca.SX.zeros(3)
-    omega_K_dot = ca.jtimes(omega_K, ca.vertcat(q, w), ca.vertcat(wq, w_dot))
-    M_GK = ca.SX.zeros(3)
-    for i in range(NG):
-        a = axes[i]
-        a_G = acc(v_G[i])
-        F_TG = d["sigmaG"] * (a_G - e_z) - R_KE.T @ (rotor_thrust[i])
-        F_GK -= F_TG
-        IG = d["sigmaG"] * d["lG"] ** 2 * ((ca.DM.eye(3) - a @ a.T) / 6 + a @ a.T / 3)
-        oG = omega_G[i]
-        oG_dot = w_dot[nq + i] * a + omega_K_dot + ca.cross(omega_K, lam_d[i] * a)
-        M_TG = IG @ oG_dot + ca.cross(oG, IG @ oG) - (rotor_torque[i]) + xi[i] * a
-        M_GK += -M_TG - ca.cross(d["dG"][i], R_KE @ F_TG)
-    F_RK = F_TK - F_GK
-    F_plus = [None] * N
-    F_minus = [None] * N
-    F_plus[N - 1] = -F_RK
-    for j in range(N - 1, -1, -1):
-        F_TR = sigma * lt * (a_R[j] - e_z) - (rod_drag[j]) + sigma * lt_d * v_R[j]
-        F_minus[j] = F_TR - F_plus[j]
-        if j > 0:
-            F_plus[j - 1] = -F_minus[j]
-    tension_cols = [-F_minus[0]] + F_plus
-    tension_mag = [ca.norm_2(f) for f in tension_cols]
-    GQ_K = -(b_K)
-    M_RK = ca.cross(GQ_K, R_KE @ F_RK)
-    M_TK = iK @ omega_K_dot + ca.cross(omega_K, iK @ omega_K) - (aero.moment) - m_MC
-    moment_error = ca.norm_inf(M_TK - M_RK - M_GK)
-
-    T_c, U_c = T_kin, U_pot
+    # --- post-processing: with the accelerations of b.ydot ----------------------------
+    jf = _joint_forces(k, loads, d, b.y, b.ydot[nq:], cs, cds, c_dd, xi, options)
     # Jacobi energy H = u.p - L with p = dT/du (LAKSA's "Hamiltonian")
     H = ca.dot(w, ca.gradient(T_kin, w)) - T_kin + U_pot
-    reel_speed = N * lt_d
-    power_winch = tension_mag[0] * reel_speed
-    V = ca.sqrt(aero.airspeed_squared)
-
-    def o(name, qty, desc, expr, size=1):
-        return (Variable(name, qty, desc, size), expr)
-
-    outputs = [
-        o("tension_ground", "force", "tether tension at the ground anchor |Tension(:,1)|", tension_mag[0]),
-        o("tension_kite", "force", "tether tension at the bridle knot |Tension(:,N+1)|", tension_mag[-1]),
-        o(
-            "tensions",
-            "force",
-            "tension magnitudes at the N+1 nodes, ground to kite",
-            ca.vertcat(*tension_mag),
-            N + 1,
-        ),
-        o(
-            "tether_forces",
-            "force",
-            "joint forces (LAKSA Tension), Earth axes, node by node from the ground",
-            ca.vertcat(*tension_cols),
-            3 * (N + 1),
-        ),
-        o("node_positions", "length", "tether nodes r_N0..r_NN, Earth axes", ca.vertcat(*nodes), 3 * (N + 1)),
-        o("rod_centres", "length", "rod centres, Earth axes", ca.vertcat(*centres), 3 * N),
-        o("rod_drag", "force", "drag on each rod, Earth axes", (ca.vertcat(*rod_drag)), 3 * N),
-        o("position_knot", "length", "bridle knot Q, Earth axes", (r_Q), 3),
-        o("position_kite", "length", "kite centre of mass G, Earth axes", r_K, 3),
-        wing_outline_output(r_K, R_KE, d["b"], d["c"], what="the wing (flat planform)"),
-        o("velocity_kite", "velocity", "velocity of G, Earth axes", v_K, 3),
-        o("wind_kite", "velocity", "wind velocity at G, Earth axes", vw_K, 3),
-        o(
-            "tether_axis_cosine",
-            "dimensionless",
-            "cosine of the angle between the kite's up axis -z_K and the anchor-to-G direction",
-            -ca.dot(R_KE[2, :].T, r_K) / ca.norm_2(r_K),
-        ),
-        o("acceleration_kite", "acceleration", "acceleration of G, Earth axes", a_K, 3),
-        o("altitude", "length", "altitude of G above the anchor", -r_K[2]),
-        o("euler_angles", "angle", "yaw, pitch, roll (3-2-1) of the kite", euler_321(R_KE), 3),
-        o("angular_velocity_body", "angular_velocity", "kite angular velocity, kite axes", omega_K, 3),
-        o(
-            "angular_acceleration_body",
-            "angular_acceleration",
-            "kite angular acceleration, kite axes",
-            omega_K_dot,
-            3,
-        ),
-        o("alpha", "angle", _ALPHA_TEXT[(options.aero, options.aero_angles)], (aero.alpha)),
-        o("beta", "angle", "sideslip angle", (aero.beta)),
-        o("airspeed", "velocity", "airspeed |v_A| at G", (V)),
-        o("aero_force_body", "force", "kite aerodynamic force, kite axes (LAKSA FA_K)", (aero.force), 3),
-        o("aero_force", "force", "kite aerodynamic force, Earth axes", (f_A_E), 3),
-        o(
-            "aero_moment_body",
-            "moment",
-            "aerodynamic moment about G, kite axes (LAKSA MA_K)",
-            (aero.moment),
-            3,
-        ),
-        o(
-            "tether_force_on_kite",
-            "force",
-            "force of the tether on the kite, Earth axes (LAKSA FR_K)",
-            F_RK,
-            3,
-        ),
-        o("tether_moment_on_kite", "moment", "tether moment about G, kite axes (LAKSA MR_K)", M_RK, 3),
-        o("tether_length", "length", "total tether length N l_t", N * lt),
-        o("rod_length", "length", "length of each rod l_t", lt),
-        o("reel_speed", "velocity", "reel-out speed N dl_t/dt (positive out)", reel_speed),
-        o(
-            "winch_power",
-            "power",
-            "mechanical winch power |T_ground| x reel speed (positive reel-out)",
-            power_winch,
-        ),
-        o("kinetic_energy", "energy", "kinetic energy T", T_c),
-        o("potential_energy", "energy", "gravitational potential energy U", U_c),
-        o("jacobi_energy", "energy", "LAKSA's H = u.dT/du - T + U", H),
-        o(
-            "newton_euler_error",
-            "dimensionless",
-            "|kite Euler equation - tether and rotor moments|_inf",
-            moment_error,
-        ),
-    ]
-    if options.aero == "polynomial":
-        outputs.append(
-            o(
-                "aero_coefficients",
-                "dimensionless",
-                "CX, CY, CZ, Cl, Cm, Cn of the polynomial model (body FRD axes)",
-                aero.coefficients,
-                6,
-            )
-        )
-    if NG:
-        outputs += [
-            o("rotor_speeds", "angular_velocity", "rotor spin rates relative to the kite", lam_d, NG),
-            o(
-                "rotor_power",
-                "power",
-                "mechanical power of the motor-generators sum(xi_i lambda_i_dot)",
-                ca.dot(xi, lam_d),
-            ),
-            o(
-                "rotor_air_power",
-                "power",
-                "power the rotors' axial drag takes from the relative air, sum(|f_G,i| v_perp,i) "
-                "(an upper bound of what the generators can extract)",
-                sum(rotor_air_power[1:], rotor_air_power[0]),
-            ),
-            o(
-                "rotor_power_margins",
-                "power",
-                "per rotor: drag power |f_G,i| v_perp,i minus generator power xi_i lambda_i_dot "
-                "(>= 0: the generator takes no more than the rotor removes from the air)",
-                ca.vertcat(*[rotor_air_power[i] - xi[i] * lam_d[i] for i in range(NG)]),
-                NG,
-            ),
-            o(
-                "rotor_thrust",
-                "force",
-                "axial rotor forces along a_i (negative: drag), per rotor",
-                (ca.vertcat(*[ca.dot(axes[i], rotor_thrust[i]) for i in range(NG)])),
-                NG,
-            ),
-            o(
-                "rotor_aero_torque",
-                "moment",
-                "aerodynamic rotor torques along a_i, per rotor",
-                (ca.vertcat(*[ca.dot(axes[i], rotor_torque[i]) for i in range(NG)])),
-                NG,
-            ),
-            o(
-                "rotor_force_on_kite",
-                "force",
-                "force of the rotors on the kite, Earth axes (LAKSA FG_K)",
-                F_GK,
-                3,
-            ),
-            o("rotor_moment_on_kite", "moment", "rotor moment about G, kite axes (LAKSA MG_K)", M_GK, 3),
-        ]
-
-    # replace the stand-ins c, cdot by the control expressions
-    exprs = [ydot, ca.diagcat(ca.SX.eye(nq), M), ca.vertcat(wq, F), T_c, U_c] + [ex for _, ex in outputs]
-    exprs = ca.substitute(exprs, [cs, cds], [c, c_d])
-    ydot, E, f_impl, T_c, U_c = exprs[:5]
-    args = [t, y, uc, pvec]
-    names_in = ["tau", "y", "u", "p"]
-    ode = ca.Function("kite_flex_ode", args, [ydot], names_in, ["ydot"])
-    implicit = ca.Function("kite_flex_implicit", args, [E, f_impl], names_in, ["E", "f"])
-    out_names = [v.name for v, _ in outputs]
-    output_function_implicit = ca.Function(
-        "kite_flex_outputs_implicit", [*args, ydot_in], exprs[5:], [*names_in, "ydot"], out_names
-    )
-    output_function = ca.Function(
-        "kite_flex_outputs", args, output_function_implicit(*args, ydot), names_in, out_names
-    )
-    energy = ca.Function("kite_flex_energy", args, [T_c, U_c], names_in, ["kinetic", "potential"])
-    L0 = p["tether.length"]
-    g = p["environment.gravity"]
-    scales = ca.Function(
-        "kite_flex_scales",
-        [pvec],
-        [L0, ca.sqrt(L0 / g), p["kite.mass"] * g],
-        ["p"],
-        ["length", "time", "force"],
-    )
+    _outputs(b, k, loads, jf, d, (T_kin, U_pot, H), cs, cds, xi, options)
     guess = [math.pi / 4] * N + [0.0] * N + [math.radians(15), 0.0, 0.0] + [0.0] * nu
-    return Model(
-        name="kite_flex",
-        states=_states(N, NG),
-        controls=controls,
-        parameters=specs,
-        outputs=tuple(v for v, _ in outputs),
-        ode=ode,
-        implicit=implicit,
-        output_function=output_function,
-        scales=scales,
-        energy=energy,
-        output_function_implicit=output_function_implicit,
+    return b.build(
+        ode=ydot,
+        implicit=(ca.diagcat(ca.SX.eye(nq), eom.M), ca.vertcat(w[:nq], eom.F)),
+        energy=(T_kin, U_pot),
+        substitute=([cs, cds], [c, c_d]),  # the stand-ins by the control expressions
+        scales=gravity_scales(p["tether.length"], p["environment.gravity"], p["kite.mass"]),
         n_coordinates=nq,
-        nominal_controls={},
-        trim_guess=tuple(guess),
+        trim_guess=guess,
         options=asdict(options),
-        citation=CITATION,
     )

@@ -58,6 +58,44 @@ def table_from_derivatives(entries: Mapping[tuple[str, str, int], ca.SX]) -> Aer
     return AeroTable({c: {g: tuple(v) for g, v in r.items()} for c, r in rows.items()})
 
 
+#: LAKSA's stability and control derivatives by short name, and their table slots
+LAKSA_SLOTS: dict[str, tuple[str, str, int]] = {
+    "Cx0": ("CX", "bias", 0),
+    "Cxalpha": ("CX", "bias", 1),
+    "Cybeta": ("CY", "beta", 0),
+    "Cydelta_r": ("CY", "delta_r", 0),
+    "Cz0": ("CZ", "bias", 0),
+    "Czalpha": ("CZ", "bias", 1),
+    "Clbeta": ("Cl", "beta", 0),
+    "Clp": ("Cl", "p", 0),
+    "Cldelta_a": ("Cl", "delta_a", 0),
+    "Cldelta_r": ("Cl", "delta_r", 0),
+    "Cm0": ("Cm", "bias", 0),
+    "Cmalpha": ("Cm", "bias", 1),
+    "Cmq": ("Cm", "q", 0),
+    "Cmdelta_e": ("Cm", "delta_e", 0),
+    "Cnbeta": ("Cn", "beta", 0),
+    "Cnr": ("Cn", "r", 0),
+    "Cndelta_r": ("Cn", "delta_r", 0),
+}
+
+
+def laksa_table(derivatives: Mapping[str, ca.SX], *, cy_rudder_in_elevator_slot: bool = True) -> AeroTable:
+    """LAKSA's constant-derivative table from its derivatives by short name (those of
+    :data:`LAKSA_SLOTS`; missing control derivatives are zero).
+
+    ``cy_rudder_in_elevator_slot``: LAKSA puts ``Cydelta_r`` in the ``delta_e`` slot of
+    the CY row (its quirk); ``False`` puts it in the ``delta_r`` slot.
+    """
+    entries = {}
+    for short, value in derivatives.items():
+        coef, group, power = LAKSA_SLOTS[short]
+        if short == "Cydelta_r" and cy_rudder_in_elevator_slot:
+            group = "delta_e"
+        entries[(coef, group, power)] = value
+    return table_from_derivatives(entries)
+
+
 @dataclass(frozen=True)
 class AeroResult:
     """Aerodynamic force and moment (body axes) and the flow angles."""

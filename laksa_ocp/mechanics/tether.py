@@ -38,3 +38,16 @@ def spring_damper_tension(
         gate = 1 / (1 + ca.exp(-eps / w))
         return kappa * (eps_pos + gate * damping_time * eps_dot)
     raise ValueError(f"unknown slack rule '{rule}'; allowed: {', '.join(SLACK_RULES)}")
+
+
+def two_line_tensions(u_plus: ca.SX, u_minus: ca.SX, load: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """Tensions of two straight lines balancing ``load`` along their unit directions.
+
+    Solves ``lam_+ u_+ + lam_- u_- = load`` in the least-squares sense of the plane of
+    the two lines: ``lam_+- = (b_+- - c b_-+)/(1 - c**2)`` with ``c = u_+ . u_-`` and
+    ``b_+- = u_+- . load`` (the ideal constraint forces of inextensible lines, recovered
+    from Newton's law).
+    """
+    c = ca.dot(u_plus, u_minus)
+    bp, bm = ca.dot(u_plus, load), ca.dot(u_minus, load)
+    return (bp - c * bm) / (1 - c**2), (bm - c * bp) / (1 - c**2)

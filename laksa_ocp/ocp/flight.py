@@ -26,10 +26,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..dynamics import build_model
 from ..exceptions import SimulationError
 from ..model import Model
 from ..periodic import Floquet, floquet_from_monodromy
+from ..registry import build_model
 from ..results import Trajectory
 from ..simulate import trajectory_from_states
 from ..system import System

@@ -26,7 +26,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..control_laws import ControlLaw, LawContext, LawExpressions
+from ..laws.base import ControlLaw, LawContext, LawExpressions
 from ..model import Model
 from .reference import OptimalOrbit
 

@@ -4,8 +4,9 @@ A loop cannot come from simulating an equilibrium plus a law when no law flies i
 prescribed instead: the kite moves at constant ground speed on a circle of the tether
 sphere (the cone about an axis at a given elevation, pointing downwind), oriented as a
 wing on that path. The model converts the path into its states (a registered pose
-converter); the homotopy of :mod:`laksa_ocp.ocp.solve` then turns this kinematic guess
-into a solution of the dynamics near it.
+converter, :data:`laksa_ocp.registry.POSE_CONVERTERS`); the homotopy of
+:mod:`laksa_ocp.ocp.solve` then turns this kinematic guess into a solution of the
+dynamics near it.
 
 Earth axes are the models' (LAKSA's): ``x`` upwind (the wind blows along ``-x``), ``z``
 down, the anchor at the origin.
@@ -21,14 +22,11 @@ import numpy as np
 
 from ..model import Model
 
-#: model name -> ``(model, p, positions, period, angle_of_attack, *, rotor_speed) -> (Y, windings)``
+#: ``(model, p, positions, period, angle_of_attack, *, rotor_speed) -> (Y, windings)``
 #: (``rotor_speed`` dimensionless, passed only when the orbit sets one)
-POSE_CONVERTERS: dict[str, Callable[..., tuple[np.ndarray, dict[str, int]]]] = {}
-
-
-def register_pose_converter(model_name: str, fn: Callable[..., tuple[np.ndarray, dict[str, int]]]) -> None:
-    """Let circular-orbit guesses be used with model ``model_name``."""
-    POSE_CONVERTERS[model_name] = fn
+PoseConverter = Callable[..., tuple[np.ndarray, dict[str, int]]]
+#: pose converters by model name (the built-in ones are registered in :mod:`laksa_ocp.registry`)
+POSE_CONVERTERS: dict[str, PoseConverter] = {}
 
 
 @dataclass(frozen=True)
@@ -146,12 +144,3 @@ def periodic_sampler(Y: np.ndarray, period: float, offsets: np.ndarray) -> Calla
         return y + turns * offsets
 
     return sample
-
-
-def _register() -> None:
-    from ..dynamics.kite_flex_pose import states_on_path
-
-    register_pose_converter("kite_flex", states_on_path)
-
-
-_register()

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -22,7 +21,9 @@ import numpy as np
 from ..model import Model
 from .chains import ControlChains
 from .collocation import Guess
+from .protocols import SavedProblem
 from .scheme import CollocationScheme, collocation_scheme
+from .solve import OcpSolution, SavedSolution
 from .spec import Term
 
 
@@ -166,7 +167,7 @@ class OptimalOrbit:
 
     # -- construction --------------------------------------------------------------------
     @classmethod
-    def from_solution(cls, solution: Any) -> OptimalOrbit:
+    def from_solution(cls, solution: OcpSolution) -> OptimalOrbit:
         """From an :class:`~laksa_ocp.ocp.solve.OcpSolution` (with its transcription)."""
         tr = solution.transcription
         if tr is None:
@@ -185,7 +186,7 @@ class OptimalOrbit:
         )
 
     @classmethod
-    def from_saved(cls, saved: Any, problem: Any) -> OptimalOrbit:
+    def from_saved(cls, saved: SavedSolution, problem: SavedProblem) -> OptimalOrbit:
         """From a :class:`~laksa_ocp.ocp.solve.SavedSolution` and the
         :class:`~laksa_ocp.problems.Problem` it solves (model, parameters, ``[ocp]``)."""
         g = saved.grid

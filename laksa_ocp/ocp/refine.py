@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from .collocation import Guess, Transcription
+from .solve import OcpSolution, resimulate, solve
 from .spec import Refinement
 
 log = logging.getLogger(__name__)
@@ -201,7 +202,7 @@ def refined_multipliers(
     return out_x, out_g
 
 
-def refine(solution: Any, refinement: Refinement | None = None) -> Any:
+def refine(solution: OcpSolution, refinement: Refinement | None = None) -> OcpSolution:
     """Refine the grid of ``solution`` (an :class:`~laksa_ocp.ocp.solve.OcpSolution`)
     until every interval re-simulates within the tolerance.
 
@@ -273,14 +274,14 @@ def refine(solution: Any, refinement: Refinement | None = None) -> Any:
 
 
 def solve_split(
-    solution: Any,
+    solution: OcpSolution,
     counts: np.ndarray,
     *,
     uniform: bool = False,
     hold_controls: bool = False,
     graded: np.ndarray | None = None,
     whole_horizon: bool = True,
-) -> list[Any]:
+) -> list[OcpSolution]:
     """Solve ``solution``'s problem again with interval ``k`` split into ``counts[k]``
     equal parts, warm-started from the mapped solution and multipliers.
 
@@ -293,8 +294,6 @@ def solve_split(
     (:func:`split_grid`). ``whole_horizon``: re-simulate the solutions over the whole
     horizon too, not only interval by interval.
     """
-    from .solve import solve
-
     tr = solution.transcription
     grid = split_grid(tr.fractions, counts, graded)
     fractions = None if uniform else tuple(grid.fractions)
@@ -319,7 +318,7 @@ def solve_split(
     return out
 
 
-def grid_continuation(coarse: Any, factor: int) -> Any:
+def grid_continuation(coarse: OcpSolution, factor: int) -> OcpSolution:
     """Continue a solution on a uniform coarse grid to the grid with every interval
     split into ``factor`` parts (warm-started, see :func:`solve_split`).
 
@@ -339,7 +338,9 @@ def grid_continuation(coarse: Any, factor: int) -> Any:
     )
 
 
-def _with_totals(sol: Any, totals: dict[str, float], stages: list, problem: str, **record: Any) -> Any:
+def _with_totals(
+    sol: OcpSolution, totals: dict[str, float], stages: list, problem: str, **record: Any
+) -> OcpSolution:
     """A copy of ``sol`` whose statistics add up several solves (build and solve times,
     iterations, every IPOPT run in ``stages``) and carry ``record``."""
     stats = dict(sol.stats)
@@ -353,17 +354,15 @@ def _with_totals(sol: Any, totals: dict[str, float], stages: list, problem: str,
     return replace(sol, stats=stats, problem=problem)
 
 
-def _whole_horizon_error(sol: Any) -> float:
+def _whole_horizon_error(sol: OcpSolution) -> float:
     """``sol``'s mismatch flying its whole horizon open loop (``inf`` if CVODES fails)."""
-    from .solve import resimulate
-
     try:
         return resimulate(sol.transcription, sol.nodes)[0]
     except RuntimeError:
         return float("inf")
 
 
-def _pass_record(sol: Any, tr: Transcription) -> dict[str, Any]:
+def _pass_record(sol: OcpSolution, tr: Transcription) -> dict[str, Any]:
     return {
         "intervals": tr.N,
         "interval_error": float(sol.interval_error),
@@ -375,12 +374,12 @@ def _pass_record(sol: Any, tr: Transcription) -> dict[str, Any]:
     }
 
 
-def _stages(sol: Any, tr: Transcription, refinement_pass: int = 0) -> list[dict[str, Any]]:
+def _stages(sol: OcpSolution, tr: Transcription, refinement_pass: int = 0) -> list[dict[str, Any]]:
     """The IPOPT runs of one solve, labelled with the grid and the refinement pass
     (0: the solve on the declared grid), unless already labelled (a coarse start's)."""
     return [{"intervals": tr.N, "pass": refinement_pass, **st} for st in sol.stats.get("stages", [])]
 
 
-def _accumulate(totals: dict[str, float], sol: Any) -> None:
+def _accumulate(totals: dict[str, float], sol: OcpSolution) -> None:
     for k in totals:
         totals[k] += float(sol.stats.get(k, 0.0))

@@ -13,6 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from ..checks import MAX_DEGREE, MAX_INTERVALS, MAX_REFINE_PASSES
+from ..options import check, option
+
 SCHEMES = ("radau", "legendre")
 #: forms of the dynamics a transcription can collocate (see :attr:`OcpSpec.dynamics`)
 DYNAMICS_FORMS = ("implicit", "explicit")
@@ -41,17 +44,14 @@ class Collocation:
         see :mod:`laksa_ocp.ocp.refine`). ``None``: one set per interval.
     """
 
-    intervals: int = 40
-    degree: int = 3
-    scheme: str = "radau"
-    grid: tuple[float, ...] | None = None
-    control_index: tuple[int, ...] | None = None
+    intervals: int = option(40, minimum=1, maximum=MAX_INTERVALS)
+    degree: int = option(3, minimum=1, maximum=MAX_DEGREE)
+    scheme: str = option("radau", choices=SCHEMES)
+    grid: tuple[float, ...] | None = option(None, read=False)
+    control_index: tuple[int, ...] | None = option(None, read=False)
 
     def __post_init__(self) -> None:
-        if self.scheme not in SCHEMES:
-            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
-        if self.intervals < 1 or not 1 <= self.degree <= 9:
-            raise ValueError("intervals must be >= 1 and degree in 1..9")
+        check(self)
         if self.grid is not None and (len(self.grid) != self.intervals or min(self.grid) <= 0):
             raise ValueError("grid must have one positive fraction per interval")
         if self.control_index is not None:
@@ -165,32 +165,49 @@ MUMPS_ORDERINGS: dict[str, int] = {
 
 @dataclass(frozen=True)
 class SolverOptions:
-    """IPOPT settings (MUMPS by default; ``"ma27"``/``"ma57"`` if HSL is installed)."""
+    """IPOPT settings (MUMPS by default; ``"ma27"``/``"ma57"`` if HSL is installed).
+
+    Attributes
+    ----------
+    linear_solver
+        IPOPT's linear solver.
+    max_iter
+        Maximum IPOPT iterations per solve.
+    tol, acceptable_tol
+        IPOPT's convergence and acceptable tolerances.
+    print_level
+        IPOPT verbosity (0 silent, 5 per iteration).
+    mu_strategy
+        Barrier update: ``"adaptive"`` or IPOPT's default ``"monotone"``.
+    extra
+        Any other IPOPT option by its own name (``[ocp.solver.ipopt]``).
+    threads
+        Threads evaluating the interval-wise Hessian and Jacobian blocks.
+    compile
+        Compile the per-point Hessian and Jacobian kernels to C (cached on disk, see
+        :mod:`laksa_ocp.ocp.native`); pays off on large models.
+    blas_threads
+        Threads of the BLAS under MUMPS (``0``: the library's default, all cores).
+    ordering
+        MUMPS fill-reducing ordering (one of :data:`MUMPS_ORDERINGS`); METIS keeps the
+        fill-in of the periodic, free-horizon KKT systems low (traction: 212 iterations
+        against more than 1000 with MUMPS' automatic choice on one BLAS thread).
+    """
 
     linear_solver: str = "mumps"
-    max_iter: int = 1000
-    tol: float = 1e-8
-    acceptable_tol: float = 1e-6
-    print_level: int = 0
-    mu_strategy: str = "adaptive"
-    extra: Mapping[str, Any] = field(default_factory=dict)
-    #: threads evaluating the interval-wise Hessian and Jacobian blocks
-    threads: int = 1
-    #: compile the per-point Hessian and Jacobian kernels to C (cached on disk, see
-    #: :mod:`laksa_ocp.ocp.native`); pays off on large models
+    max_iter: int = option(1000, minimum=1)
+    tol: float = option(1e-8, minimum=0.0, positive=True)
+    acceptable_tol: float = option(1e-6, minimum=0.0, positive=True)
+    print_level: int = option(0, minimum=0, maximum=12)
+    mu_strategy: str = option("adaptive", choices=("adaptive", "monotone"))
+    extra: Mapping[str, str | int | float] = option(key="ipopt", default_factory=dict)
+    threads: int = option(1, minimum=1)
     compile: bool = False
-    #: threads of the BLAS under MUMPS (``0``: the library's default, all cores)
-    blas_threads: int = 1
-    #: MUMPS fill-reducing ordering (one of :data:`MUMPS_ORDERINGS`); METIS keeps the
-    #: fill-in of the periodic, free-horizon KKT systems low (traction: 212 iterations
-    #: against more than 1000 with MUMPS' automatic choice on one BLAS thread)
-    ordering: str = "metis"
+    blas_threads: int = option(1, minimum=0)
+    ordering: str = option("metis", choices=tuple(MUMPS_ORDERINGS))
 
     def __post_init__(self) -> None:
-        if self.ordering not in MUMPS_ORDERINGS:
-            raise ValueError(f"ordering must be one of {', '.join(MUMPS_ORDERINGS)}, got {self.ordering!r}")
-        if self.blas_threads < 0:
-            raise ValueError("blas_threads must be >= 0")
+        check(self)
 
 
 @dataclass(frozen=True)
@@ -201,31 +218,36 @@ class Homotopy:
     the state nodes, subject to the dynamics and every constraint, each stage started
     from the previous one. ``stages = (0.0, 1.0)`` first makes the guess a consistent
     (periodic) trajectory near itself and then optimises; ``()`` solves directly.
+
+    Attributes
+    ----------
+    stages
+        The values of ``s``, the last one 1 (the problem itself).
+    tracking_weight
+        Weight of the squared deviation from the guess.
+    release_horizon
+        Hold a free horizon at its guess through the stages, then free it in a last stage.
+    warm_start
+        Start every stage after the first from the previous one's multipliers, with a
+        small barrier parameter (IPOPT warm start) instead of re-centring.
+    coarse_intervals
+        Run the stages on this many uniform intervals (a divisor of the grid's), then
+        split every interval evenly and solve the declared grid once more, warm-started
+        from the mapped solution and multipliers (see :mod:`laksa_ocp.ocp.refine`); not
+        used when it does not divide the grid (an ``intervals`` override) or the grid is
+        non-uniform.
     """
 
-    stages: tuple[float, ...] = ()
-    tracking_weight: float = 1.0
-    #: hold a free horizon at its guess through the stages, then free it in a last stage
+    stages: tuple[float, ...] = option((), minimum=0.0, maximum=1.0)
+    tracking_weight: float = option(1.0, minimum=0.0)
     release_horizon: bool = False
-    #: start every stage after the first from the previous one's multipliers, with a
-    #: small barrier parameter (IPOPT warm start) instead of re-centring
     warm_start: bool = False
-    #: run the stages on this many uniform intervals (a divisor of the grid's), then
-    #: split every interval evenly and solve the declared grid once more, warm-started
-    #: from the mapped solution and multipliers (see :mod:`laksa_ocp.ocp.refine`); not
-    #: used when it does not divide the grid (an ``intervals`` override) or the grid is
-    #: non-uniform
-    coarse_intervals: int | None = None
+    coarse_intervals: int | None = option(None, minimum=1)
 
     def __post_init__(self) -> None:
-        if any(not 0.0 <= s <= 1.0 for s in self.stages):
-            raise ValueError("homotopy stages must lie in [0, 1]")
+        check(self)
         if self.stages and self.stages[-1] != 1.0:
-            raise ValueError("the last homotopy stage must be 1 (the problem itself)")
-        if self.tracking_weight < 0:
-            raise ValueError("tracking_weight must be >= 0")
-        if self.coarse_intervals is not None and self.coarse_intervals < 1:
-            raise ValueError("coarse_intervals must be >= 1")
+            raise ValueError("stages: the last homotopy stage must be 1 (the problem itself)")
 
 
 @dataclass(frozen=True)
@@ -235,33 +257,38 @@ class Refinement:
     Each pass re-integrates every interval from its node with CVODES; intervals whose
     relative mismatch exceeds ``tolerance`` are split into equal parts (at most
     ``max_split``) and the problem is solved again from the previous solution and its
-    multipliers. ``passes = 0`` (the default) solves on the declared grid alone.
-    ``hold_controls``: the split intervals keep sharing their parent's decisions, so
-    only the state grid is refined and the control parametrisation (hence the problem
-    being approximated) stays the declared one; otherwise every new interval has its
-    own decisions. ``split_target``: the parts are counted to bring the mismatch to
-    this fraction of the tolerance (below 1 where the assumed ``h^2`` decay is
-    optimistic, so that one pass is enough instead of several).
+    multipliers.
+
+    Attributes
+    ----------
+    passes
+        Refinement passes (0: solve on the declared grid alone).
+    tolerance
+        Relative re-simulation mismatch an interval may have.
+    max_split
+        Most parts an interval is split into per pass.
+    max_intervals
+        The grid is not refined beyond this many intervals.
+    hold_controls
+        The split intervals keep sharing their parent's decisions, so only the state
+        grid is refined and the control parametrisation (hence the problem being
+        approximated) stays the declared one; otherwise every new interval has its own
+        decisions.
+    split_target
+        Count the parts to bring the mismatch to this fraction of the tolerance (below 1
+        where the assumed ``h^2`` decay is optimistic, so that one pass is enough
+        instead of several).
     """
 
-    passes: int = 0
-    tolerance: float = 1e-4
-    max_split: int = 4
-    max_intervals: int = 1000
+    passes: int = option(0, minimum=0, maximum=MAX_REFINE_PASSES)
+    tolerance: float = option(1e-4, minimum=0.0, positive=True)
+    max_split: int = option(4, minimum=2)
+    max_intervals: int = option(1000, minimum=1)
     hold_controls: bool = False
-    split_target: float = 1.0
+    split_target: float = option(1.0, minimum=0.0, maximum=1.0, positive=True)
 
     def __post_init__(self) -> None:
-        if self.passes < 0:
-            raise ValueError("refinement passes must be >= 0")
-        if not self.tolerance > 0:
-            raise ValueError("refinement tolerance must be > 0")
-        if self.max_split < 2:
-            raise ValueError("refinement max_split must be >= 2")
-        if self.max_intervals < 1:
-            raise ValueError("refinement max_intervals must be >= 1")
-        if not 0 < self.split_target <= 1:
-            raise ValueError("refinement split_target must be in (0, 1]")
+        check(self)
 
 
 @dataclass(frozen=True)
@@ -315,25 +342,24 @@ class OcpSpec:
         unevenly scaled implicit residuals make IPOPT leave the feasible region.
     """
 
-    horizon: Horizon
-    objective: tuple[Term, ...]
+    horizon: Horizon = option(read=False)
+    objective: tuple[Term, ...] = option(read=False)
     periodic: bool = True
-    phase_fix: tuple[str, float] | None = None
-    initial: Mapping[str, float] = field(default_factory=dict)
-    final: Mapping[str, float] = field(default_factory=dict)
-    bounds: tuple[Bound, ...] = ()
-    waypoints: tuple[Waypoint, ...] = ()
-    free_controls: tuple[str, ...] = ()
-    fixed_controls: Mapping[str, float] = field(default_factory=dict)
-    collocation: Collocation = field(default_factory=Collocation)
-    solver: SolverOptions = field(default_factory=SolverOptions)
-    homotopy: Homotopy = field(default_factory=Homotopy)
-    refinement: Refinement = field(default_factory=Refinement)
-    extra_derivatives: int = 0
-    dynamics: str = "implicit"
-    windings: Mapping[str, int] = field(default_factory=dict)
+    phase_fix: tuple[str, float] | None = option(None, read=False)
+    initial: Mapping[str, float] = option(read=False, default_factory=dict)
+    final: Mapping[str, float] = option(read=False, default_factory=dict)
+    bounds: tuple[Bound, ...] = option((), read=False)
+    waypoints: tuple[Waypoint, ...] = option((), read=False)
+    free_controls: tuple[str, ...] = option((), read=False)
+    fixed_controls: Mapping[str, float] = option(read=False, default_factory=dict)
+    collocation: Collocation = option(read=False, default_factory=Collocation)
+    solver: SolverOptions = option(read=False, default_factory=SolverOptions)
+    homotopy: Homotopy = option(read=False, default_factory=Homotopy)
+    refinement: Refinement = option(read=False, default_factory=Refinement)
+    extra_derivatives: int = option(0, minimum=0)
+    dynamics: str = option("implicit", choices=DYNAMICS_FORMS)
+    windings: Mapping[str, int] = option(read=False, default_factory=dict)
     scale_residuals: bool = False
 
     def __post_init__(self) -> None:
-        if self.dynamics not in DYNAMICS_FORMS:
-            raise ValueError(f"dynamics must be one of {DYNAMICS_FORMS}, got {self.dynamics!r}")
+        check(self)

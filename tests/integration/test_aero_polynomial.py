@@ -16,11 +16,13 @@ import numpy as np
 import pytest
 
 import laksa_ocp as lk
-from laksa_ocp.dynamics import build_model, parameter_format
-from laksa_ocp.dynamics.kite_flex import dimensionless_groups, isa_density_ratio, kite_flex
-from laksa_ocp.dynamics.kite_flex_params import read_parameters
+from laksa_ocp.dynamics.kite_flex import dimensionless_groups, kite_flex
+from laksa_ocp.inputs.aero_polynomial import read_polynomial_table
+from laksa_ocp.inputs.kite_flex import read_parameters
+from laksa_ocp.inputs.toml import read_toml
 from laksa_ocp.mechanics import aero_polynomial as ap
-from laksa_ocp.parameters import read_toml
+from laksa_ocp.mechanics.atmosphere import isa_density_ratio
+from laksa_ocp.registry import build_model, parameter_format
 from laksa_ocp.resources import model_file
 
 AP2 = model_file("kite_flex", "ap2")
@@ -141,7 +143,7 @@ def test_ap2_coefficients_match_hand_computation(angles, rates, defl):
     Tolerance 1e-13 relative to the largest coefficient: the same polynomials in another
     order (Horner vs expanded), so only round-off differs.
     """
-    values = ap.read_polynomial_table(read_toml(AP2)[ap.TABLE]).parameter_values(2)
+    values = read_polynomial_table(read_toml(AP2)[ap.TABLE]).parameter_values(2)
     table = ap.PolynomialTable.from_parameters(values, 2)
     u_air = 17.0
     v_air = u_air * np.array([1.0, angles[1], angles[0]])  # alpha = w/u, beta = v/u

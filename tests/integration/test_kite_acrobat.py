@@ -15,9 +15,9 @@ import pytest
 from conftest import complex_array, load_reference, sort_eigenvalues
 
 import laksa_ocp as lk
-from laksa_ocp.control_laws import ConstantControls, OpenLoop, Sinusoid
-from laksa_ocp.dynamics import build_model
 from laksa_ocp.dynamics.kite_acrobat import nominal_median_length
+from laksa_ocp.laws import ConstantControls, OpenLoop, Sinusoid
+from laksa_ocp.registry import build_model
 from laksa_ocp.resources import data_dir
 from laksa_ocp.simulate import SimulationOptions, simulate
 from laksa_ocp.stability import jacobians

@@ -14,10 +14,11 @@ import scipy.linalg as sla
 import scipy.optimize as so
 
 import laksa_ocp as lk
-from laksa_ocp.dynamics import build_model
 from laksa_ocp.dynamics.kite_elastic import dimensionless_groups, kite_elastic, mass_weights
-from laksa_ocp.dynamics.kite_elastic_config import laksa_train, read_configuration
+from laksa_ocp.dynamics.kite_elastic_config import laksa_train
 from laksa_ocp.dynamics.kite_elastic_modes import natural_modes
+from laksa_ocp.inputs.kite_elastic import read_configuration
+from laksa_ocp.registry import build_model
 from laksa_ocp.resources import model_file
 from laksa_ocp.simulate import SimulationOptions, simulate
 from laksa_ocp.system import System

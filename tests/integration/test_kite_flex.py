@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 
 import laksa_ocp as lk
-from laksa_ocp.dynamics import build_model
 from laksa_ocp.dynamics.kite_flex import dimensionless_groups, kite_flex
-from laksa_ocp.dynamics.kite_flex_laws import (
+from laksa_ocp.laws.laksa_kite_flex import (
     equilibrium_targets,
     kite_flex_equilibrium,
     system_jacobian,
 )
+from laksa_ocp.registry import build_model
 from laksa_ocp.resources import model_file
 from laksa_ocp.simulate import SimulationOptions, simulate
 from laksa_ocp.system import System

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import laksa_ocp as lk
-from laksa_ocp.control_laws import ConstantControls
 from laksa_ocp.dynamics.kite_flex import kite_flex, tether_frame
-from laksa_ocp.dynamics.kite_flex_pose import periodic_derivative
+from laksa_ocp.laws import ConstantControls
+from laksa_ocp.mechanics.periodic_paths import periodic_derivative
 from laksa_ocp.mechanics.rotations import euler_321, rot_x, rot_y, rot_z
 from laksa_ocp.ocp.orbit_guess import CircularOrbit, orbit_states
 from laksa_ocp.simulate import SimulationOptions, simulate

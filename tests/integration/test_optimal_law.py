@@ -17,7 +17,7 @@ import scipy.linalg
 
 import laksa_ocp as lk
 from laksa_ocp.cli import main
-from laksa_ocp.control_laws import LawContext
+from laksa_ocp.laws import LawContext
 from laksa_ocp.ocp import load_solution, resimulate
 from laksa_ocp.ocp.chains import ControlChains
 from laksa_ocp.ocp.collocation import Guess

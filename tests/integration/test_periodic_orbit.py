@@ -27,7 +27,7 @@ from scipy.linalg import expm
 
 import laksa_ocp as lk
 from laksa_ocp.cli import main
-from laksa_ocp.control_laws import ControlLaw, LawContext, LawExpressions
+from laksa_ocp.laws import ControlLaw, LawContext, LawExpressions
 from laksa_ocp.model import Model, Variable
 from laksa_ocp.periodic import (
     FlowMap,

@@ -6,7 +6,7 @@ import pytest
 
 import laksa_ocp as lk
 from laksa_ocp.exceptions import ProblemError
-from laksa_ocp.problems import merge_tables
+from laksa_ocp.inputs.problem import merge_tables
 
 
 def test_merge_replaces_keys_of_a_section_as_a_whole():

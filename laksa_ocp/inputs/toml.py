@@ -1,12 +1,28 @@
-"""Strict reading of TOML tables: every error names the file and the dotted key."""
+"""Strict reading of TOML files and tables: every error names the file and the dotted key."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
-from .exceptions import ProblemError
+import tomllib
+
+from ..exceptions import ParameterError, ProblemError
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file, turning every failure into a :class:`ParameterError`."""
+    path = Path(path)
+    try:
+        text = path.read_bytes()
+    except OSError as exc:
+        raise ParameterError(f"cannot read file: {exc.strerror}", file=str(path)) from None
+    try:
+        return tomllib.loads(text.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"not a valid TOML file: {exc}", file=str(path)) from None
 
 
 class Reader:

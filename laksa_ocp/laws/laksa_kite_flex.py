@@ -4,7 +4,8 @@
 periodic reel and steering, 2 target deflections, 3 equilibrium aileron, 4 linear reel,
 5 PID closed loop on the control surfaces (``Fun_PID``), 6 figure-of-eight steering) with
 LAKSA's dimensionless ``Control.*`` settings (amplitudes and frequencies in units of the
-dimensionless time ``tau``). It is read from a problem file with ``law = "laksa_kite_flex"``.
+dimensionless time ``tau``). A problem file names it ``law = "laksa_kite_flex"``
+(reader: :mod:`laksa_ocp.inputs.laws`).
 
 :func:`laksa_equilibrium` reproduces LAKSA's equilibrium procedures
 (``Equilibrium_GroGen_KF``: unknowns ``gamma_j, theta``; ``Equilibrium_FlyGen_KF``:
@@ -24,14 +25,12 @@ from dataclasses import dataclass, field, replace
 import casadi as ca
 import numpy as np
 
-from ..control_laws import ControlLaw, LawContext, LawExpressions
-from ..exceptions import ProblemError
-from ..law_readers import register_law
+from ..dynamics.kite_flex import dimensionless_groups, kite_flex
 from ..model import Model
 from ..results import Equilibrium
 from ..system import System
-from ..toml_reader import Reader
-from ..trim import TrimOptions, newton
+from ..trim import TrimOptions, equilibrium_result, newton
+from .base import ControlLaw, LawContext, LawExpressions
 
 #: LAKSA's hard-coded closed-loop target pitch (``Target_Trajectories``, type 0), rad
 LAKSA_TARGET_PITCH = 0.137906823298247
@@ -243,56 +242,6 @@ class LaksaKiteFlexLaw(ControlLaw):
         return LawExpressions(u=ca.vertcat(*u), zdot=zdot)
 
 
-def _angle(r: Reader, key: str, default: float) -> float:
-    if key not in r.data:
-        r.used.add(key)
-        return default
-    sub = r.sub(key)
-    val = sub.number("value")
-    unit = sub.get("unit", str, choices=("rad", "deg"))
-    sub.finish()
-    return math.radians(val) if unit == "deg" else val
-
-
-@register_law("laksa_kite_flex")
-def _read_laksa_kite_flex(r: Reader, model: Model) -> ControlLaw:
-    """``[control] law = "laksa_kite_flex"``: LAKSA's control types (see the class)."""
-    if model.name != "kite_flex":
-        raise ProblemError("law 'laksa_kite_flex' needs model 'kite_flex'", file=r.file, key=r.key("law"))
-    kw: dict = {"type": int(r.get("type", int, choices=CONTROL_TYPES))}
-    for k in ("eps_lt", "ome_lt", "ome_eta", "TL", "TC"):
-        if k in r.data:
-            kw[k] = r.number(k)
-        else:
-            r.used.add(k)
-    kw["eps_eta"] = _angle(r, "eps_eta", 0.0)
-    if "motor_torque" in r.data:
-        sub = r.sub("motor_torque")
-        kw["motor_torque"] = sub.number("value")
-        sub.get("unit", str, choices=("N m",))
-        sub.finish()
-    else:
-        r.used.add("motor_torque")
-    for k in ("aileron", "rudder", "elevator", "target_pitch"):
-        kw[k] = _angle(r, k, LAKSA_TARGET_PITCH if k == "target_pitch" else 0.0)
-    eq = r.sub("equilibrium", {})
-    kw["equilibrium"] = eq.get("procedure", str, None, choices=PROCEDURES)
-    if "rotor_speed" in eq.data:
-        sub = eq.sub("rotor_speed")
-        val = sub.number("value")
-        unit = sub.get("unit", str, choices=("rpm", "rad/s"))
-        sub.finish()
-        kw["rotor_speed"] = val * 2 * math.pi / 60 if unit == "rpm" else val
-    else:
-        eq.used.add("rotor_speed")
-    eq.finish()
-    r.finish()
-    try:
-        return LaksaKiteFlexLaw(**kw)
-    except ValueError as exc:
-        raise ProblemError(str(exc), file=r.file, key=r.key("type")) from None
-
-
 # --- equilibrium procedures ----------------------------------------------------------
 
 
@@ -337,8 +286,6 @@ def laksa_equilibrium(
         Full state, the controls used (including ``xi`` and the aileron for fly-gen),
         and the exact-Jacobian eigenvalues of the open-loop model.
     """
-    from .kite_flex import dimensionless_groups, kite_flex
-
     if procedure not in PROCEDURES:
         raise ValueError(f"procedure must be one of {PROCEDURES}")
     N, NG = _sizes(model)
@@ -382,41 +329,7 @@ def laksa_equilibrium(
     r = newton(R, J, np.asarray(guess, float), (), o)
     yv = np.asarray(ca.Function("y", [zs], [y])(r.y)).ravel()
     uv = np.asarray(ca.Function("u", [zs], [u])(r.y)).ravel()
-    return equilibrium_at(model, p, yv, uv, tau0=tau0, iterations=r.iterations, history=r.history)
-
-
-def equilibrium_at(
-    model: Model,
-    p: np.ndarray,
-    y: np.ndarray,
-    u: np.ndarray,
-    *,
-    tau0: float = 0.0,
-    iterations: int = 0,
-    history: list[float] | None = None,
-) -> Equilibrium:
-    """An :class:`Equilibrium` (exact-Jacobian stability, SI outputs) at a given state."""
-    from ..stability import jacobians, modes, state_space
-
-    A, B = jacobians(model, tau0, y, u, p)
-    T = model.reference_scales(p)[1]
-    lam, mode_list = modes(A, model.state_names, T)
-    return Equilibrium(
-        y=y,
-        controls=u,
-        state_names=model.state_names,
-        control_names=model.control_names,
-        residual=float(np.max(np.abs(model.rhs(tau0, y, u, p)))),
-        iterations=iterations,
-        eigenvalues=lam,
-        modes=mode_list,
-        outputs=model.evaluate_outputs(tau0, y, u, p),
-        units={v.name: v.unit for v in model.outputs},
-        jacobian=A,
-        statespace=state_space(model, A, B),
-        time_scale=T,
-        history=list(history or []),
-    )
+    return equilibrium_result(model, p, yv, uv, tau0=tau0, iterations=r.iterations, history=r.history)
 
 
 def equilibrium_targets(model: Model, p: np.ndarray, eq: Equilibrium) -> dict[str, float]:

@@ -1,39 +1,24 @@
 """Readers that turn a ``[control]`` table of a problem file into a control law.
 
-Each law name maps to a reader ``(table, model) -> ControlLaw``. Model modules may add
-their own laws with :func:`register_law`.
+Each law name maps to a reader ``(table, model) -> ControlLaw`` in
+:data:`laksa_ocp.registry.LAWS`; :func:`read_law` takes that table.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Mapping
 
-from .control_laws import (
-    Constant,
-    ConstantControls,
-    ControlLaw,
-    OpenLoop,
-    RatePID,
-    Signal,
-    Sinusoid,
-    TanhRamp,
-)
-from .exceptions import ProblemError
-from .model import Model
-from .toml_reader import Reader, si_value
+from ..exceptions import ProblemError
+from ..laws.base import ControlLaw
+from ..laws.laksa_kite_flex import CONTROL_TYPES, LAKSA_TARGET_PITCH, PROCEDURES, LaksaKiteFlexLaw
+from ..laws.open_loop import ConstantControls, OpenLoop
+from ..laws.rate_pid import RatePID
+from ..laws.signals import Constant, Signal, Sinusoid, TanhRamp
+from ..model import Model
+from .toml import Reader, si_value
 
 LawReader = Callable[[Reader, Model], ControlLaw]
-LAW_READERS: dict[str, LawReader] = {}
-
-
-def register_law(name: str) -> Callable[[LawReader], LawReader]:
-    """Decorator registering a reader for ``law = "<name>"``."""
-
-    def deco(fn: LawReader) -> LawReader:
-        LAW_READERS[name] = fn
-        return fn
-
-    return deco
 
 
 def read_signal(r: Reader) -> Signal:
@@ -78,21 +63,20 @@ def control_values(r: Reader, model: Model) -> dict[str, float]:
     return out
 
 
-def read_law(r: Reader, model: Model) -> ControlLaw:
-    """The control law described by a ``[control]`` table."""
-    law = r.get("law", str, choices=tuple(sorted(LAW_READERS)))
-    return LAW_READERS[law](r, model)
+def read_law(r: Reader, model: Model, readers: Mapping[str, LawReader]) -> ControlLaw:
+    """The control law described by a ``[control]`` table (``law`` names one of
+    ``readers``)."""
+    law = r.get("law", str, choices=tuple(sorted(readers)))
+    return readers[law](r, model)
 
 
-@register_law("constant")
-def _constant(r: Reader, model: Model) -> ControlLaw:
+def read_constant(r: Reader, model: Model) -> ControlLaw:
     values = control_values(r.sub("values", {}), model)
     r.finish()
     return ConstantControls(values)
 
 
-@register_law("open_loop")
-def _open_loop(r: Reader, model: Model) -> ControlLaw:
+def read_open_loop(r: Reader, model: Model) -> ControlLaw:
     sigs = r.sub("signals")
     signals = {}
     for name in list(sigs.data):
@@ -108,8 +92,7 @@ def _open_loop(r: Reader, model: Model) -> ControlLaw:
     return OpenLoop(signals)
 
 
-@register_law("rate_pid")
-def _rate_pid(r: Reader, model: Model) -> ControlLaw:
+def read_rate_pid(r: Reader, model: Model) -> ControlLaw:
     outputs = tuple(model.output_names)
     control = r.get("control", str, choices=tuple(model.control_names))
     gains = r.sub("gains_dimensionless")
@@ -130,3 +113,52 @@ def _rate_pid(r: Reader, model: Model) -> ControlLaw:
     )
     r.finish()
     return law
+
+
+def _angle(r: Reader, key: str, default: float) -> float:
+    if key not in r.data:
+        r.used.add(key)
+        return default
+    sub = r.sub(key)
+    val = sub.number("value")
+    unit = sub.get("unit", str, choices=("rad", "deg"))
+    sub.finish()
+    return math.radians(val) if unit == "deg" else val
+
+
+def read_laksa_kite_flex(r: Reader, model: Model) -> ControlLaw:
+    """``[control] law = "laksa_kite_flex"``: LAKSA's control types (see the class)."""
+    if model.name != "kite_flex":
+        raise ProblemError("law 'laksa_kite_flex' needs model 'kite_flex'", file=r.file, key=r.key("law"))
+    kw: dict = {"type": int(r.get("type", int, choices=CONTROL_TYPES))}
+    for k in ("eps_lt", "ome_lt", "ome_eta", "TL", "TC"):
+        if k in r.data:
+            kw[k] = r.number(k)
+        else:
+            r.used.add(k)
+    kw["eps_eta"] = _angle(r, "eps_eta", 0.0)
+    if "motor_torque" in r.data:
+        sub = r.sub("motor_torque")
+        kw["motor_torque"] = sub.number("value")
+        sub.get("unit", str, choices=("N m",))
+        sub.finish()
+    else:
+        r.used.add("motor_torque")
+    for k in ("aileron", "rudder", "elevator", "target_pitch"):
+        kw[k] = _angle(r, k, LAKSA_TARGET_PITCH if k == "target_pitch" else 0.0)
+    eq = r.sub("equilibrium", {})
+    kw["equilibrium"] = eq.get("procedure", str, None, choices=PROCEDURES)
+    if "rotor_speed" in eq.data:
+        sub = eq.sub("rotor_speed")
+        val = sub.number("value")
+        unit = sub.get("unit", str, choices=("rpm", "rad/s"))
+        sub.finish()
+        kw["rotor_speed"] = val * 2 * math.pi / 60 if unit == "rpm" else val
+    else:
+        eq.used.add("rotor_speed")
+    eq.finish()
+    r.finish()
+    try:
+        return LaksaKiteFlexLaw(**kw)
+    except ValueError as exc:
+        raise ProblemError(str(exc), file=r.file, key=r.key("type")) from None

@@ -1,7 +1,8 @@
 """KiteFlex parameter files: the flat tables plus an optional ``[aero_polynomial]`` table.
 
 A file with an ``[aero_polynomial]`` table (format in
-:mod:`laksa_ocp.mechanics.aero_polynomial`) implies the build options
+:mod:`laksa_ocp.mechanics.aero_polynomial`, read by
+:mod:`laksa_ocp.inputs.aero_polynomial`) implies the build options
 ``aero = "polynomial"``, ``aero_angles``, ``aero_full`` (the rate normalisation) and
 ``aero_degree``; a file without it is read exactly as before (LAKSA's derivatives).
 """
@@ -13,10 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import ParameterError
-from ..mechanics import aero_polynomial as aero_poly
-from ..parameters import ParameterSet, ParameterSpec, parameters_from_tables, read_toml
-
-TABLE = aero_poly.TABLE
+from ..mechanics.aero_polynomial import TABLE
+from ..parameters import ParameterSet, ParameterSpec
+from .aero_polynomial import read_polynomial_table
+from .parameters import parameters_from_tables
+from .toml import read_toml
 
 
 def structure_options(path: Path) -> dict[str, Any]:
@@ -24,7 +26,7 @@ def structure_options(path: Path) -> dict[str, Any]:
     data = read_toml(path)
     if TABLE not in data:
         return {}
-    return aero_poly.read_polynomial_table(data[TABLE], file=str(path)).build_options()
+    return read_polynomial_table(data[TABLE], file=str(path)).build_options()
 
 
 def _degree(poly_names: set[str]) -> int:
@@ -37,7 +39,7 @@ def read_parameters(path: str | Path, specs: Iterable[ParameterSpec]) -> Paramet
     Raises
     ------
     ParameterError
-        As :func:`laksa_ocp.parameters.load_parameters`, and for an ``[aero_polynomial]``
+        As :func:`laksa_ocp.inputs.parameters.load_parameters`, and for an ``[aero_polynomial]``
         table that is invalid, missing (polynomial build), present in a file read for a
         LAKSA-aero build, or whose rate normalisation or degree does not match the build.
     """
@@ -61,7 +63,7 @@ def read_parameters(path: str | Path, specs: Iterable[ParameterSpec]) -> Paramet
     flat = {k: v for k, v in data.items() if k != TABLE}
     if not poly_names:
         return parameters_from_tables(flat, specs, file=file)
-    table = aero_poly.read_polynomial_table(data[TABLE], file=file)
+    table = read_polynomial_table(data[TABLE], file=file)
     wants_reference = any(s.name == "aero.reference_speed" for s in specs)
     if wants_reference != (table.rates == "reference_speed"):
         built = "reference_speed (aero_full = false)" if wants_reference else "airspeed (aero_full = true)"

@@ -1,0 +1,55 @@
+"""Pieces shared by the command-line subcommands: exit codes, ``--set`` overrides,
+warnings, plots and the commit of a staged result folder."""
+
+from __future__ import annotations
+
+import math
+
+from . import checks
+from .output import StagedFolder
+from .plotting import default_panels, save_panels
+from .problems import Problem
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+def apply_sets(prob: Problem, sets: list[str]) -> Problem:
+    """Apply ``--set table.key=value`` overrides (value in the schema's SI unit)."""
+    if not sets:
+        return prob
+    changes = {}
+    for item in sets:
+        if "=" not in item:
+            raise checks.ArgumentError("--set", f"expected key=value, got '{item}'")
+        k, v = item.split("=", 1)
+        try:
+            value = float(v)
+        except ValueError:
+            raise checks.ArgumentError(f"--set {k.strip()}", f"'{v}' is not a number") from None
+        if not math.isfinite(value):
+            raise checks.ArgumentError(f"--set {k.strip()}", f"expected a finite number, got {v}")
+        changes[k.strip()] = value
+    prob.parameters = prob.parameters.replace(changes, source=f"{prob.parameters.source} with --set")
+    return prob
+
+
+def print_warnings(warnings: list[str]) -> None:
+    for w in warnings:
+        print(f"WARNING: {w}")
+
+
+def plots(panels, traj, staged: StagedFolder) -> list[str]:
+    """Draw the plots into the staged folder; their file names."""
+    return [p.name for p in save_panels(traj, list(panels) or default_panels(traj), staged.path)]
+
+
+def finish(staged: StagedFolder, good: bool, what: str, plots: list[str] = ()) -> int:
+    """Commit a staged result folder and say where it went; the exit code."""
+    dest = staged.commit(good)
+    for name in plots:
+        print(f"  plot {dest / name}")
+    if good:
+        print(f"{what} written to {dest}")
+        return EXIT_OK
+    print(f"{what} kept in {dest} (not a good result: {staged.target} left as it was)")
+    return EXIT_FAILED
