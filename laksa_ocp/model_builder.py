@@ -29,7 +29,8 @@ Conventions a model follows so that the analyses find what they need:
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from dataclasses import replace
+from typing import Any, TypeVar
 
 import casadi as ca
 
@@ -37,6 +38,16 @@ from .model import Model, Variable
 from .parameters import ParameterSpec
 
 ARGUMENTS = ("tau", "y", "u", "p")
+
+O = TypeVar("O")
+
+
+def build_options(cls: type[O], options: O | None, overrides: Mapping[str, Any]) -> O:
+    """A factory's build options: ``options`` (default ``cls()``) with the keyword
+    ``overrides`` applied (checked by ``cls``)."""
+    if options is None:
+        return cls(**overrides)
+    return replace(options, **overrides) if overrides else options
 
 
 def gravity_scales(length: ca.SX, gravity: ca.SX, mass: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:

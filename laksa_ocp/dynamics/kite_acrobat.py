@@ -44,7 +44,7 @@ from ..mechanics.rotations import body_angular_velocity, rot_x, rot_y, rot_z, un
 from ..mechanics.tether import two_line_tensions
 from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
-from ..model_builder import ModelBuilder, gravity_scales
+from ..model_builder import ModelBuilder, build_options, gravity_scales
 from ..parameters import ParameterSpec
 from .rigid_kite import (
     environment_groups,
@@ -184,10 +184,7 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
         ``(median_length, delta, median_length_rate, delta_rate, median_length_accel,
         delta_accel)``, the rates linked by ``derivative_of``.
     """
-    if options is None:
-        options = KiteAcrobatOptions(**kwargs)
-    elif kwargs:
-        options = KiteAcrobatOptions(**{**asdict(options), **kwargs})
+    options = build_options(KiteAcrobatOptions, options, kwargs)
 
     b = ModelBuilder(
         "kite_acrobat", states=_STATES, controls=_CONTROLS, parameters=PARAMETERS, citation=CITATION

@@ -34,7 +34,7 @@ from ..mechanics.rotations import rot_x, rot_y, rot_z
 from ..mechanics.tether import SLACK_RULES, spring_damper_tension
 from ..mechanics.wind import WIND_TYPES, wind_velocity
 from ..model import Model, Variable
-from ..model_builder import ModelBuilder, gravity_scales
+from ..model_builder import ModelBuilder, build_options, gravity_scales
 from .kite_elastic_config import Configuration, TetherLink, Topology, initial_guess
 from .rigid_kite import environment_groups, inertia_tensor
 
@@ -420,10 +420,7 @@ def kite_elastic(
         ``kite<k>_delta_{a,r,e}`` and per tether ``tether<j>_length_ratio`` (+ rate),
         parameters ``reference.*``, ``environment.*``, ``kite_<k>.*``, ``tether_<j>.*``.
     """
-    if options is None:
-        options = KiteElasticOptions(**kwargs)
-    elif kwargs:
-        options = KiteElasticOptions(**{**asdict(options), **kwargs})
+    options = build_options(KiteElasticOptions, options, kwargs)
     if configuration_object is None:
         raise ModelError(
             "kite_elastic needs its configuration: pass configuration_object (a Configuration), "

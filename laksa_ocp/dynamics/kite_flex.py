@@ -44,7 +44,7 @@ from ..mechanics.linalg import spd_solve
 from ..mechanics.rotations import euler_321, rot_x, rot_y, rot_z
 from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
-from ..model_builder import ModelBuilder, gravity_scales
+from ..model_builder import ModelBuilder, build_options, gravity_scales
 from ..parameters import ParameterSpec
 from .rigid_kite import (
     environment_groups,
@@ -862,10 +862,7 @@ def kite_flex(options: KiteFlexOptions | None = None, **kwargs) -> Model:
         ``bridle_azimuth``), their rates and accelerations, ``motor_torque_i`` and the
         three deflections.
     """
-    if options is None:
-        options = KiteFlexOptions(**kwargs)
-    elif kwargs:
-        options = KiteFlexOptions(**{**asdict(options), **kwargs})
+    options = build_options(KiteFlexOptions, options, kwargs)
     N, NG = options.n_rods, options.rotors
     nq, nu = 2 * N + 3, 2 * N + 3 + NG
     b = ModelBuilder(

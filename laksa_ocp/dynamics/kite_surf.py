@@ -28,7 +28,7 @@ from ..mechanics.rotations import body_angular_velocity, rot_x, rot_y, rot_z, un
 from ..mechanics.tether import SLACK_RULES, spring_damper_tension, two_line_tensions
 from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
-from ..model_builder import ModelBuilder, gravity_scales
+from ..model_builder import ModelBuilder, build_options, gravity_scales
 from ..parameters import ParameterSpec
 from .rigid_kite import (
     environment_groups,
@@ -218,10 +218,7 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
         States ``(varphi, gamma, eta, theta, chi)`` and rates in LAKSA's order,
         controls ``(power_ratio, bar_angle, power_ratio_rate, bar_angle_rate)``.
     """
-    if options is None:
-        options = KiteSurfOptions(**kwargs)
-    elif kwargs:
-        options = KiteSurfOptions(**{**asdict(options), **kwargs})
+    options = build_options(KiteSurfOptions, options, kwargs)
 
     b = ModelBuilder(
         "kite_surf", states=_STATES, controls=_CONTROLS, parameters=PARAMETERS, citation=CITATION

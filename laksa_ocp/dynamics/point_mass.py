@@ -34,7 +34,7 @@ from ..mechanics.periodic_paths import periodic_derivative
 from ..mechanics.tether import SLACK_RULES, spring_damper_tension
 from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
-from ..model_builder import ModelBuilder, gravity_scales
+from ..model_builder import ModelBuilder, build_options, gravity_scales
 from ..parameters import ParameterSpec
 from .rigid_kite import environment_groups, environment_specs, wind_field
 
@@ -123,10 +123,7 @@ def point_mass(options: PointMassOptions | None = None, **kwargs) -> Model:
         States ``(x, y, z, vx, vy, vz)``, controls ``(lift_coefficient, roll_angle,
         reel_out, reel_out_rate)``.
     """
-    if options is None:
-        options = PointMassOptions(**kwargs)
-    elif kwargs:
-        options = PointMassOptions(**{**asdict(options), **kwargs})
+    options = build_options(PointMassOptions, options, kwargs)
     b = ModelBuilder(
         "point_mass", states=_STATES, controls=_CONTROLS, parameters=PARAMETERS, citation=CITATION
     )

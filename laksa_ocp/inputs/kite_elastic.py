@@ -62,6 +62,7 @@ from ..dynamics.kite_elastic_config import (
 )
 from ..exceptions import ParameterError
 from ..model import Model
+from ..model_builder import build_options
 from ..parameters import ParameterSet, ParameterSpec
 from ..resources import model_file
 from .parameters import parse_quantity
@@ -290,8 +291,5 @@ def load_configuration(configuration: str | Path | Configuration) -> Configurati
 def build_kite_elastic(options: KiteElasticOptions | None = None, **kwargs: Any) -> Model:
     """:func:`~laksa_ocp.dynamics.kite_elastic.kite_elastic` of the configuration its
     options name (``configuration``: a bundled name or a file), read here."""
-    if options is None:
-        options = KiteElasticOptions(**kwargs)
-    elif kwargs:
-        options = replace(options, **kwargs)
+    options = build_options(KiteElasticOptions, options, kwargs)
     return kite_elastic(options, configuration_object=load_configuration(options.configuration))
