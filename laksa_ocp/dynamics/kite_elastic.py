@@ -35,6 +35,7 @@ from ..mechanics.tether import SLACK_RULES, spring_damper_tension
 from ..mechanics.wind import WIND_TYPES, wind_velocity
 from ..model import Model, Variable
 from ..model_builder import ModelBuilder, build_options, gravity_scales
+from ..options import check, option
 from .kite_elastic_config import Configuration, TetherLink, Topology, initial_guess
 from .rigid_kite import environment_groups, inertia_tensor
 
@@ -94,21 +95,16 @@ class KiteElasticOptions:
     """
 
     configuration: str = "train_10"
-    wind: str = "uniform"
-    slack_rule: str = "laksa"
+    wind: str = option("uniform", choices=WIND_TYPES)
+    slack_rule: str = option("laksa", choices=SLACK_RULES)
     atan2_alpha: bool = False
     laksa_cy_slot: bool = True
     laksa_length_rate_sign: bool = False
-    drag_regularization: float = 1e-12
+    drag_regularization: float = option(1e-12, minimum=0.0)
     min_altitude: float | None = None
 
     def __post_init__(self) -> None:
-        if self.wind not in WIND_TYPES:
-            raise ValueError(f"wind must be one of {WIND_TYPES}, got {self.wind!r}")
-        if self.slack_rule not in SLACK_RULES:
-            raise ValueError(f"slack_rule must be one of {SLACK_RULES}, got {self.slack_rule!r}")
-        if not self.drag_regularization >= 0:
-            raise ValueError("drag_regularization must be >= 0")
+        check(self)
 
 
 def mass_weights(n: int) -> list[float]:

@@ -35,6 +35,7 @@ from ..mechanics.tether import SLACK_RULES, spring_damper_tension
 from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
 from ..model_builder import ModelBuilder, build_options, gravity_scales
+from ..options import check, option
 from ..parameters import ParameterSpec
 from .rigid_kite import environment_groups, environment_specs, wind_field
 
@@ -86,15 +87,12 @@ class PointMassOptions:
         Floor of the altitude in the ``shear_gust`` wind law (``None``: no floor).
     """
 
-    wind: str = "uniform"
-    slack_rule: str = "laksa"
+    wind: str = option("uniform", choices=WIND_TYPES)
+    slack_rule: str = option("laksa", choices=SLACK_RULES)
     min_altitude: float | None = None
 
     def __post_init__(self) -> None:
-        if self.wind not in WIND_TYPES:
-            raise ValueError(f"wind must be one of {WIND_TYPES}, got {self.wind!r}")
-        if self.slack_rule not in SLACK_RULES:
-            raise ValueError(f"slack_rule must be one of {SLACK_RULES}, got {self.slack_rule!r}")
+        check(self)
 
 
 def dimensionless_groups(p: dict[str, ca.SX]) -> dict[str, ca.SX]:

@@ -48,16 +48,22 @@ def read_signal(r: Reader) -> Signal:
     return s
 
 
-def control_values(r: Reader, model: Model) -> dict[str, float]:
-    """Read ``{ <control> = value | { value, unit } }`` in SI."""
-    out = {}
-    for name in list(r.data):
+def _check_controls(r: Reader, model: Model) -> None:
+    """Every key of the table ``r`` is a control of ``model``."""
+    for name in r.data:
         if name not in model.control_names:
             raise ProblemError(
                 f"unknown control; model '{model.name}' has {', '.join(model.control_names)}",
                 file=r.file,
                 key=r.key(name),
             )
+
+
+def control_values(r: Reader, model: Model) -> dict[str, float]:
+    """Read ``{ <control> = value | { value, unit } }`` in SI."""
+    out = {}
+    _check_controls(r, model)
+    for name in list(r.data):
         out[name] = si_value(r, name, ("-", "rad", "deg", "m", "1/s", "rad/s", "m/s"))
     r.finish()
     return out
@@ -79,13 +85,8 @@ def read_constant(r: Reader, model: Model) -> ControlLaw:
 def read_open_loop(r: Reader, model: Model) -> ControlLaw:
     sigs = r.sub("signals")
     signals = {}
+    _check_controls(sigs, model)
     for name in list(sigs.data):
-        if name not in model.control_names:
-            raise ProblemError(
-                f"unknown control; model '{model.name}' has {', '.join(model.control_names)}",
-                file=r.file,
-                key=sigs.key(name),
-            )
         signals[name] = read_signal(sigs.sub(name))
     sigs.finish()
     r.finish()
