@@ -41,7 +41,7 @@ def _check_range(r: Reader, name: str, v: float, meta: dict) -> None:
         ok = ok and v <= hi
     if not ok:
         k = Key(name, "", None, False, lo, hi, positive, None, None, "")
-        raise _fail(r, name, f"value {v:g} outside the allowed range {k.range_text() or '(finite)'}")
+        raise _fail(r, name, f"value {v:g} outside {k.range_text() or '(finite)'}")
 
 
 def _number(r: Reader, name: str, raw: Any, integer: bool, meta: dict) -> float | int:
