@@ -82,7 +82,7 @@ class Key:
     ----------
     name
         Key in the file.
-    type
+    kind
         Its type, as written in the declaration (``"int"``, ``"float | None"``...).
     default
         Default value (``None`` when the key is required: see ``required``).
@@ -99,7 +99,7 @@ class Key:
     """
 
     name: str
-    type: str
+    kind: str
     default: Any
     required: bool
     minimum: float | None
@@ -185,7 +185,7 @@ def keys(cls: type) -> tuple[Key, ...]:
         out.append(
             Key(
                 name=meta.get("key") or f.name,
-                type=_type_name(tp),
+                kind=_type_name(tp),
                 default=None if d is MISSING else d,
                 required=d is MISSING,
                 minimum=meta.get("minimum"),

@@ -72,8 +72,10 @@ class ParameterFormat:
     """
 
     default_file: str = "default"
-    structure_options: Callable[[Path], dict[str, Any]] = field(default=_no_structure)
-    read: Callable[[Path, Iterable[ParameterSpec]], ParameterSet] = field(default=load_parameters)
+    structure_options: Callable[[Path], dict[str, Any]] = field(default_factory=lambda: _no_structure)
+    read: Callable[[Path, Iterable[ParameterSpec]], ParameterSet] = field(
+        default_factory=lambda: load_parameters
+    )
 
 
 #: factory and option class of every model

@@ -22,8 +22,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
-from .. import toml_reader
-from ..toml_reader import Reader
+from ..inputs import toml as toml_reader
+from ..inputs.toml import Reader
 
 
 @dataclass
@@ -81,7 +81,7 @@ def _type_names(kind: Any) -> set[str]:
 
 @contextmanager
 def _recording(records: dict[str, _Record]) -> Iterator[None]:
-    """Record every key read through :class:`~laksa_ocp.toml_reader.Reader` and the
+    """Record every key read through :class:`~laksa_ocp.inputs.toml.Reader` and the
     ``{ value, unit }`` helpers while the block runs."""
     get, number = Reader.get, Reader.number
     time_value, si_value = toml_reader.time_value, toml_reader.si_value

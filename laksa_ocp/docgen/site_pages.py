@@ -15,9 +15,9 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from .. import problems as problems_module
-from ..dynamics import MODELS, build_model
+from ..inputs import problem as problem_reader
 from ..problems import load_problem
+from ..registry import MODELS, build_model
 from ..resources import bundled_problems
 from .cli_reference import cli_reference
 from .problem_reference import (
@@ -34,7 +34,7 @@ MODEL_ORDER = ("kite_surf", "kite_acrobat", "kite_flex", "kite_elastic")
 
 def _format_block() -> str:
     """The format overview of the problem loader's docstring."""
-    doc = problems_module.__doc__ or ""
+    doc = problem_reader.__doc__ or ""
     return doc.split("Format (every key is checked; unknown keys are errors)::", 1)[-1]
 
 

@@ -44,70 +44,78 @@ def _check_range(r: Reader, name: str, v: float, meta: dict) -> None:
         raise _fail(r, name, f"value {v:g} outside {k.range_text() or '(finite)'}")
 
 
-def _number(r: Reader, name: str, raw: Any, integer: bool, meta: dict) -> float | int:
-    unit = meta.get("unit")
-    if isinstance(raw, dict) and unit not in (None, "time"):
-        sub = Reader(raw, r.file, r.key(name))
-        raw = sub.get("value", (int, float))
-        sub.get("unit", str, choices=(unit,))
-        sub.finish()
-    kinds = (int,) if integer else (int, float)
-    if isinstance(raw, bool) or not isinstance(raw, kinds):
-        what = "an integer" if integer else "a number"
-        raise _fail(r, name, f"expected {what}, got {raw!r}")
-    v = int(raw) if integer else float(raw)
-    _check_range(r, name, float(v), meta)
-    return v
+def _present(r: Reader, name: str) -> bool:
+    return name in r.data
 
 
-def _value(r: Reader, name: str, tp: Any, meta: dict, time_scale: float | None) -> Any:
-    """The value of key ``name`` (present in the table) of type ``tp``."""
-    raw = r.data[name]
-    tp, optional = _split_optional(tp)
-    choices = meta.get("choices")
-    if meta.get("unit") == "time":
+def _value(r: Reader, name: str, tp: Any, meta: dict, default: Any, time_scale: float | None) -> Any:
+    """The value of key ``name`` of type ``tp`` (``default`` when absent; ``...``:
+    required). Every read goes through the :class:`Reader`, which checks the TOML type,
+    the choices and the lower bound and names the key."""
+    tp, _ = _split_optional(tp)
+    choices, unit = meta.get("choices"), meta.get("unit")
+    lo = meta.get("minimum")
+    present = _present(r, name)
+    if unit == "time":
         if time_scale is None:
             raise ValueError(f"reading {r.key(name)} needs the time scale")
-        v = time_value(r, name, time_scale, positive=bool(meta.get("positive")))
-        _check_range(r, name, v, meta)
+        v = time_value(r, name, time_scale, default, positive=bool(meta.get("positive")))
+        if present:
+            _check_range(r, name, v, meta)
         return v
-    r.used.add(name)
     origin = typing.get_origin(tp)
     if tp is bool:
-        if not isinstance(raw, bool):
-            raise _fail(r, name, f"expected true or false, got {raw!r}")
-        return raw
-    if tp is int or tp is float:
-        v = _number(r, name, raw, tp is int, meta)
-    elif tp is str:
-        if not isinstance(raw, str):
-            raise _fail(r, name, f"expected a string, got {raw!r}")
-        v = raw
-    elif origin is tuple:
-        args = typing.get_args(tp)
-        item = args[0] if args else Any
-        if not isinstance(raw, list):
-            raise _fail(r, name, f"expected a list, got {raw!r}")
-        if len(args) == 2 and args[1] is Ellipsis or len(args) <= 1:
-            items = [_item(r, name, k, x, item) for k, x in enumerate(raw)]
+        return r.get(name, bool, default)
+    if tp is int:
+        v = r.get(name, int, default, choices=choices)
+        if present:
+            _check_range(r, name, float(v), meta)
+        return v
+    if tp is float:
+        if present and unit is not None and isinstance(r.data[name], dict):
+            sub = r.sub(name)
+            v = sub.number("value")
+            sub.get("unit", str, choices=(unit,))
+            sub.finish()
         else:
-            if len(raw) != len(args):
-                raise _fail(r, name, f"expected a list of {len(args)} entries, got {len(raw)}")
-            items = [_item(r, name, k, x, a) for k, (x, a) in enumerate(zip(raw, args, strict=True))]
-        v = tuple(items)
-    elif origin in (dict, Mapping) or tp in (dict, Mapping) or origin is typing.Mapping:
-        if not isinstance(raw, dict):
-            raise _fail(r, name, f"expected a table, got {raw!r}")
+            minimum = -math.inf if lo is None else lo
+            v = r.number(name, default, minimum=minimum, positive=bool(meta.get("positive")))
+        if present:
+            _check_range(r, name, v, meta)
+        return v
+    if tp is str:
+        return r.get(name, str, default, choices=choices)
+    if origin is tuple:
+        raw = r.get(name, list, default)
+        if not present:
+            return raw
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis or len(args) <= 1:
+            item = args[0] if args else Any
+            return tuple(_item(r, name, k, x, item) for k, x in enumerate(raw))
+        if len(raw) != len(args):
+            raise _fail(r, name, f"expected a list of {len(args)} entries, got {len(raw)}")
+        return tuple(_item(r, name, k, x, a) for k, (x, a) in enumerate(zip(raw, args, strict=True)))
+    if origin in (dict, Mapping) or tp in (dict, Mapping):
+        raw = r.get(name, dict, default)
+        if not present:
+            return raw
         args = typing.get_args(tp)
         item = args[1] if len(args) == 2 else Any
-        v = {k: _item(r, f"{name}.{k}", None, x, item) for k, x in raw.items()}
-    elif tp is Any or (isinstance(tp, type) and isinstance(raw, tp)):
-        v = raw  # an object given in code
-    else:
-        raise TypeError(f"option {r.key(name)}: type {tp!r} cannot be read from a file")
-    if choices is not None and v not in choices:
-        raise _fail(r, name, f"value {v!r} not allowed; choose one of {', '.join(map(str, choices))}")
-    return v
+        return {k: _item(r, f"{name}.{k}", None, x, item) for k, x in raw.items()}
+    r.used.add(name)
+    if not present:
+        if default is ...:
+            raise _fail(r, name, "missing key")
+        return default
+    raw = r.data[name]
+    if tp is Any or (isinstance(tp, type) and isinstance(raw, tp)):
+        return raw  # an object given in code
+    raise _fail(r, name, f"expected {_type_name(tp)}, got {raw!r} (give it in code)")
+
+
+def _type_name(tp: Any) -> str:
+    return tp.__name__ if isinstance(tp, type) else str(tp)
 
 
 def _item(r: Reader, name: str, index: int | None, x: Any, tp: Any) -> Any:
@@ -145,12 +153,10 @@ def read_fields(
         name = meta.get("key") or f.name
         if f.name in skip:
             continue
-        if name not in r.data:
-            r.used.add(name)
-            if field_default(f) is dataclasses.MISSING:
-                raise _fail(r, name, "missing key")
-            continue
-        out[f.name] = _value(r, name, tp, meta, time_scale)
+        d = field_default(f)
+        value = _value(r, name, tp, meta, ... if d is dataclasses.MISSING else d, time_scale)
+        if name in r.data:
+            out[f.name] = value  # absent keys: the dataclass applies its own default
     return out
 
 

@@ -12,8 +12,8 @@ import tomllib
 from laksa_ocp.cli import build_parser
 from laksa_ocp.docgen.cli_reference import cli_reference
 from laksa_ocp.docgen.problem_reference import keys_from_readers, parameter_keys, problem_file_reference
-from laksa_ocp.dynamics import MODELS, build_model
 from laksa_ocp.problems import load_problem
+from laksa_ocp.registry import MODELS, build_model
 from laksa_ocp.resources import bundled_problems, data_dir
 
 

@@ -25,7 +25,7 @@ BLOCKS = (Collocation, SolverOptions, Homotopy, Refinement, SimulationOptions, P
 def test_every_key_is_documented(cls):
     """Name, type, default and a description for each key (what the reference shows)."""
     for k in keys(cls):
-        assert k.name and k.type and k.doc, (cls.__name__, k)
+        assert k.name and k.kind and k.doc, (cls.__name__, k)
 
 
 def test_defaults_come_from_the_declaration():
@@ -42,7 +42,7 @@ def test_defaults_come_from_the_declaration():
     )
     solver = {k.name: k for k in keys(SolverOptions)}
     assert solver["max_iter"].default == 1000 and solver["tol"].default == 1e-8
-    assert solver["ipopt"].type.startswith("Mapping")  # [ocp.solver.ipopt], field `extra`
+    assert solver["ipopt"].kind.startswith("Mapping")  # [ocp.solver.ipopt], field `extra`
 
 
 @pytest.mark.parametrize(
@@ -51,12 +51,12 @@ def test_defaults_come_from_the_declaration():
         (Collocation, {"intervals": 0}, "ocp.collocation.intervals", "[1, inf)"),
         (Collocation, {"degree": 12}, "ocp.collocation.degree", "[1, 9]"),
         (Collocation, {"scheme": "gauss"}, "ocp.collocation.scheme", "radau, legendre"),
-        (Collocation, {"intervals": 4.5}, "ocp.collocation.intervals", "an integer"),
+        (Collocation, {"intervals": 4.5}, "ocp.collocation.intervals", "expected int"),
         (Collocation, {"intervalz": 4}, "ocp.collocation.intervalz", "unknown key"),
         (Collocation, {"grid": [0.5, 0.5]}, "ocp.collocation.grid", "unknown key"),
         (Refinement, {"split_target": 1.5}, "ocp.collocation.split_target", "(0, 1]"),
         (Homotopy, {"stages": [0.0, 0.5]}, "ocp.collocation.stages", "last homotopy stage"),
-        (SolverOptions, {"compile": "yes"}, "ocp.collocation.compile", "true or false"),
+        (SolverOptions, {"compile": "yes"}, "ocp.collocation.compile", "expected bool"),
         (SimulationOptions, {"method": "rk4"}, "ocp.collocation.method", "method"),
     ],
 )
