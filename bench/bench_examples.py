@@ -1,86 +1,124 @@
-"""Benchmark the bundled LAKSA examples: RHS evaluations per second, simulation wall
-time and real-time factor, equilibrium + eigenvalue time.
+"""The bundled LAKSA examples against LAKSA: CPU time of the integration on LAKSA's own
+span and output grid and of the equilibrium with its eigenvalues, beside LAKSA's CPU
+time, their ratio and the real-time factor.
 
-Run:  python bench/bench_examples.py [problem ...]   (default: every bundled problem
-whose model is built by this package). Prints a table; figures depend on the machine.
+Run:  python bench/bench_examples.py [--interpreted] [--repeat N] [problem ...]
+
+* Figures are CPU seconds (user + sys of this process, ``time.process_time``), medians
+  of ``--repeat`` warm runs (default 5): the model functions are built and compiled by
+  a first run, whose time is printed as ``first s`` (it includes the compilation when
+  the compile cache is empty; later processes load the compiled objects from the cache).
+* The integration starts from the problem's initial state (its equilibrium) and runs
+  over LAKSA's span with LAKSA's output step, with the problem's integrator tolerances
+  (tighter than LAKSA's ``ode45``/``ode15s`` ones for most examples); every output of the
+  model is evaluated at every output point (the trajectory LAKSA's post-processing
+  gives).
+* LAKSA's CPU times are in ``bench/laksa_cpu_times.json`` (with their provenance): the
+  reference data set's figures and, for the KiteSurf pull-up, a later side-by-side run.
+  The ratio uses the smaller of the two LAKSA figures (the stricter comparison: the
+  reference data were measured on a heavily loaded machine); both are printed.
+* ``--interpreted`` runs everything in CasADi's interpreter (``LAKSA_OCP_COMPILE=0``).
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
+import json
+import os
+import resource
+import statistics
 import time
+from pathlib import Path
 
-import numpy as np
-
-import laksa_ocp as lk
-from laksa_ocp.resources import bundled_problems
+HERE = Path(__file__).parent
 
 
-def rhs_rate(prob: lk.Problem, seconds: float = 1.0) -> tuple[float, float]:
-    """(calls/s through the Python wrapper, evaluations/s of the compiled Function)."""
-    x = prob.initial_state()
-    f = prob.system.rhs
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        f(0.1, x, prob.p)
-        n += 1
-    py_rate = n / (time.perf_counter() - t0)
-    batch = 2000
-    fm = f.map(batch)
-    X = np.tile(x, (batch, 1)).T
-    P = np.tile(prob.p, (batch, 1)).T
-    T = np.full(batch, 0.1)
-    reps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        fm(T, X, P)
-        reps += 1
-    return py_rate, reps * batch / (time.perf_counter() - t0)
+def cpu_median(f, repeat: int) -> float:
+    """Median CPU seconds of ``f()`` over ``repeat`` runs."""
+    times = []
+    for _ in range(repeat):
+        c0 = time.process_time()
+        f()
+        times.append(time.process_time() - c0)
+    return statistics.median(times)
 
 
-def bench(name: str) -> dict:
+def laksa_figure(entry: dict | None) -> tuple[float, str]:
+    """The smaller LAKSA figure and which it is (``nan`` if none)."""
+    if not entry:
+        return float("nan"), "-"
+    key = min(entry, key=entry.get)
+    return float(entry[key]), key
+
+
+def bench(name: str, case: dict, repeat: int) -> dict:
+    import laksa_ocp as lk
+
     prob = lk.load_problem(name)
-    out: dict = {"problem": name, "n_states": prob.system.n_states}
-    t0 = time.perf_counter()
-    _ = prob.system.rhs  # build the closed-loop functions
-    out["build_s"] = time.perf_counter() - t0
-    out["rhs_py_per_s"], out["rhs_batch_per_s"] = rhs_rate(prob)
-    try:
-        t0 = time.perf_counter()
+    out: dict = {"problem": name}
+    if "equilibrium_eig_cpu_s" in case:
+        c0 = time.process_time()
         prob.equilibrium()
-        out["equilibrium_eig_s"] = time.perf_counter() - t0
-    except lk.LaksaError as exc:
-        out["equilibrium_eig_s"] = float("nan")
-        out["equilibrium_error"] = str(exc)
-    x0 = prob.initial_state()
-    t0 = time.perf_counter()
-    traj = prob.simulate(x0=x0)
-    wall = time.perf_counter() - t0
-    out.update(
-        status=traj.status,
-        tau_end=float(traj.tau[-1]),
-        t_end_s=float(traj.t[-1]),
-        simulate_wall_s=wall,
-        real_time_factor=float(traj.t[-1]) / wall,
-        samples=len(traj),
-    )
+        out["eq_first_s"] = time.process_time() - c0
+        out["eq_s"] = cpu_median(prob.equilibrium, repeat)
+        out["eq_laksa_s"], out["eq_laksa_which"] = laksa_figure(case["equilibrium_eig_cpu_s"])
+        out["eq_laksa_all"] = case["equilibrium_eig_cpu_s"]
+    if "integration_cpu_s" in case:
+        x0 = prob.initial_state()
+        end, step = case["span_tau"], case["step_tau"]
+        c0 = time.process_time()
+        traj = prob.simulate(end=end, step=step, x0=x0)
+        out["sim_first_s"] = time.process_time() - c0
+        out["status"] = traj.status
+        out["points"] = len(traj)
+        out["span_s"] = float(traj.t[-1] - traj.t[0])
+        out["sim_s"] = cpu_median(lambda: prob.simulate(end=end, step=step, x0=x0), repeat)
+        out["sim_laksa_s"], out["sim_laksa_which"] = laksa_figure(case["integration_cpu_s"])
+        out["sim_laksa_all"] = case["integration_cpu_s"]
+        out["compiled"] = bool(traj.meta.get("compiled"))
     return out
 
 
-def main(argv: list[str]) -> None:
-    names = argv or bundled_problems()
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("problems", nargs="*", help="bundled problems (default: every LAKSA example)")
+    ap.add_argument("--interpreted", action="store_true", help="CasADi's interpreter only")
+    ap.add_argument("--repeat", type=int, default=5, help="warm runs per figure (median)")
+    args = ap.parse_args()
+    if args.interpreted:
+        os.environ["LAKSA_OCP_COMPILE"] = "0"
+    cases = json.loads((HERE / "laksa_cpu_times.json").read_text())["cases"]
+    names = args.problems or list(cases)
+    print("integration on LAKSA's span and output grid (CPU s; ratio = LAKSA / project):")
     print(
-        f"{'problem':<26} {'nx':>3} {'build s':>8} {'RHS/s py':>10} {'RHS/s batch':>12} "
-        f"{'trim+eig s':>10} {'span [s]':>9} {'sim wall s':>10} {'RT factor':>10}  status"
+        f"{'problem':<22} {'points':>6} {'first s':>8} {'project s':>10} {'LAKSA s':>18} {'ratio':>8} "
+        f"{'real time x':>11}  status"
     )
+    rows = []
     for name in names:
-        r = bench(name)
-        print(
-            f"{r['problem']:<26} {r['n_states']:>3} {r['build_s']:>8.3f} {r['rhs_py_per_s']:>10.0f} "
-            f"{r['rhs_batch_per_s']:>12.0f} {r['equilibrium_eig_s']:>10.3f} {r['t_end_s']:>9.2f} "
-            f"{r['simulate_wall_s']:>10.2f} {r['real_time_factor']:>10.1f}  {r['status']}",
-            flush=True,
-        )
+        r = bench(name, cases[name], args.repeat)
+        rows.append(r)
+        if "sim_s" in r:
+            laksa = " / ".join(f"{v:g} ({k})" for k, v in r["sim_laksa_all"].items())
+            print(
+                f"{name:<22} {r['points']:>6} {r['sim_first_s']:>8.2f} {r['sim_s']:>10.4f} {laksa:>18} "
+                f"{r['sim_laksa_s'] / r['sim_s']:>7.0f}x {r['span_s'] / r['sim_s']:>11.0f}  "
+                f"{r['status']}{'' if r['compiled'] else ' (interpreted)'}",
+                flush=True,
+            )
+    print("\nequilibrium + eigenvalues (CPU s; ratio = LAKSA / project):")
+    print(f"{'problem':<22} {'first s':>8} {'project s':>10} {'LAKSA s':>26} {'ratio':>8}")
+    for r in rows:
+        if "eq_s" in r:
+            laksa = " / ".join(f"{v:g} ({k})" for k, v in r["eq_laksa_all"].items())
+            print(
+                f"{r['problem']:<22} {r['eq_first_s']:>8.2f} {r['eq_s']:>10.5f} {laksa:>26} "
+                f"{r['eq_laksa_s'] / r['eq_s']:>7.0f}x"
+            )
+    worst = [min(r[f"{k}_laksa_s"] / r[f"{k}_s"] for k in ("sim", "eq") if f"{k}_s" in r) for r in rows]
+    print(f"\nsmallest ratio: {min(worst):.0f}x")
+    print(f"peak RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main()

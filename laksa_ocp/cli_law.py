@@ -74,8 +74,10 @@ def _orbit(folder: str, problem_name: str | None):
         raise LaksaError(f"{folder}: {exc}") from None
 
 
-def _gains(orbit, args):
-    from .ocp.tvlqr import LqrOptions, periodic_lqr
+def _gains(orbit, args, folder: str):
+    """The TV-LQR gains of the saved law: its ``gains.npz`` when they match the orbit
+    and the weights, else built now and saved there."""
+    from .ocp.tvlqr import LqrOptions, gains_for_folder
 
     kw = {}
     if args.state_weight is not None:
@@ -86,11 +88,13 @@ def _gains(orbit, args):
         opts = LqrOptions(**kw)
     except ValueError as exc:
         raise LaksaError(f"TV-LQR options: {exc}") from None
-    g = periodic_lqr(orbit, opts)
+    t0 = time.perf_counter()
+    g, loaded = gains_for_folder(folder, orbit, opts)
     state = "periodic" if g.converged else "NOT periodic"
+    how = f"read from {Path(folder) / 'gains.npz'}" if loaded else "built"
     print(
         f"  TV-LQR: {g.periods} backward period(s), P(0) {state} to {g.periodicity:.1e}; "
-        f"built in {g.build_s:.2f} s"
+        f"{how} in {time.perf_counter() - t0:.2f} s"
     )
     return g
 
@@ -121,7 +125,7 @@ def simulate_law(args: argparse.Namespace) -> int:
         f"Flying the optimal law of {args.law} on {prob.name} for {periods:.3g} period(s) "
         f"({end * orbit.time_scale:.3g} s), feedback: {args.feedback}"
     )
-    gains = _gains(orbit, args) if args.feedback == "lqr" else None
+    gains = _gains(orbit, args, args.law) if args.feedback == "lqr" else None
     limits = None
     if args.saturate:
         if prob.ocp is None:
@@ -187,7 +191,7 @@ def cmd_floquet(args: argparse.Namespace) -> int:
     print(fl.summary())
     result["open_loop"] = fl
     if args.feedback == "lqr":
-        law = OptimalControlLaw(orbit, _gains(orbit, args))
+        law = OptimalControlLaw(orbit, _gains(orbit, args, args.folder))
         t0 = time.perf_counter()
         fl = orbit_multipliers(law, options=opts)
         print(f"Closed loop (periodic TV-LQR), {time.perf_counter() - t0:.1f} s:")

@@ -259,10 +259,11 @@ class Model:
         """All outputs at one point, in SI (default) or dimensionless."""
         vals = self.output_function(t, y, u, p)
         vals = vals if isinstance(vals, (list, tuple)) else [vals]
+        scales = self.reference_scales(p) if si else None
         out = {}
         for v, x in zip(self.outputs, vals, strict=True):
             a = np.asarray(x).ravel()
-            if si:
-                a = a * self.si_factor(v.quantity, p)
+            if scales is not None:
+                a = a * quantity(v.quantity).scale(*scales)
             out[v.name] = a if v.size > 1 else a[0]
         return out

@@ -15,9 +15,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .native import BufferedCall
 from .quantities import quantity
 from .results import Trajectory
-from .system import System
+from .system import System, SystemKernels
 
 INTEGRATORS = ("cvodes", "idas")
 
@@ -35,7 +36,9 @@ class SimulationOptions:
     max_steps
         Maximum internal steps per output chunk.
     chunk
-        Output points per integrator call (events are checked between calls).
+        Output points per integrator call (events are checked between calls; each call
+        restarts the integrator: 500-point chunks made the 15001-point KiteSurf pull-up
+        three times slower than 5000-point ones once its functions were compiled).
     stop_on_ground
         Stop when the output ``altitude`` (if the model has it) becomes <= 0.
     linear_multistep
@@ -45,16 +48,21 @@ class SimulationOptions:
         exact zeros exact, so a symmetric motion stays exactly symmetric; CasADi's
         default ``"qr"`` mixes round-off into them, which an unstable lateral mode then
         amplifies.
+    compiled
+        Right-hand side and signals as compiled C (``True``), in CasADi's interpreter
+        (``False``), or as ``$LAKSA_OCP_COMPILE`` says (``None``, default: compiled);
+        see :meth:`laksa_ocp.system.System.kernels`.
     """
 
     method: str = "cvodes"
     rtol: float = 1e-8
     atol: float = 1e-10
     max_steps: int = 200_000
-    chunk: int = 500
+    chunk: int = 5000
     stop_on_ground: bool = True
     linear_multistep: str = "bdf"
     linear_solver: str = "csparse"
+    compiled: bool | None = None
 
     def __post_init__(self) -> None:
         if self.method not in INTEGRATORS:
@@ -66,19 +74,15 @@ class SimulationOptions:
 
 
 class _ChunkIntegrators:
-    """Integrators over relative output grids, cached by grid shape."""
+    """Integrators over relative output grids, cached by grid shape (parameters
+    ``[start, 1, p]`` of the system's segment-time right-hand side)."""
 
-    def __init__(self, system: System, options: SimulationOptions):
+    def __init__(self, kernels: SystemKernels, options: SimulationOptions):
         self.options = options
-        n_p = system.model.n_parameters
-        x = ca.SX.sym("x", system.n_states)
-        pp = ca.SX.sym("pp", n_p + 1)
-        tl = ca.SX.sym("t")
-        f = system.rhs(pp[n_p] + tl, x, pp[:n_p])
-        self.dae = {"x": x, "p": pp, "t": tl, "ode": f}
-        self.cache: dict[tuple, ca.Function] = {}
+        self.dae = kernels.dae
+        self.cache: dict[tuple, BufferedCall] = {}
 
-    def get(self, rel_grid: np.ndarray) -> ca.Function:
+    def get(self, rel_grid: np.ndarray) -> BufferedCall:
         key = tuple(np.round(rel_grid, 12))
         if key not in self.cache:
             o = self.options
@@ -91,7 +95,8 @@ class _ChunkIntegrators:
             }
             if o.method == "cvodes":
                 opts["linear_multistep_method"] = o.linear_multistep
-            self.cache[key] = ca.integrator("sim", o.method, self.dae, 0.0, list(rel_grid), opts)
+            F = ca.integrator("sim", o.method, self.dae, 0.0, list(rel_grid), opts)
+            self.cache[key] = BufferedCall(F, ["x0", "p"], ["xf"])
         return self.cache[key]
 
 
@@ -140,11 +145,11 @@ def simulate(
         raise ValueError(f"x0 has {x0.size} entries, system has {system.n_states} states")
     if not np.all(np.isfinite(x0)):
         raise ValueError("x0 is not finite")
-    chunks = _ChunkIntegrators(system, options)
-    has_altitude = options.stop_on_ground and "altitude" in system.model.output_names
-    alt_index = system.model.output_names.index("altitude") if has_altitude else -1
+    kernels = system.kernels(options.compiled)
+    chunks = _ChunkIntegrators(kernels, options)
+    has_altitude = options.stop_on_ground and kernels.altitude is not None
 
-    X = [x0]
+    X = [x0[None, :]]  # blocks of states, one per chunk
     status, message = "completed", f"integrated to tau = {tau[-1]:g}"
     k = 0
     step_by_step = False  # after a failed chunk, redo it one output interval at a time
@@ -154,7 +159,7 @@ def simulate(
         rel = tau[k + 1 : end + 1] - tau[k]
         F = chunks.get(rel)
         try:
-            res = F(x0=X[-1], p=np.append(p, tau[k]))
+            xs = F(x0=X[-1][-1], p=np.concatenate([[tau[k], 1.0], p]))["xf"].reshape(len(rel), -1)
         except RuntimeError as exc:
             if not step_by_step and end > k + 1:
                 step_by_step = True
@@ -164,7 +169,6 @@ def simulate(
             last = text.splitlines()[-1] if text else "unknown error"
             message = f"{options.method} failed between tau = {tau[k]:g} and {tau[end]:g}: {last}"
             break
-        xs = np.asarray(res["xf"]).T  # (m, nx)
         stop_at = None
         bad = ~np.all(np.isfinite(xs), axis=1)
         if bad.any():
@@ -173,26 +177,33 @@ def simulate(
         if has_altitude:
             m = xs.shape[0] if stop_at is None else stop_at
             if m > 0:
-                P = np.tile(p, (m, 1)).T
-                alt = np.asarray(system.outputs.map(m)(tau[k + 1 : k + 1 + m], xs[:m].T, P)[alt_index])
-                low = np.nonzero(alt.ravel() <= 0)[0]
+                alt = kernels.altitudes(tau[k + 1 : k + 1 + m], xs[:m], p)
+                low = np.nonzero(alt <= 0)[0]
                 if low.size:
                     stop_at = int(low[0]) + 1  # keep the first point at or below ground
                     status = "ground_contact"
                     message = f"ground contact (altitude <= 0) at tau = {tau[k + stop_at]:g}"
         if stop_at is not None:
-            X.extend(xs[:stop_at])
+            X.append(xs[:stop_at])
             break
-        X.extend(xs)
+        X.append(xs)
         k = end
         if progress is not None:
             progress((tau[k] - tau[0]) / (tau[-1] - tau[0]))
     wall = _time.perf_counter() - t_start
-    Y = np.vstack(X)
+    Y = np.concatenate(X)
     taus = tau[: len(Y)]
-    info = {"integrator": options.method, "rtol": options.rtol, "atol": options.atol, "wall_time_s": wall}
+    info = {
+        "integrator": options.method,
+        "rtol": options.rtol,
+        "atol": options.atol,
+        "compiled": kernels.compiled,
+        "wall_time_s": wall,
+    }
     info.update(meta or {})
-    return trajectory_from_states(system, p, taus, Y, status=status, message=message, meta=info)
+    return trajectory_from_states(
+        system, p, taus, Y, status=status, message=message, meta=info, compiled=kernels.compiled
+    )
 
 
 def trajectory_from_states(
@@ -204,34 +215,47 @@ def trajectory_from_states(
     status: str = "completed",
     message: str = "",
     meta: dict | None = None,
+    compiled: bool | None = None,
+    table: np.ndarray | None = None,
 ) -> Trajectory:
-    """Build a :class:`Trajectory` with SI signals from closed-loop states."""
+    """Build a :class:`Trajectory` with SI signals from closed-loop states.
+
+    Controls and outputs at every point come from one batched call of the system's
+    signal function (``compiled`` as in :meth:`System.kernels`), unless ``table``
+    (``(len(tau), n_signals)``, see :meth:`SystemKernels.signal_table`) gives them."""
     model = system.model
-    nt = len(tau)
-    P = np.tile(p, (nt, 1)).T
-    U = np.asarray(system.controls.map(nt)(tau, Y.T, P)).T.reshape(nt, -1)
-    outs = system.outputs.map(nt)(tau, Y.T, P)
-    outs = outs if isinstance(outs, (list, tuple)) else [outs]
+    Y = np.asarray(Y, float)
+    if table is None:
+        table = system.kernels(compiled).signal_table(np.asarray(tau, float), Y, p)
     signals: dict[str, np.ndarray] = {}
     units: dict[str, str] = {}
     desc: dict[str, str] = {}
-    T = model.reference_scales(p)[1]
+    L, T, F = model.reference_scales(p)
+    factors: dict[str, float] = {}
+
+    def si(name: str) -> float:
+        if name not in factors:
+            factors[name] = quantity(name).scale(L, T, F)
+        return factors[name]
+
     for j, v in enumerate(model.states):
-        signals[v.name] = Y[:, j] * model.si_factor(v.quantity, p)
+        signals[v.name] = Y[:, j] * si(v.quantity)
         units[v.name], desc[v.name] = v.unit, v.description
     law_quantities = system.law.state_quantities(model)
     for j, name in enumerate(system.law.state_names):
         q = quantity(law_quantities[j])
-        signals[name] = Y[:, model.n_states + j] * model.si_factor(q.name, p)
+        signals[name] = Y[:, model.n_states + j] * si(q.name)
         units[name], desc[name] = q.unit, "control-law state"
     outputs_named = set(model.output_names)
     for j, v in enumerate(model.controls):
         if v.name in outputs_named:
             continue  # the output of the same name carries it
-        signals[v.name] = U[:, j] * model.si_factor(v.quantity, p)
+        signals[v.name] = table[:, j] * si(v.quantity)
         units[v.name], desc[v.name] = v.unit, v.description
-    for v, arr in zip(model.outputs, outs, strict=True):
-        a = np.asarray(arr).T.reshape(nt, v.size) * model.si_factor(v.quantity, p)
+    col = model.n_controls
+    for v in model.outputs:
+        a = table[:, col : col + v.size] * si(v.quantity)
+        col += v.size
         signals[v.name] = a[:, 0] if v.size == 1 else a
         units[v.name], desc[v.name] = v.unit, v.description
     return Trajectory(

@@ -2,24 +2,28 @@
 
 from __future__ import annotations
 
-import casadi as ca
 import control
 import numpy as np
 
 from .model import Model
+from .point_kernels import point_kernels
 from .results import Mode
 
 
 def jacobians(
-    model: Model, tau: float, y: np.ndarray, u: np.ndarray, p: np.ndarray
+    model: Model,
+    tau: float,
+    y: np.ndarray,
+    u: np.ndarray,
+    p: np.ndarray,
+    *,
+    compiled: bool | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``A = dg/dy`` and ``B = dg/du`` at a point (dimensionless, exact)."""
-    ys = ca.SX.sym("y", model.n_states)
-    us = ca.SX.sym("u", model.n_controls)
-    g = model.ode(tau, ys, us, p)
-    f = ca.Function("AB", [ys, us], [ca.jacobian(g, ys), ca.jacobian(g, us)])
-    A, B = f(y, u)
-    return np.asarray(A), np.asarray(B)
+    """``A = dg/dy`` and ``B = dg/du`` at a point (dimensionless, exact AD), from the
+    model's point kernels (built once, compiled as ``compiled`` or
+    ``$LAKSA_OCP_COMPILE`` says; see :mod:`laksa_ocp.point_kernels`)."""
+    A, B = point_kernels(model, tau, compiled).linearisation(y, u, p)
+    return A.full(), B.full()
 
 
 def state_space(model: Model, A: np.ndarray, B: np.ndarray) -> control.StateSpace:

@@ -2,18 +2,86 @@
 
 The closed-loop state is ``x = [y; z]`` (model states in LAKSA order, then the law's
 states) and its derivative ``dx/dtau = f(tau, x, p)``.
+
+:meth:`System.kernels` holds the functions the integrators and the post-processing call
+in their hot loops, compiled to C (:mod:`laksa_ocp.native`) or interpreted:
+
+* the integrator's right-hand side in a shifted, scaled segment time,
+  ``dx/ds = length * f(start + length * s, x, p)`` with parameters
+  ``[start, length, p]`` (one integrator serves every segment of a run);
+* every signal of a trajectory in one column, ``[u; vec(output_1); ...]``, evaluated
+  for all output points in one batched call;
+* the ``altitude`` output alone (the ground-contact check reads nothing else).
+
+The compiled right-hand side is given to CVODES with a forward finite-difference
+Jacobian for its Newton matrix (measured on the KiteSurf pull-up, 15001 output points:
+9 ms against 22 ms with a compiled exact Jacobian, which also takes 40 s to compile at
+``-O0``, and 70 ms interpreted; the trajectories agree to 1e-8 at ``rtol = 1e-8``).
+CasADi's own ``jit`` option of the integrator ran as fast (7 ms) but compiled every
+derived function anew in each process (150 s), with no cache.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import casadi as ca
 import numpy as np
 
-from .control_laws import ConstantControls, ControlLaw, LawContext
+from .control_laws import ConstantControls, ControlLaw, LawContext, LawExpressions
 from .model import Model
+from .native import BatchedFunction, compilation_enabled, compile_group
+
+
+@dataclass(frozen=True, eq=False)
+class SystemKernels:
+    """The hot functions of a closed-loop system (see the module notes).
+
+    Attributes
+    ----------
+    compiled
+        Whether they run as compiled C.
+    dae
+        Integrator oracle ``(t, x, z, p, u) -> (ode, alg, quad, zero)`` with
+        ``p = [start, length, model parameters]`` and ``ode = length * f(start + length * t,
+        x, p)``: a compiled function (finite-difference Jacobian) or, interpreted, the
+        symbolic ``dae`` dictionary (exact AD Jacobian).
+    signals
+        ``Function(tau, x, p) -> [u; vec(output_1); ...; vec(output_m)]`` (dense).
+    altitude
+        ``Function(tau, x, p) -> altitude``, or ``None`` when the model has no such output.
+    loops
+        The compiled C loops over points of ``signals`` and ``altitude`` (empty when
+        interpreted: then CasADi's ``map``).
+    """
+
+    compiled: bool
+    dae: ca.Function | dict
+    signals: ca.Function
+    altitude: ca.Function | None
+    loops: dict[str, BatchedFunction] = field(default_factory=dict)
+
+    def signal_table(self, tau: np.ndarray, X: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """All signals at the points ``tau`` (``X``: one state per row), one batched
+        call: array ``(len(tau), n_signals)``."""
+        return self._batched(self.signals, tau, X, p)
+
+    def altitudes(self, tau: np.ndarray, X: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """``altitude`` (dimensionless) at the points ``tau`` (``X``: one state per row)."""
+        if self.altitude is None:
+            raise ValueError("the model has no output 'altitude'")
+        return self._batched(self.altitude, tau, X, p)[:, 0]
+
+    def _batched(self, fn: ca.Function, tau: np.ndarray, X: np.ndarray, p: np.ndarray) -> np.ndarray:
+        nt = len(tau)
+        loop = self.loops.get(fn.name())
+        if loop is not None:
+            return loop(nt, tau, X, p)
+        mapped = fn.map(f"{fn.name()}_map", "serial", nt, [2], [])
+        out = mapped(np.reshape(tau, (1, nt)), np.asarray(X, float).T, np.asarray(p, float))
+        return np.asarray(out).T.reshape(nt, -1)
 
 
 @dataclass(frozen=True)
@@ -58,6 +126,29 @@ class System:
             "outputs": ca.Function("outputs", args, list(outs), names, m.output_names),
         }
 
+    @cached_property
+    def _kernel_cache(self) -> dict[bool, SystemKernels]:
+        return {}
+
+    def kernels(self, compiled: bool | None = None) -> SystemKernels:
+        """The integrator, signal and altitude functions (see :class:`SystemKernels`).
+
+        Parameters
+        ----------
+        compiled
+            ``True``: compiled C (falls back to the interpreter, with a notice, where no
+            compiler is found); ``False``: CasADi's interpreter; ``None`` (default):
+            compiled unless ``$LAKSA_OCP_COMPILE`` turns compilation off.
+        """
+        want = compilation_enabled() if compiled is None else bool(compiled)
+        cache = self._kernel_cache
+        if want not in cache:
+            cache[want] = self._build_kernels(want)
+        return cache[want]
+
+    def _build_kernels(self, compiled: bool) -> SystemKernels:
+        return build_kernels(self.model, self.law.build, len(self.law.state_names), 0, compiled, "system")
+
     @property
     def rhs(self) -> ca.Function:
         """``Function(tau, x, p) -> xdot``."""
@@ -76,3 +167,73 @@ class System:
     def evaluate_rhs(self, tau: float, x: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Numeric ``dx/dtau``."""
         return np.asarray(self.rhs(tau, x, p)).ravel()
+
+
+def build_kernels(
+    model: Model,
+    law: Callable[[LawContext, ca.SX], LawExpressions],
+    n_law_states: int,
+    n_extra: int,
+    compiled: bool,
+    label: str,
+) -> SystemKernels:
+    """:class:`SystemKernels` of ``model`` closed by ``law``.
+
+    Parameters
+    ----------
+    model
+        The model.
+    law
+        ``law(ctx, q) -> LawExpressions`` (or ``law(ctx)`` when ``n_extra`` is 0).
+    n_law_states
+        Number of the law's states (appended to the model's).
+    n_extra
+        Number of extra parameters ``q`` of the law: the kernels' ``p`` is then
+        ``[model parameters; q]`` (e.g. the polynomials of one segment of an optimal law).
+    compiled
+        Compile the group (one shared object, cached on disk).
+    label
+        Part of the object's name (``<model>_<label>``).
+    """
+    n, n_p = model.n_states + n_law_states, model.n_parameters
+    s, x = ca.SX.sym("t"), ca.SX.sym("x", n)
+    start, length, pq = ca.SX.sym("start"), ca.SX.sym("length"), ca.SX.sym("p", n_p + n_extra)
+    p, q = pq[:n_p], pq[n_p:]
+
+    # the law is built on a purely symbolic time (laws differentiate their signals by it)
+    tau = ca.SX.sym("tau")
+    y, z = x[: model.n_states], x[model.n_states :]
+    ctx = LawContext(model, tau, y, z, p)
+    expr = law(ctx, q) if n_extra else law(ctx)
+    u = expr.u
+    closed = ca.Function("closed", [tau, x, pq], [ca.vertcat(model.ode(tau, y, u, p), expr.zdot)])
+    par = ca.vertcat(start, length, pq)
+    ode = length * closed(start + length * s, x, pq)
+    outs = model.output_function(tau, y, u, p)
+    outs = outs if isinstance(outs, (list, tuple)) else [outs]
+    stacked = ca.densify(ca.vertcat(u, *[ca.vec(o) for o in outs]))
+    signals = ca.Function("signals", [tau, x, pq], [stacked], ["tau", "x", "p"], ["s"])
+    altitude = None
+    if "altitude" in model.output_names:
+        alt = ca.densify(outs[model.output_names.index("altitude")])
+        altitude = ca.Function("altitude", [tau, x, pq], [alt], ["tau", "x", "p"], ["altitude"])
+    dae: ca.Function | dict = {"x": x, "t": s, "p": par, "ode": ode}
+    if not compiled:
+        return SystemKernels(False, dae, signals, altitude)
+    empty = ca.SX(0, 1)
+    oracle = ca.Function(
+        "dae",
+        [s, x, ca.SX.sym("z", 0), par, ca.SX.sym("u", 0)],
+        [ode, empty, empty, empty],
+        ca.dyn_in()[:5],
+        ca.dyn_out()[:4],
+    )
+    group = [oracle, signals] + ([altitude] if altitude is not None else [])
+    loops = {f.name(): [2] for f in group[1:]}
+    built = compile_group(
+        group, label=f"{model.name}_{label}", finite_differences={"dae"}, batched=loops, force=True
+    )
+    if not built.compiled:  # no compiler, or it failed
+        return SystemKernels(False, dae, signals, altitude)
+    fns = built.functions
+    return SystemKernels(True, fns["dae"], fns["signals"], fns.get("altitude"), built.batched)

@@ -27,6 +27,9 @@ import scipy.sparse.linalg as spla
 
 from .exceptions import ConvergenceError
 from .model import Model
+from .native import BufferedCall
+from .point_kernels import point_kernels
+from .quantities import quantity
 from .results import Equilibrium
 
 
@@ -54,6 +57,9 @@ class TrimOptions:
     min_step: float = 1e-4
     stall_tol: float = 1e-14
     stall_accept: float = 1e-8
+    #: residual and Jacobian as compiled C (True), interpreted (False) or as
+    #: ``$LAKSA_OCP_COMPILE`` says (None); see :mod:`laksa_ocp.point_kernels`
+    compiled: bool | None = None
 
 
 @dataclass
@@ -66,15 +72,13 @@ class TrimResult:
     history: list[float]
 
 
-def residual_functions(model: Model, tau0: float = 0.0) -> tuple[ca.Function, ca.Function]:
-    """Residual ``g(y, u, p)`` and its sparse Jacobian ``dg/dy`` at time ``tau0``."""
-    y = ca.SX.sym("y", model.n_states)
-    u = ca.SX.sym("u", model.n_controls)
-    p = ca.SX.sym("p", model.n_parameters)
-    g = model.ode(tau0, y, u, p)
-    res = ca.Function("trim_residual", [y, u, p], [g])
-    jac = ca.Function("trim_jacobian", [y, u, p], [ca.jacobian(g, y)])
-    return res, jac
+def residual_functions(
+    model: Model, tau0: float = 0.0, compiled: bool | None = None
+) -> tuple[ca.Function, ca.Function]:
+    """Residual ``g(y, u, p)`` and its sparse Jacobian ``dg/dy`` at time ``tau0``
+    (built once per model, see :func:`laksa_ocp.point_kernels.point_kernels`)."""
+    k = point_kernels(model, tau0, compiled)
+    return k.residual, k.jacobian
 
 
 def _residual_expressions(
@@ -172,9 +176,19 @@ def newton(
     """
     o = options or TrimOptions()
     y = np.asarray(y0, dtype=float).copy()
+    # zero-copy calls: the conversions of CasADi's Python interface cost more than a
+    # compiled residual
+    names = residual.name_in()
+    fixed = dict(zip(names[1:], args, strict=True))
+    res_call = BufferedCall(residual, names, [residual.name_out(0)])
+    jac_call = BufferedCall(jacobian, jacobian.name_in(), [jacobian.name_out(0)])
+    pattern = jacobian.sparsity_out(0)
+    colind, rows = np.asarray(pattern.colind()), np.asarray(pattern.row())
+    cols = np.repeat(np.arange(pattern.size2()), np.diff(colind))
+    jac_fixed = dict(zip(jacobian.name_in()[1:], args, strict=True))
 
     def F(v):
-        return np.asarray(residual(v, *args)).ravel()
+        return res_call(**{names[0]: v, **fixed})[residual.name_out(0)]
 
     f = F(y)
     nrm = float(np.max(np.abs(f)))
@@ -184,12 +198,17 @@ def newton(
             return TrimResult(y, nrm, it, history)
         if it == o.max_iter:
             break
-        J = jacobian(y, *args)
-        Js = sp.csc_matrix(J.sparse()) if hasattr(J, "sparse") else sp.csc_matrix(np.asarray(J))
+        data = jac_call(**{jacobian.name_in(0): y, **jac_fixed})[jacobian.name_out(0)]
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("error", spla.MatrixRankWarning)
-                step = spla.spsolve(Js, -f) if Js.shape[0] > 50 else np.linalg.solve(Js.toarray(), -f)
+                if pattern.size1() > 50:
+                    Js = sp.csc_matrix((data, rows, colind), shape=(pattern.size1(), pattern.size2()))
+                    step = spla.spsolve(Js, -f)
+                else:
+                    Jd = np.zeros((pattern.size1(), pattern.size2()))
+                    Jd[rows, cols] = data
+                    step = np.linalg.solve(Jd, -f)
         except (np.linalg.LinAlgError, RuntimeError, spla.MatrixRankWarning) as exc:
             raise ConvergenceError(
                 f"singular Jacobian at Newton step {it} (|g|_inf = {nrm:.3e}): {exc}",
@@ -266,7 +285,7 @@ def trim(
     u = np.asarray(u, float)
     p = np.asarray(p, float)
     if free_states is None and residuals is None:
-        res, jac = residual_functions(model, tau0)
+        res, jac = residual_functions(model, tau0, (options or TrimOptions()).compiled)
         if model.trim_presolve is None:
             return newton(res, jac, y0, (u, p), options)
         # the presolve is LAKSA's plain Newton-Raphson (no line search): on these stiff
@@ -321,8 +340,8 @@ def equilibrium(
     p = np.asarray(p, float)
     u = np.asarray(u, float)
     r = trim(model, p, u, guess, tau0=tau0, options=options, free_states=free_states, residuals=residuals)
-    A, B = jacobians(model, tau0, r.y, u, p)
-    T = model.reference_scales(p)[1]
+    A, B = jacobians(model, tau0, r.y, u, p, compiled=(options or TrimOptions()).compiled)
+    L, T, F = model.reference_scales(p)
     lam, mode_list = modes(A, model.state_names, T)
     return Equilibrium(
         y=r.y,
@@ -339,5 +358,5 @@ def equilibrium(
         statespace=state_space(model, A, B),
         time_scale=T,
         history=r.history,
-        state_si=[(model.si_factor(v.quantity, p), v.unit) for v in model.states],
+        state_si=[(quantity(v.quantity).scale(L, T, F), v.unit) for v in model.states],
     )

@@ -29,11 +29,12 @@ import numpy as np
 from ..dynamics import build_model
 from ..exceptions import SimulationError
 from ..model import Model
+from ..native import BufferedCall, compilation_enabled
 from ..periodic import Floquet, floquet_from_monodromy
 from ..results import Trajectory
 from ..simulate import trajectory_from_states
-from ..system import System
-from .optimal_law import OptimalControlLaw
+from ..system import System, SystemKernels, build_kernels
+from .optimal_law import OptimalControlLaw, SegmentForm
 from .reference import OptimalOrbit
 
 
@@ -52,6 +53,11 @@ class FlightOptions:
     stop_on_ground
         Stop when the output ``altitude`` (if the model has it) is <= 0 at the end of
         a segment.
+    compiled
+        Fly on the compiled right-hand side and signals (``True``), interpreted
+        (``False``) or as ``$LAKSA_OCP_COMPILE`` says (``None``); see
+        :meth:`laksa_ocp.system.System.kernels`. Sensitivities (monodromy, Floquet
+        multipliers) always use the exact symbolic Jacobian.
     """
 
     rtol: float = 1e-10
@@ -59,6 +65,7 @@ class FlightOptions:
     max_steps: int = 200_000
     samples: int = 8
     stop_on_ground: bool = True
+    compiled: bool | None = None
 
     def __post_init__(self) -> None:
         if not (0 < self.rtol < 1 and 0 < self.atol < 1) or self.samples < 1:
@@ -107,11 +114,13 @@ class Flyer:
     def __init__(self, system: System, options: FlightOptions | None = None):
         self.system = system
         self.options = o = options or FlightOptions()
-        n, n_p = system.n_states, system.model.n_parameters
-        x, s = ca.SX.sym("x", n), ca.SX.sym("s")
-        start, length, p = ca.SX.sym("start"), ca.SX.sym("length"), ca.SX.sym("p", n_p)
-        ode = length * system.rhs(start + length * s, x, p)
-        dae = {"x": x, "t": s, "p": ca.vertcat(start, length, p), "ode": ode}
+        form = getattr(system.law, "segment_form", None)
+        self.segments: SegmentForm | None = form() if form is not None else None
+        if self.segments is None:
+            self.kernels = system.kernels(o.compiled)
+        else:
+            self.kernels = segment_kernels(system, self.segments, o.compiled)
+        dae = self.kernels.dae
         grid = list(np.arange(1, o.samples + 1) / o.samples)
         opts = {
             "abstol": o.atol,
@@ -122,15 +131,33 @@ class Flyer:
             # convergence of the inner iterations, at three times the cost
             "second_order_correction": False,
         }
-        self._F = ca.integrator("flight_segment", "cvodes", dae, 0.0, grid, opts)
-        self._dae, self._opts = dae, opts
+        F = ca.integrator("flight_segment", "cvodes", dae, 0.0, grid, opts)
+        self._F = BufferedCall(F, ["x0", "p"], ["xf"])
+        self._opts = opts
         self._jac: ca.Function | None = None
+
+    def segment_parameters(self, a: float, c: float, p: np.ndarray) -> np.ndarray:
+        """Integrator parameters of the segment ``[a, c]``: ``[a, c - a]`` and
+        :meth:`kernel_parameters`."""
+        return np.concatenate([[a, c - a], self.kernel_parameters(a, c, p)])
+
+    def kernel_parameters(self, a: float, c: float, p: np.ndarray) -> np.ndarray:
+        """The ``p`` of the kernels on the segment ``[a, c]``: the model's parameters
+        and, for a law with a segment form, that segment's polynomials."""
+        if self.segments is None:
+            return np.asarray(p, float)
+        return np.concatenate([p, self.segments.parameters(a, c)])
 
     def segment_jacobian(self) -> ca.Function:
         """``Function(x0, par) -> (xf, dxf/dx0)`` over one segment (CVODES forward
-        sensitivities; ``par = [start, length, p]``)."""
+        sensitivities; ``par`` of :meth:`segment_parameters`)."""
         if self._jac is None:
-            F1 = ca.integrator("flight_segment_end", "cvodes", self._dae, 0.0, 1.0, self._opts)
+            # symbolic: exact AD sensitivities
+            if self.segments is None:
+                exact = self.system.kernels(compiled=False).dae
+            else:
+                exact = segment_kernels(self.system, self.segments, compiled=False).dae
+            F1 = ca.integrator("flight_segment_end", "cvodes", exact, 0.0, 1.0, self._opts)
             x0 = ca.MX.sym("x0", self.system.n_states)
             par = ca.MX.sym("par", F1.size1_in("p"))
             xf = F1(x0=x0, p=par)["xf"]
@@ -173,7 +200,7 @@ class Flyer:
             if restart is not None:
                 x = np.asarray(restart(a), float).ravel()
             try:
-                xf, Mk = J(x, np.concatenate([[a, c - a], p]))
+                xf, Mk = J(x, self.segment_parameters(a, c, p))
             except RuntimeError as exc:
                 text = str(exc).strip().splitlines()
                 raise SimulationError(
@@ -192,13 +219,14 @@ class Flyer:
         x = np.asarray(x0, float).ravel()
         taus, X, bx = [tau0], [x], [x]
         status, message = "completed", f"flown from tau = {tau0:g} to {tau1:g}"
-        names = sysm.model.output_names
-        alt = names.index("altitude") if o.stop_on_ground and "altitude" in names else None
+        check_ground = o.stop_on_ground and self.kernels.altitude is not None
         t_start = time.perf_counter()
         reached = [tau0]
-        for a, c in zip(b[:-1], b[1:], strict=True):
+        pieces = [(a, c, self.kernel_parameters(a, c, p)) for a, c in zip(b[:-1], b[1:], strict=True)]
+        for a, c, kp in pieces:
             try:
-                xs = np.asarray(self._F(x0=x, p=np.concatenate([[a, c - a], p]))["xf"]).T
+                xf = self._F(x0=x, p=np.concatenate([[a, c - a], kp]))["xf"]
+                xs = xf.reshape(o.samples, -1)
             except RuntimeError as exc:
                 text = str(exc).strip().splitlines()
                 status, message = (
@@ -210,8 +238,8 @@ class Flyer:
                 status, message = "non_finite", f"state became non-finite after tau = {a:g}"
                 break
             tt = a + (c - a) * np.arange(1, o.samples + 1) / o.samples
-            if alt is not None:
-                h = np.asarray(sysm.outputs(c, xs[-1], p)[alt]).ravel()[0]
+            if check_ground:
+                h = self.kernels.altitudes(np.array([c]), xs[-1:], kp)[0]
                 if h <= 0:
                     taus.extend(tt)
                     X.extend(xs)
@@ -223,22 +251,51 @@ class Flyer:
             bx.append(x)
             reached.append(c)
         wall = time.perf_counter() - t_start
+        taus_a, X_a = np.asarray(taus), np.vstack(X)
+        table = None
+        if self.segments is not None:  # signals segment by segment, each with its polynomials
+            table = np.empty((len(taus_a), self.kernels.signals.nnz_out(0)))
+            table[:1] = self.kernels.signal_table(taus_a[:1], X_a[:1], pieces[0][2])
+            for j in range((len(taus_a) - 1 + o.samples - 1) // o.samples):
+                rows = slice(1 + j * o.samples, min(1 + (j + 1) * o.samples, len(taus_a)))
+                table[rows] = self.kernels.signal_table(taus_a[rows], X_a[rows], pieces[j][2])
         traj = trajectory_from_states(
             sysm,
             p,
-            np.asarray(taus),
-            np.vstack(X),
+            taus_a,
+            X_a,
+            table=table,
             status=status,
             message=message,
-            meta={"integrator": "cvodes", "rtol": o.rtol, "atol": o.atol, "wall_time_s": wall},
+            meta={
+                "integrator": "cvodes",
+                "rtol": o.rtol,
+                "atol": o.atol,
+                "compiled": self.kernels.compiled,
+                "wall_time_s": wall,
+            },
+            compiled=self.kernels.compiled,
         )
         return Flight(traj, np.asarray(reached), np.vstack(bx), wall)
+
+
+def segment_kernels(system: System, form: SegmentForm, compiled: bool | None) -> SystemKernels:
+    """Kernels of the closed loop of a law in segment form (see
+    :class:`~laksa_ocp.ocp.optimal_law.SegmentForm`): their ``p`` is ``[model
+    parameters; q]`` with ``q`` the polynomials of one segment. Compiled as
+    :meth:`System.kernels` decides; built once per system."""
+    want = compilation_enabled() if compiled is None else bool(compiled)
+    cache = system.__dict__.setdefault("_segment_kernels", {})
+    if want not in cache:
+        n_law = len(system.law.state_names)
+        cache[want] = build_kernels(system.model, form.expressions, n_law, form.size, want, "segment_law")
+    return cache[want]
 
 
 def relative_deviation(orbit: OptimalOrbit, tau: np.ndarray, X: np.ndarray) -> np.ndarray:
     """``max_i |x_i(tau) - x*_i(tau)| / s_i`` at each time (flown states)."""
     idx, sc = orbit.flown_indices, orbit.state_scales()
-    ref = np.array([orbit.x(t)[idx] for t in tau])
+    ref = orbit.x.values(tau)[:, idx]
     return np.max(np.abs(np.asarray(X) - ref) / sc, axis=1)
 
 
@@ -482,7 +539,7 @@ def tracking_run(
     tr = flight.trajectory
     T = o.period
     window = tr.tau >= (T if tr.tau[-1] >= 2 * T - 1e-9 else tr.tau[0])
-    dev_rel = (tr.y - np.array([o.x(t)[o.flown_indices] for t in tr.tau])) / o.state_scales()
+    dev_rel = (tr.y - o.x.values(tr.tau)[:, o.flown_indices]) / o.state_scales()
     w = dev_rel[window]
     si = o.si_factors()
     rms_state = np.sqrt(np.mean((w * o.state_scales() * si) ** 2, axis=0))

@@ -112,14 +112,20 @@ class OptimalControlLaw(ControlLaw):
         """Interval boundaries of the solution (the decisions jump there)."""
         return self.orbit.v.boundaries(tau0, tau1)
 
-    def reference_decisions(self, ctx: LawContext) -> ca.SX:
-        """The decisions ``v`` the law applies (symbolic), feedback included."""
+    def reference_decisions(self, ctx: LawContext, reference: tuple | None = None) -> ca.SX:
+        """The decisions ``v`` the law applies (symbolic), feedback included.
+
+        ``reference`` is ``(v*, x*, K)`` as expressions; default the orbit's piecewise
+        polynomials of ``ctx.tau`` (see :meth:`segment_form` for the per-segment form).
+        """
         o = self.orbit
-        v = ca.SX(o.v.symbolic(ctx.tau))
+        if reference is None:
+            K = self.gains.matrix_symbolic(ctx.tau) if self.gains is not None else None
+            reference = (o.v.symbolic(ctx.tau), o.x.symbolic(ctx.tau)[o.flown_indices], K)
+        v_ref, x_ref, K = reference
+        v = ca.SX(v_ref)
         if self.gains is not None:
             x = ca.vertcat(ctx.y, ctx.z)
-            x_ref = o.x.symbolic(ctx.tau)[o.flown_indices]
-            K = self.gains.matrix_symbolic(ctx.tau)
             dv = -ca.mtimes(K, x - x_ref)
             for j, i in enumerate(o.free_decisions):
                 v[i] = v[i] + dv[j]
@@ -135,6 +141,9 @@ class OptimalControlLaw(ControlLaw):
         return v
 
     def build(self, ctx: LawContext) -> LawExpressions:
+        return self._expressions(ctx, None)
+
+    def _expressions(self, ctx: LawContext, reference: tuple | None) -> LawExpressions:
         o = self.orbit
         if ctx.model.control_names != o.model.control_names:
             raise ValueError(
@@ -145,11 +154,86 @@ class OptimalControlLaw(ControlLaw):
         free = {i: j for j, i in enumerate(o.free_chain_states)}
         levels = [ctx.z[free[i]] if i in free else ca.SX(float(z_const[i])) for i in range(nz)]
         z = ca.vertcat(*levels) if levels else ca.SX(0, 1)
-        v = self.reference_decisions(ctx)
+        v = self.reference_decisions(ctx, reference)
         u = o.chains.controls(z, v)
         zdot_all = o.chains.derivatives(z, v)
         zdot = ca.vertcat(*[zdot_all[i] for i in o.free_chain_states]) if free else ca.SX(0, 1)
         return LawExpressions(u=u, zdot=zdot)
+
+    def segment_form(self) -> SegmentForm:
+        """The law on one interval of the orbit at a time, with that interval's
+        polynomials as numeric parameters (see :class:`SegmentForm`)."""
+        return SegmentForm(self)
+
+
+@dataclass(frozen=True, eq=False)
+class SegmentForm:
+    """An :class:`OptimalControlLaw` restricted to one interval of its orbit.
+
+    Between two breakpoints the law's references ``v*``, ``x*`` and ``K`` are single
+    polynomials; passing their coefficients as parameters ``q`` of the right-hand side
+    (instead of selecting the interval symbolically among all ``N``, which costs a
+    product with the whole coefficient table at every evaluation) makes the closed
+    loop's right-hand side as small as the model's plus a few products: an integrator
+    restarted at every breakpoint passes :meth:`parameters` of each segment.
+
+    ``q = [t_k + n T, h_k, vec(x* coefficients), v*_k, vec(K coefficients)]``.
+    """
+
+    law: OptimalControlLaw
+
+    @property
+    def _sizes(self) -> tuple[int, int, int, int]:
+        o = self.law.orbit
+        q1 = o.x.coefficients.shape[2]
+        qk = self.law.gains.K.coefficients.shape[2] if self.law.gains is not None else 0
+        nk = self.law.gains.K.coefficients.shape[1] if self.law.gains is not None else 0
+        return len(o.flown_indices), q1, nk, qk
+
+    @property
+    def size(self) -> int:
+        """Number of parameters of a segment."""
+        nf, q1, nk, qk = self._sizes
+        return 2 + nf * q1 + len(self.law.orbit.chains.decision_names) + nk * qk
+
+    def parameters(self, tau_a: float, tau_b: float) -> np.ndarray:
+        """``q`` of the segment ``[tau_a, tau_b]`` (inside one interval of the orbit)."""
+        o = self.law.orbit
+        mid = 0.5 * (tau_a + tau_b)
+        k, _ = o.x.locate(mid)
+        n = np.floor(mid / o.period)
+        xc = np.array(o.x.coefficients[k][o.flown_indices], float)
+        if o.x.offsets is not None:
+            xc[:, 0] += n * np.asarray(o.x.offsets, float)[o.flown_indices]
+        parts = [[n * o.period + o.starts[k], o.lengths[k]], xc.T.ravel(), o.nodes.V[k]]
+        if self.law.gains is not None:
+            parts.append(np.asarray(self.law.gains.K.coefficients[k], float).T.ravel())
+        return np.concatenate([np.asarray(a, float).ravel() for a in parts])
+
+    def expressions(self, ctx: LawContext, q: ca.SX) -> LawExpressions:
+        """The law's controls and state derivatives with the segment's parameters ``q``."""
+        nf, q1, nk, qk = self._sizes
+        nv = len(self.law.orbit.chains.decision_names)
+        s = (ctx.tau - q[0]) / q[1]
+        at = 2
+
+        def horner(rows: int, cols: int) -> ca.SX:
+            nonlocal at
+            C = ca.reshape(q[at : at + rows * cols], rows, cols)
+            at += rows * cols
+            value = C[:, cols - 1]
+            for j in range(cols - 2, -1, -1):
+                value = value * s + C[:, j]
+            return value
+
+        x_ref = horner(nf, q1)
+        v_ref = q[at : at + nv]
+        at += nv
+        K = None
+        if self.law.gains is not None:
+            nv_free, nx = self.law.gains.shape
+            K = ca.reshape(horner(nk, qk), nx, nv_free).T
+        return self.law._expressions(ctx, (v_ref, x_ref, K))
 
 
 def decision_limits(orbit: OptimalOrbit, bounds: Any) -> tuple[np.ndarray, np.ndarray]:

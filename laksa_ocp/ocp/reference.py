@@ -83,6 +83,19 @@ class PiecewisePolynomial:
             value = value + np.floor(float(tau) / self.period) * self.offsets
         return value
 
+    def values(self, taus: np.ndarray) -> np.ndarray:
+        """Numeric values at many times at once, shape ``(len(taus), m)``."""
+        taus = np.asarray(taus, float).ravel()
+        n = np.floor(taus / self.period)
+        tm = taus - self.period * n
+        k = np.clip(np.searchsorted(self.starts, tm, side="right") - 1, 0, len(self.starts) - 1)
+        s = (tm - self.starts[k]) / self.lengths[k]
+        powers = s[:, None] ** np.arange(self.coefficients.shape[2])[None, :]
+        out = np.einsum("tmq,tq->tm", self.coefficients[k], powers)
+        if self.offsets is not None:
+            out = out + n[:, None] * np.asarray(self.offsets, float)[None, :]
+        return out
+
     def symbolic(self, tau: ca.SX) -> ca.SX:
         """SX expression of the value at the symbolic time ``tau`` (an ``(m, 1)`` column).
 

@@ -21,17 +21,30 @@ Periodic Riccati solution
 -------------------------
 The continuous periodic Riccati equation
 
-    -dP/dtau = A'P + PA - P B R^-1 B' P + Q,   P(tau + T) = P(tau),
+    -dP/dtau = A'P + PA - P S P + Q,   S = B R^-1 B',   P(tau + T) = P(tau),
 
-is integrated backwards in time, interval by interval (the right-hand side jumps with
-``v*`` at the interval boundaries, so CVODES restarts there), starting from ``P = Q`` at
-``tau = T`` and repeating periods until ``P(0)`` changes by less than ``tol`` (relative)
-from one period to the next. For a stabilisable and detectable periodic pair this
-backward sweep converges to the stabilising periodic solution; the contraction per
-period is about the square of the closed-loop spectral radius, so a few periods
-suffice. This continuous form was chosen over a discrete periodic Riccati on the
-interval grid because the feedback acts continuously (``K(tau)`` varies within an
-interval), which a zero-order-hold discrete design would not describe.
+is solved through its Hamiltonian system: with ``[X; Y]' = H [X; Y]``,
+``H = [[A, -S], [-Q, -A']]``, the ratio ``P = Y X^-1`` obeys the Riccati equation, so
+between two times ``a < b``
+
+    P(a) = (Psi21 + Psi22 P(b)) (Psi11 + Psi12 P(b))^-1,   Psi = transition of H from b to a.
+
+The transitions ``Psi`` over every gain sample interval do not depend on ``P``: they are
+computed once, as products of matrix exponentials of the sixth-order Magnus expansion
+(three Gauss points per substep, where ``A`` and ``B`` come from the interpolating
+polynomials). The substeps are doubled until two successive refinements agree to
+``rtol`` (Richardson estimate of the sixth-order error, reported as
+:attr:`PeriodicGains.riccati_error`). The backward sweep then costs a few small matrix
+products per sample: it starts from ``P = Q`` at ``tau = T`` and repeats periods until
+``P(0)`` changes by less than ``tol`` (relative) from one period to the next. For a
+stabilisable and detectable periodic pair this converges to the stabilising periodic
+solution; the contraction per period is about the square of the closed-loop spectral
+radius, so a few periods suffice. This continuous form was chosen over a discrete
+periodic Riccati on the interval grid because the feedback acts continuously
+(``K(tau)`` varies within an interval), which a zero-order-hold discrete design would
+not describe. (The first version integrated the Riccati ODE with CVODES interval by
+interval: 31.6 s for the pumping cycle, against well under a second this way with the
+linearisation compiled.)
 
 The gains ``K = R^-1 B' P`` are sampled at ``samples`` points per interval (both ends
 included) of the last period and interpolated by a polynomial per interval.
@@ -44,13 +57,22 @@ state ``i`` along the orbit (grouped by physical quantity, see
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
+import scipy.linalg
 
+from ..native import BatchedFunction, compile_group, single_blas_thread
 from .reference import OptimalOrbit, PiecewisePolynomial
 
 
@@ -84,8 +106,14 @@ class LqrOptions:
         Most backward periods of the Riccati sweep.
     tol
         Relative change of ``P(0)`` over one period that counts as periodic.
-    rtol, atol
-        CVODES tolerances of the Riccati integration.
+    rtol
+        Relative accuracy of the Hamiltonian transitions (the Magnus substeps are
+        doubled until their estimated error is below it). The default matches ``tol``:
+        ``P`` is periodic to no better than that anyway.
+    atol
+        Kept for compatibility (the transitions are controlled by ``rtol`` alone).
+    max_substeps
+        Most Magnus substeps per gain sample interval.
     """
 
     state_weight: float = 1.0
@@ -97,8 +125,9 @@ class LqrOptions:
     linearisation_points: int = 8
     max_periods: int = 40
     tol: float = 1e-6
-    rtol: float = 1e-8
+    rtol: float = 1e-6
     atol: float = 1e-10
+    max_substeps: int = 64
 
     def __post_init__(self) -> None:
         if self.state_weight <= 0 or self.input_weight <= 0:
@@ -136,6 +165,12 @@ class PeriodicGains:
     interpolation_error
         Error of the interpolated ``[A B]`` at the interval midpoints relative to its
         largest entry.
+    riccati_error
+        Estimated relative error of the Hamiltonian transitions.
+    substeps
+        Magnus substeps per gain sample interval used.
+    options
+        The weights and numerics the gains were built with.
     """
 
     K: PiecewisePolynomial
@@ -151,6 +186,9 @@ class PeriodicGains:
     decision_names: list[str]
     history: list[float] = field(default_factory=list)
     interpolation_error: float = float("nan")
+    riccati_error: float = float("nan")
+    substeps: int = 0
+    options: LqrOptions | None = None
 
     def matrix(self, tau: float) -> np.ndarray:
         """``K(tau)`` (numeric)."""
@@ -211,68 +249,112 @@ def chebyshev_lobatto(n: int) -> np.ndarray:
     return (1 - np.cos(np.pi * np.arange(n) / (n - 1))) / 2
 
 
+def _linearisation_kernel(orbit: OptimalOrbit) -> tuple[ca.Function, BatchedFunction | None]:
+    """``Function(tau, x, v) -> [vec(A); vec(B)]`` (dense) and its compiled loop over
+    points (``None`` when interpreted), built once per orbit."""
+    cached = orbit.__dict__.get("_linearisation_kernel")
+    if cached is None:
+        lin = linearisation(orbit)
+        tau, x, v = (ca.SX.sym(lin.name_in(i), lin.sparsity_in(i)) for i in range(3))
+        A, B = lin(tau, x, v)
+        flat = ca.Function("lin", [tau, x, v], [ca.densify(ca.vertcat(ca.vec(A), ca.vec(B)))])
+        group = compile_group([flat], label=f"{orbit.model.name}_linearisation", batched={"lin": ()})
+        cached = (flat, group.batched.get("lin"))
+        orbit.__dict__["_linearisation_kernel"] = cached
+    return cached
+
+
 def sampled_linearisation(orbit: OptimalOrbit, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Exact ``A``, ``B`` at the local times ``points`` of every interval along the
-    collocation polynomials: arrays ``(N, n, n, m)`` and ``(N, n, n_v, m)``."""
-    lin = linearisation(orbit)
+    collocation polynomials: arrays ``(N, n, n, m)`` and ``(N, n, n_v, m)`` (one
+    batched call, compiled where a C compiler is found)."""
+    fn, loop = _linearisation_kernel(orbit)
     N, m = len(orbit.starts), len(points)
-    taus = (orbit.starts[:, None] + orbit.lengths[:, None] * np.asarray(points)[None, :]).ravel()
-    k_of = np.repeat(np.arange(N), m)
-    X = np.array(
-        [
-            orbit.x.coefficients[k] @ s ** np.arange(orbit.x.coefficients.shape[2])
-            for k, s in zip(k_of, np.tile(points, N), strict=True)
-        ]
+    points = np.asarray(points, float)
+    taus = (orbit.starts[:, None] + orbit.lengths[:, None] * points[None, :]).ravel()
+    C = orbit.x.coefficients  # (N, nx, q + 1)
+    powers = points[:, None] ** np.arange(C.shape[2])[None, :]  # (m, q + 1)
+    X = np.einsum("kiq,mq->kmi", C, powers).reshape(N * m, -1)
+    V = np.repeat(orbit.nodes.V, m, axis=0)
+    if loop is not None:
+        flat = loop(N * m, taus, X, V)
+    else:
+        flat = np.asarray(fn.map(N * m)(taus, X.T, V.T)).T
+    n = len(orbit.flown_indices)
+    nv = len(orbit.free_decisions)
+    A = flat[:, : n * n].reshape(N, m, n, n).transpose(0, 3, 2, 1)  # vec is column-major
+    B = flat[:, n * n :].reshape(N, m, nv, n).transpose(0, 3, 2, 1)
+    return A, B
+
+
+#: Gauss-Legendre nodes on [0, 1] of the sixth-order Magnus step
+_GAUSS = np.array([0.5 - np.sqrt(15) / 10, 0.5, 0.5 + np.sqrt(15) / 10])
+
+
+def _polynomial_values(C: np.ndarray, s: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Matrices ``(N, len(s), rows, cols)`` from column-major monomial coefficients
+    ``C`` ``(N, rows * cols, q1)`` at the local times ``s``."""
+    powers = s[:, None] ** np.arange(C.shape[2])[None, :]
+    vals = np.einsum("keq,mq->kme", C, powers)
+    return vals.reshape(C.shape[0], len(s), cols, rows).transpose(0, 1, 3, 2)
+
+
+def _commutator(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    return X @ Y - Y @ X
+
+
+def _magnus_exponent(H1: np.ndarray, H2: np.ndarray, H3: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Sixth-order Magnus exponent over a step ``h`` from ``H`` at the three Gauss
+    points (Blanes, Casas and Ros, BIT 40, 2000): ``Phi = expm(Omega) + O(h^7)``."""
+    a1 = h * H2
+    a2 = (np.sqrt(15) / 3) * h * (H3 - H1)
+    a3 = (10 / 3) * h * (H3 - 2 * H2 + H1)
+    c1 = _commutator(a1, a2)
+    c2 = -_commutator(a1, 2 * a3 + c1) / 60
+    return a1 + a3 / 12 + _commutator(-20 * a1 - a3 + c1, a2 + c2) / 240
+
+
+def _hamiltonian_transitions(
+    coefficients: tuple[np.ndarray, np.ndarray],
+    lengths: np.ndarray,
+    Q: np.ndarray,
+    Rinv: np.ndarray,
+    s_out: np.ndarray,
+    m: int,
+) -> np.ndarray:
+    """Backward transitions of the Hamiltonian system over every gain sample interval:
+    ``(N, len(s_out) - 1, 2n, 2n)``, entry ``[k, i]`` maps ``[X; Y]`` at ``s_out[i + 1]``
+    of interval ``k`` to ``s_out[i]``; ``m`` Magnus substeps each."""
+    Ac, Bc = coefficients
+    N, n, nv = Ac.shape[0], Q.shape[0], Rinv.shape[0]
+    edges = np.concatenate(
+        [np.linspace(a, b, m + 1)[:-1] for a, b in zip(s_out[:-1], s_out[1:], strict=True)] + [s_out[-1:]]
     )
-    V = orbit.nodes.V[k_of]
-    A, B = lin.map(N * m)(taus, X.T, V.T)
-    n, nv = lin.size1_out(0), lin.size2_out(1)
-    A = np.asarray(A).reshape(n, N * m, n).transpose(1, 0, 2)
-    B = np.asarray(B).reshape(n, N * m, nv).transpose(1, 0, 2)
-    return (
-        A.reshape(N, m, n, n).transpose(0, 2, 3, 1),
-        B.reshape(N, m, n, nv).transpose(0, 2, 3, 1),
-    )
+    widths = np.diff(edges)  # local widths of the substeps
+    gauss = (edges[:-1, None] + widths[:, None] * _GAUSS[None, :]).ravel()
+    A = _polynomial_values(Ac, gauss, n, n)
+    B = _polynomial_values(Bc, gauss, n, nv)
+    H = np.empty((N, len(gauss), 2 * n, 2 * n))
+    H[..., :n, :n] = A
+    H[..., :n, n:] = -(B @ Rinv @ B.transpose(0, 1, 3, 2))
+    H[..., n:, :n] = -Q
+    H[..., n:, n:] = -A.transpose(0, 1, 3, 2)
+    H = H.reshape(N, len(widths), 3, 2 * n, 2 * n)
+    h = lengths[:, None, None, None] * widths[None, :, None, None]  # substeps in tau
+    E = scipy.linalg.expm(-_magnus_exponent(H[:, :, 0], H[:, :, 1], H[:, :, 2], h))  # backward
+    E = E.reshape(N, len(s_out) - 1, m, 2 * n, 2 * n)
+    Psi = E[:, :, 0]
+    for j in range(1, m):
+        Psi = Psi @ E[:, :, j]
+    return Psi
 
 
-def _riccati_integrator(
-    n: int, nv: int, q1: int, Q: np.ndarray, R: np.ndarray, s_out: np.ndarray, options: LqrOptions
-) -> ca.Function:
-    """CVODES integrator of the Riccati ODE backwards over one interval.
-
-    Integration variable ``sigma = 1 - s`` in ``[0, 1]``; parameters
-    ``[h_k, vec(A coefficients), vec(B coefficients)]`` (monomial coefficients in ``s``,
-    ``q1`` per entry); outputs at the ``sigma`` values of ``s_out``.
-    """
-    sigma = ca.SX.sym("sigma")
-    P = ca.SX.sym("P", n * n)
-    h_k = ca.SX.sym("h_k")
-    Ac = ca.SX.sym("Ac", n * n, q1)
-    Bc = ca.SX.sym("Bc", n * nv, q1)
-    s = 1 - sigma
-
-    def horner(C: ca.SX) -> ca.SX:
-        out = C[:, q1 - 1]
-        for j in range(q1 - 2, -1, -1):
-            out = out * s + C[:, j]
-        return out
-
-    A = ca.reshape(horner(Ac), n, n)
-    B = ca.reshape(horner(Bc), n, nv)
-    Pm = ca.reshape(P, n, n)
-    PB = ca.mtimes(Pm, B)
-    rhs = ca.mtimes(A.T, Pm) + ca.mtimes(Pm, A) - ca.mtimes(ca.mtimes(PB, ca.DM(np.linalg.inv(R))), PB.T)
-    rhs = rhs + ca.DM(Q)
-    par = ca.vertcat(h_k, ca.vec(Ac), ca.vec(Bc))
-    dae = {"x": P, "t": sigma, "p": par, "ode": h_k * ca.vec(rhs)}
-    opts = {
-        "abstol": options.atol,
-        "reltol": options.rtol,
-        "max_num_steps": 200_000,
-        "linear_solver": "csparse",
-    }
-    grid = sorted(set(np.round(1.0 - np.asarray(s_out, float), 14)) - {0.0})
-    return ca.integrator("riccati", "cvodes", dae, 0.0, grid, opts)
+def _riccati_step(Psi: np.ndarray, P: np.ndarray, n: int) -> np.ndarray:
+    """``P(a) = (Psi21 + Psi22 P(b)) (Psi11 + Psi12 P(b))^-1``, symmetrised."""
+    top = Psi[:n, :n] + Psi[:n, n:] @ P
+    bottom = Psi[n:, :n] + Psi[n:, n:] @ P
+    Pa = np.linalg.solve(top.T, bottom.T).T
+    return (Pa + Pa.T) / 2
 
 
 def periodic_lqr(orbit: OptimalOrbit, options: LqrOptions | None = None) -> PeriodicGains:
@@ -293,44 +375,52 @@ def periodic_lqr(orbit: OptimalOrbit, options: LqrOptions | None = None) -> Peri
     """
     o = options or LqrOptions()
     t0 = time.perf_counter()
-    Q, R = lqr_weights(orbit, o)
-    n = Q.shape[0]
-    nv = R.shape[0]
-    N = len(orbit.starts)
-    pts = chebyshev_lobatto(o.linearisation_points)
-    As, Bs = sampled_linearisation(orbit, pts)
-    Vinv_T = np.linalg.inv(np.vander(pts, increasing=True)).T
-    # monomial coefficients per interval, column-major vec of each matrix
-    Ac = np.einsum("kijm,mq->kjiq", As, Vinv_T).reshape(N, n * n, -1)
-    Bc = np.einsum("kijm,mq->kjiq", Bs, Vinv_T).reshape(N, n * nv, -1)
-    interp_err = _interpolation_error(orbit, Ac, Bc)
-    s_out = np.linspace(0.0, 1.0, o.samples)
-    F = _riccati_integrator(n, nv, len(pts), Q, R, s_out, o)
-    Rinv = np.linalg.inv(R)
-    P = Q.copy()
-    P_prev0 = None
-    change = np.inf
-    history: list[float] = []
-    samples = np.zeros((N, o.samples, n, n))
-    periods = 0
-    while periods < o.max_periods:
-        periods += 1
-        for k in range(N - 1, -1, -1):
-            par = np.concatenate([[orbit.lengths[k]], Ac[k].T.ravel(), Bc[k].T.ravel()])
-            res = np.asarray(F(x0=P.T.ravel(), p=par)["xf"])  # columns: sigma increasing
-            Ps = [P] + [res[:, i].reshape(n, n).T for i in range(res.shape[1])]
-            for i, M in enumerate(Ps):  # Ps[i] is at s = s_out[-1 - i]
-                samples[k, o.samples - 1 - i] = (M + M.T) / 2
-            P = samples[k, 0]
-        if P_prev0 is not None:
-            change = float(np.linalg.norm(P - P_prev0) / max(np.linalg.norm(P), 1e-300))
-            history.append(change)
-        P_prev0 = P.copy()
-        if change <= o.tol:
-            break
-    # gains K = R^-1 B' P at the samples (B exact there)
-    _, Bsamp = sampled_linearisation(orbit, s_out)
-    Ks = np.einsum("ba,kiam,kmij->kbjm", Rinv, Bsamp, samples)  # (N, nv, n, samples)
+    with single_blas_thread():
+        Q, R = lqr_weights(orbit, o)
+        n = Q.shape[0]
+        nv = R.shape[0]
+        N = len(orbit.starts)
+        pts = chebyshev_lobatto(o.linearisation_points)
+        As, Bs = sampled_linearisation(orbit, pts)
+        Vinv_T = np.linalg.inv(np.vander(pts, increasing=True)).T
+        # monomial coefficients per interval, column-major vec of each matrix
+        Ac = np.einsum("kijm,mq->kjiq", As, Vinv_T).reshape(N, n * n, -1)
+        Bc = np.einsum("kijm,mq->kjiq", Bs, Vinv_T).reshape(N, n * nv, -1)
+        interp_err = _interpolation_error(orbit, Ac, Bc)
+        s_out = np.linspace(0.0, 1.0, o.samples)
+        Rinv = np.linalg.inv(R)
+        m = 2
+        Psi = _hamiltonian_transitions((Ac, Bc), orbit.lengths, Q, Rinv, s_out, m)
+        err = np.inf
+        while m < o.max_substeps:
+            finer = _hamiltonian_transitions((Ac, Bc), orbit.lengths, Q, Rinv, s_out, 2 * m)
+            diff = np.linalg.norm(finer - Psi, axis=(2, 3)) / np.linalg.norm(finer, axis=(2, 3))
+            err = float(np.max(diff)) / 63.0  # Richardson: sixth order
+            Psi, m = finer, 2 * m
+            if err <= o.rtol:
+                break
+        P = Q.copy()
+        P_prev0 = None
+        change = np.inf
+        history: list[float] = []
+        samples = np.zeros((N, o.samples, n, n))
+        periods = 0
+        while periods < o.max_periods:
+            periods += 1
+            for k in range(N - 1, -1, -1):
+                samples[k, -1] = P
+                for i in range(o.samples - 2, -1, -1):
+                    P = _riccati_step(Psi[k, i], P, n)
+                    samples[k, i] = P
+            if P_prev0 is not None:
+                change = float(np.linalg.norm(P - P_prev0) / max(np.linalg.norm(P), 1e-300))
+                history.append(change)
+            P_prev0 = P.copy()
+            if change <= o.tol:
+                break
+        # gains K = R^-1 B' P at the samples (B from its interpolant)
+        Bsamp = _polynomial_values(Bc, s_out, n, nv)  # (N, samples, n, nv)
+        Ks = np.einsum("ab,kmcb,kmcj->kajm", Rinv, Bsamp, samples)  # (N, nv, n, samples)
     Kpp = PiecewisePolynomial.fit(orbit.starts, orbit.lengths, orbit.period, s_out, Ks.reshape(N, nv * n, -1))
     dec_names = [orbit.chains.decision_names[i] for i in orbit.free_decisions]
     return PeriodicGains(
@@ -347,6 +437,9 @@ def periodic_lqr(orbit: OptimalOrbit, options: LqrOptions | None = None) -> Peri
         decision_names=dec_names,
         history=history,
         interpolation_error=interp_err,
+        riccati_error=err,
+        substeps=m,
+        options=o,
     )
 
 
@@ -362,3 +455,136 @@ def _interpolation_error(orbit: OptimalOrbit, Ac: np.ndarray, Bc: np.ndarray) ->
     err = max(np.max(np.abs(Ai - A[..., 0])), np.max(np.abs(Bi - B[..., 0])))
     scale = max(np.max(np.abs(A)), np.max(np.abs(B)))
     return float(err / scale)
+
+
+# -- saved with the law ---------------------------------------------------------------------
+
+#: file of the gains in a solution folder
+GAINS_FILE = "gains.npz"
+GAINS_FORMAT = "laksa-ocp periodic TV-LQR gains"
+
+
+def orbit_fingerprint(orbit: OptimalOrbit) -> str:
+    """Hash of what the gains depend on: the model, its parameters, the grid, the
+    orbit's nodes and decisions, the flown states and free decisions."""
+    h = hashlib.sha256()
+    h.update(json.dumps([orbit.model.name, orbit.flown_names, list(orbit.free_decisions)]).encode())
+    for a in (orbit.p, orbit.fractions, orbit.nodes.X, orbit.nodes.XN, orbit.nodes.V, [orbit.period]):
+        h.update(np.ascontiguousarray(np.asarray(a, float)).tobytes())
+    return h.hexdigest()
+
+
+def _options_record(o: LqrOptions) -> dict[str, Any]:
+    rec = dataclasses.asdict(o)
+    for k, v in rec.items():
+        if isinstance(v, Mapping):
+            rec[k] = {str(n): float(x) for n, x in sorted(v.items())}
+    return rec
+
+
+def save_gains(gains: PeriodicGains, orbit: OptimalOrbit, folder: str | Path) -> Path:
+    """Write ``gains`` to ``folder/gains.npz`` (arrays and a JSON record, no pickle),
+    tagged with the orbit's fingerprint and the options; written to a temporary file
+    and renamed, so a reader never sees half a file. Returns the path."""
+    folder = Path(folder)
+    meta = {
+        "format": GAINS_FORMAT,
+        "orbit": orbit_fingerprint(orbit),
+        "options": None if gains.options is None else _options_record(gains.options),
+        "shape": list(gains.shape),
+        "periods": gains.periods,
+        "periodicity": gains.periodicity,
+        "converged": gains.converged,
+        "build_s": gains.build_s,
+        "state_names": list(gains.state_names),
+        "decision_names": list(gains.decision_names),
+        "history": list(gains.history),
+        "interpolation_error": gains.interpolation_error,
+        "riccati_error": gains.riccati_error,
+        "substeps": gains.substeps,
+        "period": gains.K.period,
+    }
+    target = folder / GAINS_FILE
+    fd, tmp = tempfile.mkstemp(prefix=".gains.", suffix=".npz", dir=folder)
+    os.close(fd)
+    try:
+        np.savez(
+            tmp,
+            starts=gains.K.starts,
+            lengths=gains.K.lengths,
+            coefficients=gains.K.coefficients,
+            P0=gains.P0,
+            Q=gains.Q,
+            R=gains.R,
+            metadata=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
+        )
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return target
+
+
+def load_gains(
+    folder: str | Path, orbit: OptimalOrbit, options: LqrOptions | None = None
+) -> PeriodicGains | None:
+    """The gains saved in ``folder`` if they were built for this ``orbit`` with these
+    ``options`` (default options if ``None``); ``None`` when there are none, they are
+    for another orbit or other options, or the file is not a gains file."""
+    path = Path(folder) / GAINS_FILE
+    if not path.exists():
+        return None
+    o = options or LqrOptions()
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(bytes(z["metadata"]).decode())
+            arrays = {k: np.asarray(z[k]) for k in ("starts", "lengths", "coefficients", "P0", "Q", "R")}
+    except (OSError, KeyError, ValueError):
+        return None
+    if meta.get("format") != GAINS_FORMAT or meta.get("orbit") != orbit_fingerprint(orbit):
+        return None
+    if meta.get("options") != _options_record(o):
+        return None
+    K = PiecewisePolynomial(
+        arrays["starts"], arrays["lengths"], float(meta["period"]), arrays["coefficients"]
+    )
+    return PeriodicGains(
+        K=K,
+        shape=tuple(meta["shape"]),
+        P0=arrays["P0"],
+        Q=arrays["Q"],
+        R=arrays["R"],
+        periods=int(meta["periods"]),
+        periodicity=float(meta["periodicity"]),
+        converged=bool(meta["converged"]),
+        build_s=float(meta["build_s"]),
+        state_names=list(meta["state_names"]),
+        decision_names=list(meta["decision_names"]),
+        history=[float(v) for v in meta["history"]],
+        interpolation_error=float(meta["interpolation_error"]),
+        riccati_error=float(meta["riccati_error"]),
+        substeps=int(meta["substeps"]),
+        options=o,
+    )
+
+
+def gains_for_folder(
+    folder: str | Path, orbit: OptimalOrbit, options: LqrOptions | None = None
+) -> tuple[PeriodicGains, bool]:
+    """The gains of the law saved in ``folder``: loaded from its ``gains.npz`` when
+    they match the orbit and options, else built and saved there.
+
+    Returns
+    -------
+    tuple
+        The gains and whether they were loaded (``False``: built now).
+    """
+    loaded = load_gains(folder, orbit, options)
+    if loaded is not None:
+        return loaded, True
+    gains = periodic_lqr(orbit, options)
+    try:
+        save_gains(gains, orbit, folder)
+    except OSError:
+        pass  # a read-only folder: the gains are used, not kept
+    return gains, False

@@ -1,0 +1,442 @@
+"""Compiled model functions: CasADi code generation, the system C compiler and an
+on-disk cache of the shared objects.
+
+CasADi's virtual machine evaluates a symbolic (SX) function several times slower than
+the same expression graph compiled to C. :func:`compile_functions` generates C for a
+group of functions (:class:`casadi.CodeGenerator`), compiles them into one shared object
+with the system C compiler and loads each back with :func:`casadi.external`. The object
+is cached under a hash of the generated source, the compiler (its path and version
+line), the flags and the CasADi version, so a model structure is compiled once per
+machine: a later process, or another model of the same structure, loads it from disk.
+The first build of a group prints its compile time on standard error.
+
+Switches
+--------
+* ``$LAKSA_OCP_COMPILE``: ``0``, ``off``, ``no``, ``false`` or ``interpret`` keeps every
+  model function in CasADi's interpreter (nothing is compiled); unset or anything else:
+  compiled.
+* ``$LAKSA_OCP_CACHE``: the cache folder (default ``$XDG_CACHE_HOME/laksa-ocp``, i.e.
+  ``~/.cache/laksa-ocp``).
+* ``$CC``: the C compiler (default the first of ``cc``, ``gcc``, ``clang`` on the path).
+  Without one, a one-line notice is printed once and the functions stay interpreted:
+  slower, never different.
+
+Flags
+-----
+``-O1`` (:data:`DEFAULT_FLAGS`) is the level of the hot point functions: a right-hand
+side of a few thousand instructions compiles in one to three seconds and runs six to
+eight times faster than in the virtual machine. gcc's optimiser grows faster than
+linearly with the length of a straight-line function: a 28k-instruction linearisation
+took 111 s at ``-O1`` on a loaded two-core machine, a 66k-instruction Jacobian 170 s,
+against 11 s at ``-O0``, which still runs three to four times faster than interpreted.
+:func:`flags_for` therefore compiles a group whose largest function has more than
+:data:`LARGE_INSTRUCTIONS` instructions with :data:`LARGE_FLAGS` (``-O0``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+#: flags of the hot point functions (right-hand sides, outputs, residuals)
+DEFAULT_FLAGS: tuple[str, ...] = ("-O1",)
+#: flags of functions above :data:`LARGE_INSTRUCTIONS` instructions
+LARGE_FLAGS: tuple[str, ...] = ("-O0",)
+#: instruction count above which a group is compiled with :data:`LARGE_FLAGS`
+LARGE_INSTRUCTIONS = 12_000
+#: instruction count of a group above which it is not compiled (gcc would take more
+#: than about 30 s even at ``-O0``; 359k instructions took 57 s on a loaded machine)
+MAX_INSTRUCTIONS = 250_000
+
+_OFF = {"0", "off", "no", "false", "interpret", "interpreter"}
+_notices: set[str] = set()
+
+
+def notice(message: str) -> None:
+    """Print ``message`` once per process on standard error (prefixed ``laksa-ocp:``)."""
+    if message not in _notices:
+        _notices.add(message)
+        print(f"laksa-ocp: {message}", file=sys.stderr, flush=True)
+
+
+def compilation_enabled() -> bool:
+    """Whether model functions are compiled (``$LAKSA_OCP_COMPILE`` not off)."""
+    return os.environ.get("LAKSA_OCP_COMPILE", "1").strip().lower() not in _OFF
+
+
+def cache_folder() -> Path:
+    """Folder of the compiled objects (created on first use)."""
+    env = os.environ.get("LAKSA_OCP_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "laksa-ocp"
+
+
+def c_compiler() -> str | None:
+    """Path of the C compiler (``$CC``, else ``cc``/``gcc``/``clang``), or ``None`` when
+    the machine has none."""
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+@functools.lru_cache(maxsize=8)
+def compiler_identity(cc: str) -> str:
+    """``cc``'s path and the first line of ``cc --version`` (part of the cache key)."""
+    try:
+        run = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+        first = (run.stdout or run.stderr).strip().splitlines()
+        return f"{cc} {first[0] if first else ''}"
+    except (OSError, subprocess.SubprocessError):
+        return cc
+
+
+def flags_for(functions: Sequence[ca.Function]) -> tuple[str, ...]:
+    """:data:`LARGE_FLAGS` when the group has more than :data:`LARGE_INSTRUCTIONS`
+    instructions in one function, else :data:`DEFAULT_FLAGS`."""
+    big = max((_instructions(f) for f in functions), default=0)
+    return LARGE_FLAGS if big > LARGE_INSTRUCTIONS else DEFAULT_FLAGS
+
+
+def _instructions(fn: ca.Function) -> int:
+    try:
+        return int(fn.n_instructions())
+    except RuntimeError:  # not an SX function
+        return 0
+
+
+_BATCH_TEMPLATE = """
+/* {name} at n points: input i at arg[i] + k * stride[i] (stride 0: shared), output
+   k at out + k * {n_out}; one work array for all points */
+CASADI_SYMBOL_EXPORT int {name}_batch(casadi_int n, const casadi_real** arg,
+                                       const casadi_int* stride, casadi_real* out) {{
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, k, i, flag = 0;
+  const casadi_real** a;
+  casadi_real** r;
+  casadi_int* iw;
+  casadi_real* w;
+  {name}_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  if (sz_arg < {n_in}) sz_arg = {n_in};
+  if (sz_res < 1) sz_res = 1;
+  a = (const casadi_real**) malloc(sz_arg * sizeof(casadi_real*));
+  r = (casadi_real**) malloc(sz_res * sizeof(casadi_real*));
+  iw = (casadi_int*) malloc((sz_iw > 0 ? sz_iw : 1) * sizeof(casadi_int));
+  w = (casadi_real*) malloc((sz_w > 0 ? sz_w : 1) * sizeof(casadi_real));
+  if (!a || !r || !iw || !w) flag = 1;
+  for (k = 0; k < n && !flag; ++k) {{
+    for (i = 0; i < {n_in}; ++i) a[i] = arg[i] + k * stride[i];
+    r[0] = out + k * {n_out};
+    if ({name}(a, r, iw, w, 0)) flag = 1;
+  }}
+  free(a); free(r); free(iw); free(w);
+  return (int) flag;
+}}
+"""
+
+
+class BatchedFunction:
+    """A compiled one-output function evaluated at many points in one C call.
+
+    ``fn(n, *inputs)`` takes each input as an array of ``n`` points (shape ``(n, size)``,
+    C order) or, for inputs given in ``shared``, one point; returns ``(n, nnz_out)``.
+    Input and output must be dense.
+    """
+
+    def __init__(self, library: ctypes.CDLL, fn: ca.Function, shared: Collection[int]):
+        self.name = fn.name()
+        self._call = getattr(library, f"{self.name}_batch")
+        self._call.restype = ctypes.c_int
+        self._call.argtypes = [
+            ctypes.c_longlong,
+            ctypes.POINTER(ctypes.POINTER(ctypes.c_double)),
+            ctypes.POINTER(ctypes.c_longlong),
+            ctypes.POINTER(ctypes.c_double),
+        ]
+        self.sizes = [fn.nnz_in(i) for i in range(fn.n_in())]
+        self.shared = set(shared)
+        self.n_out = fn.nnz_out(0)
+
+    def __call__(self, n: int, *inputs: np.ndarray) -> np.ndarray:
+        arrays = [np.ascontiguousarray(a, dtype=float) for a in inputs]
+        for i, (a, size) in enumerate(zip(arrays, self.sizes, strict=True)):
+            want = size if i in self.shared else n * size
+            if a.size != want:
+                raise ValueError(f"{self.name}: input {i} has {a.size} values, expected {want}")
+        out = np.empty((n, self.n_out))
+        ptr = ctypes.POINTER(ctypes.c_double)
+        args = (ptr * len(arrays))(*[a.ctypes.data_as(ptr) for a in arrays])
+        strides = (ctypes.c_longlong * len(arrays))(
+            *[0 if i in self.shared else s for i, s in enumerate(self.sizes)]
+        )
+        if self._call(n, args, strides, out.ctypes.data_as(ptr)):
+            raise RuntimeError(f"{self.name}: evaluation failed")
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledGroup:
+    """Functions compiled together (see :func:`compile_group`).
+
+    Attributes
+    ----------
+    functions
+        By name: the compiled functions, or the originals where nothing was compiled.
+    batched
+        By name: the C loops over points (:class:`BatchedFunction`) of the functions
+        asked for (empty where nothing was compiled).
+    compiled
+        Whether the group runs as compiled C.
+    """
+
+    functions: dict[str, ca.Function]
+    batched: dict[str, BatchedFunction] = field(default_factory=dict)
+    compiled: bool = False
+
+
+def compile_group(
+    functions: Sequence[ca.Function],
+    *,
+    label: str,
+    flags: Sequence[str] | None = None,
+    finite_differences: Collection[str] = (),
+    batched: Mapping[str, Collection[int]] | None = None,
+    force: bool = False,
+) -> CompiledGroup:
+    """``functions`` compiled into one shared object (cached) and loaded back.
+
+    Parameters
+    ----------
+    functions
+        CasADi functions without free variables, with distinct names.
+    label
+        Name of the group (file name of the object and the compile-time message), e.g.
+        ``"kite_surf_system"``.
+    flags
+        Compiler flags; default :func:`flags_for` the group.
+    finite_differences
+        Names of the functions CasADi may differentiate by forward finite differences
+        (``enable_fd``): for integrators that only need an approximate Newton matrix.
+        A derivative of any other compiled function is an error.
+    batched
+        ``{name: shared inputs}``: dense one-output functions that also get a C loop
+        over points (:class:`BatchedFunction`); the indices are those of the inputs
+        shared by all points.
+    force
+        Compile even when ``$LAKSA_OCP_COMPILE`` turns compilation off (a caller that
+        was asked explicitly for compiled functions).
+
+    Returns
+    -------
+    CompiledGroup
+        The compiled functions, or the originals when compilation is off
+        (``$LAKSA_OCP_COMPILE``), no C compiler is found (a one-line notice) or the
+        compilation fails (a notice with the compiler's message): slower then, never
+        wrong.
+    """
+    functions = list(functions)
+    original = CompiledGroup({f.name(): f for f in functions})
+    if not functions or not (force or compilation_enabled()):
+        return original
+    cc = c_compiler()
+    if cc is None:
+        notice("no C compiler found (set CC): model functions run in CasADi's interpreter")
+        return original
+    size = sum(_instructions(f) for f in functions)
+    if size > MAX_INSTRUCTIONS:
+        notice(
+            f"{label} has {size} instructions, too many to compile quickly: it runs in CasADi's interpreter"
+        )
+        return original
+    flags = tuple(flags_for(functions) if flags is None else flags)
+    batched = dict(batched or {})
+    safe = "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in label)
+    with tempfile.TemporaryDirectory() as tmp:
+        source = Path(tmp) / f"{safe}.c"
+        cg = ca.CodeGenerator(source.name, {"with_header": False})
+        for fn in functions:
+            cg.add(fn)
+        cg.generate(tmp + os.sep)
+        if batched:
+            fns = original.functions
+            loops = [
+                _BATCH_TEMPLATE.format(name=n, n_in=fns[n].n_in(), n_out=fns[n].nnz_out(0)) for n in batched
+            ]
+            with open(source, "a") as fh:
+                fh.write("\n#include <stdlib.h>\n" + "".join(loops))
+        code = source.read_bytes()
+        stamp = "\n".join([compiler_identity(cc), " ".join(flags), ca.__version__])
+        key = hashlib.sha256(code + stamp.encode()).hexdigest()[:24]
+        folder = cache_folder()
+        target = folder / f"{safe}_{key}.so"
+        if not target.exists():
+            folder.mkdir(parents=True, exist_ok=True)
+            partial = Path(tmp) / target.name
+            cmd = [cc, *flags, "-fPIC", "-shared", str(source), "-o", str(partial), "-lm"]
+            t0 = time.perf_counter()
+            run = subprocess.run(cmd, capture_output=True, text=True)
+            if run.returncode != 0:
+                notice(
+                    f"compiling '{label}' failed ({' '.join(cmd[: 1 + len(flags)])} ...): "
+                    f"{run.stderr.strip()[:300]}; it runs in CasADi's interpreter"
+                )
+                return original
+            # atomic: concurrent processes never load a half-written object
+            staged = folder / f".{target.name}.{os.getpid()}"
+            shutil.copyfile(partial, staged)
+            os.replace(staged, target)
+            print(
+                f"laksa-ocp: compiled {label} ({len(functions)} functions, {size} instructions) "
+                f"in {time.perf_counter() - t0:.1f} s with {Path(cc).name} {' '.join(flags)}; "
+                f"cached in {folder}",
+                file=sys.stderr,
+                flush=True,
+            )
+    fd = {"enable_fd": True, "fd_method": "forward"}
+    loaded = {
+        f.name(): ca.external(f.name(), str(target), fd if f.name() in finite_differences else {})
+        for f in functions
+    }
+    library = ctypes.CDLL(str(target)) if batched else None
+    loops_by_name = {n: BatchedFunction(library, original.functions[n], sh) for n, sh in batched.items()}
+    return CompiledGroup(loaded, loops_by_name, True)
+
+
+def compile_functions(
+    functions: Sequence[ca.Function],
+    *,
+    label: str,
+    flags: Sequence[str] | None = None,
+    finite_differences: Collection[str] = (),
+) -> list[ca.Function]:
+    """The functions of :func:`compile_group`, in the order given."""
+    group = compile_group(functions, label=label, flags=flags, finite_differences=finite_differences)
+    return [group.functions[f.name()] for f in functions]
+
+
+class BufferedCall:
+    """Zero-copy evaluation of a CasADi function on NumPy buffers.
+
+    Converting CasADi's dense results to NumPy costs about 0.5 us a number, more than
+    an integrator spends per output point; :meth:`casadi.Function.buffer` lets the
+    function read and write NumPy arrays directly.
+
+    Parameters
+    ----------
+    fn
+        The function (e.g. an integrator).
+    inputs, outputs
+        Names of the inputs set and the outputs read; the others are zero / not
+        computed.
+    """
+
+    def __init__(self, fn: ca.Function, inputs: Sequence[str], outputs: Sequence[str]):
+        self.fn = fn
+        self._buf, self._eval = fn.buffer()
+        self._args = {n: np.zeros(fn.nnz_in(n)) for n in inputs}
+        self._res = {n: np.zeros(fn.nnz_out(n)) for n in outputs}
+        for n, a in self._args.items():
+            self._buf.set_arg(fn.index_in(n), memoryview(a))
+        for n, a in self._res.items():
+            self._buf.set_res(fn.index_out(n), memoryview(a))
+
+    def __call__(self, **inputs: np.ndarray | float) -> dict[str, np.ndarray]:
+        """Evaluate with the given inputs; returns a copy of each output's nonzeros
+        (column-major). Raises what the function raises (``RuntimeError``)."""
+        for n, v in inputs.items():
+            self._args[n][:] = np.ravel(np.asarray(v, dtype=float), order="F")
+        self._eval()
+        return {n: a.copy() for n, a in self._res.items()}
+
+
+def compile_function(fn: ca.Function, flags: Sequence[str] | None = None) -> ca.Function:
+    """One function compiled and loaded back (see :func:`compile_functions`)."""
+    return compile_functions([fn], label=fn.name(), flags=flags)[0]
+
+
+def _numpy_openblas() -> list[tuple[Callable, Callable]]:
+    """``(set, get)`` thread-count functions of the OpenBLAS libraries loaded in this
+    process (NumPy's and SciPy's), found through ``/proc/self/maps`` (Linux)."""
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return []
+    lines = [line for line in maps.splitlines() if "openblas" in line.lower() and "/" in line]
+    paths = sorted({line.split()[-1] for line in lines})
+    found = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for prefix in ("scipy_openblas", "openblas"):
+            for suffix in ("64_", ""):
+                setter = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
+                getter = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
+                if setter is not None and getter is not None:
+                    found.append((setter, getter))
+                    break
+            else:
+                continue
+            break
+    return found
+
+
+@contextlib.contextmanager
+def single_blas_thread() -> Iterator[None]:
+    """Run the block with NumPy's and SciPy's OpenBLAS on one thread.
+
+    The dense algebra of trims, linearisations and Riccati sweeps works on matrices of
+    tens of rows, where extra BLAS threads only spin: on a loaded two-core machine a
+    batch of 300 matrix exponentials of 32 x 32 took 11 s with the default threads and
+    0.2 s with one. Restores the previous counts afterwards.
+    """
+    libs = _numpy_openblas()
+    before = [int(get()) for _, get in libs]
+    for set_threads, _ in libs:
+        set_threads(1)
+    try:
+        yield
+    finally:
+        for (set_threads, _), n in zip(libs, before, strict=True):
+            set_threads(n)
+
+
+def limit_blas_threads(threads: int) -> bool:
+    """Set the thread count of the OpenBLAS that CasADi's MUMPS links against.
+
+    MUMPS factorises the small, very sparse KKT systems of a collocation NLP; extra
+    BLAS threads there do not speed it up but spin on the other cores (on two cores they
+    doubled the CPU time of a solve). ``threads <= 0`` leaves the library alone.
+
+    Returns
+    -------
+    bool
+        Whether CasADi's OpenBLAS was found and set.
+    """
+    if threads <= 0:
+        return False
+    folder = Path(ca.__file__).parent
+    for lib in sorted(folder.glob("libcasadi-tp-openblas.so*")) + sorted(folder.glob("libopenblas*.so*")):
+        try:
+            handle = ctypes.CDLL(str(lib))
+            handle.openblas_set_num_threads(int(threads))
+            return True
+        except (OSError, AttributeError):
+            continue
+    return False
