@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 DATA = Path(__file__).parent / "data"
+
+# The suite runs the model functions in CasADi's interpreter unless LAKSA_OCP_COMPILE is
+# set: compiling every model structure the tests build would dominate a run with an
+# empty compile cache. The compiled path has its own tests (tests/unit/test_native.py,
+# tests/integration/test_compiled_path.py, which ask for it explicitly), and
+# `LAKSA_OCP_COMPILE=1 python -m pytest` runs every test on it.
+os.environ.setdefault("LAKSA_OCP_COMPILE", "0")
 
 
 def load_reference(model: str, case: str, name: str) -> dict:

@@ -253,12 +253,15 @@ class Flyer:
         wall = time.perf_counter() - t_start
         taus_a, X_a = np.asarray(taus), np.vstack(X)
         table = None
-        if self.segments is not None:  # signals segment by segment, each with its polynomials
+        if self.segments is not None:
+            # signals interval by interval, each with its polynomials (a point on a
+            # boundary with the interval that starts there, as the law selects it)
             table = np.empty((len(taus_a), self.kernels.signals.nnz_out(0)))
-            table[:1] = self.kernels.signal_table(taus_a[:1], X_a[:1], pieces[0][2])
-            for j in range((len(taus_a) - 1 + o.samples - 1) // o.samples):
-                rows = slice(1 + j * o.samples, min(1 + (j + 1) * o.samples, len(taus_a)))
-                table[rows] = self.kernels.signal_table(taus_a[rows], X_a[rows], pieces[j][2])
+            keys = self.segments.intervals(taus_a)
+            cut = np.flatnonzero(np.any(np.diff(keys, axis=0) != 0, axis=1)) + 1
+            for lo, hi in zip(np.r_[0, cut], np.r_[cut, len(taus_a)], strict=True):
+                kp = np.concatenate([p, self.segments.interval_parameters(*keys[lo])])
+                table[lo:hi] = self.kernels.signal_table(taus_a[lo:hi], X_a[lo:hi], kp)
         traj = trajectory_from_states(
             sysm,
             p,

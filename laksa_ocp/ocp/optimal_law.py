@@ -196,12 +196,24 @@ class SegmentForm:
         nf, q1, nk, qk = self._sizes
         return 2 + nf * q1 + len(self.law.orbit.chains.decision_names) + nk * qk
 
+    def intervals(self, taus: np.ndarray) -> np.ndarray:
+        """``(n, k)`` of each time: period ``n`` and interval ``k`` of ``tau`` (at a
+        boundary, the interval that starts there, as the law itself selects)."""
+        o = self.law.orbit
+        taus = np.asarray(taus, float)
+        n = np.floor(taus / o.period)
+        tm = taus - o.period * n
+        k = np.clip(np.searchsorted(o.starts, tm, side="right") - 1, 0, len(o.starts) - 1)
+        return np.stack([n, k], axis=-1).astype(int)
+
     def parameters(self, tau_a: float, tau_b: float) -> np.ndarray:
         """``q`` of the segment ``[tau_a, tau_b]`` (inside one interval of the orbit)."""
+        n, k = self.intervals(np.array([0.5 * (tau_a + tau_b)]))[0]
+        return self.interval_parameters(int(n), int(k))
+
+    def interval_parameters(self, n: int, k: int) -> np.ndarray:
+        """``q`` of interval ``k`` in period ``n``."""
         o = self.law.orbit
-        mid = 0.5 * (tau_a + tau_b)
-        k, _ = o.x.locate(mid)
-        n = np.floor(mid / o.period)
         xc = np.array(o.x.coefficients[k][o.flown_indices], float)
         if o.x.offsets is not None:
             xc[:, 0] += n * np.asarray(o.x.offsets, float)[o.flown_indices]

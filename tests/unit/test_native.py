@@ -1,4 +1,4 @@
-"""Compiled derivative kernels and the BLAS thread setting (laksa_ocp.ocp.native)."""
+"""Compiled functions, their on-disk cache and the fallbacks (laksa_ocp.native)."""
 
 from __future__ import annotations
 
@@ -9,22 +9,38 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from laksa_ocp.ocp import native
+from laksa_ocp import native
+from laksa_ocp.ocp import native as ocp_native
+
+needs_cc = pytest.mark.skipif(native.c_compiler() is None, reason="no C compiler on this machine")
 
 
-def _kernel() -> ca.Function:
+def _kernel(name: str = "test_kernel") -> ca.Function:
     x = ca.SX.sym("x", 4)
     a = ca.SX.sym("a")
     f = ca.sin(x[0] * x[1]) + a * ca.exp(x[2]) * x[3] ** 3
-    return ca.Function("test_kernel", [x, a], [ca.hessian(f, x)[0]], {"cse": True})
+    return ca.Function(name, [x, a], [ca.hessian(f, x)[0]], {"cse": True})
 
 
-@pytest.mark.skipif(native.c_compiler() is None, reason="no C compiler on this machine")
-def test_compiled_kernel_matches_the_interpreted_one_and_is_cached(tmp_path, monkeypatch):
+def _point(name: str = "test_point") -> ca.Function:
+    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", 3), ca.SX.sym("p", 2)
+    out = ca.vertcat(p[0] * ca.sin(t * x[0]), x[1] * x[2] + p[1], ca.exp(-t) * x[0])
+    return ca.Function(name, [t, x, p], [out])
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("LAKSA_OCP_CACHE", str(tmp_path))
+    monkeypatch.setenv("LAKSA_OCP_COMPILE", "1")
+    return tmp_path
+
+
+@needs_cc
+def test_compiled_kernel_matches_the_interpreted_one_and_is_cached(cache, capsys):
     fn = _kernel()
     compiled = native.compile_function(fn)
     assert compiled is not fn
+    assert "compiled test_kernel" in capsys.readouterr().err  # the first build says so
     rng = np.random.default_rng(3)
     for _ in range(5):
         x, a = rng.standard_normal(4), float(rng.standard_normal())
@@ -32,19 +48,93 @@ def test_compiled_kernel_matches_the_interpreted_one_and_is_cached(tmp_path, mon
         # rounding (the C compiler may contract a*b+c into one fused operation)
         np.testing.assert_allclose(np.asarray(compiled(x, a)), np.asarray(fn(x, a)), rtol=1e-13, atol=1e-13)
     assert compiled.sparsity_out(0) == fn.sparsity_out(0)
-    objects = sorted(Path(tmp_path).glob("test_kernel_*.so"))
+    objects = sorted(Path(cache).glob("test_kernel_*.so"))
     assert len(objects) == 1
     stamp = objects[0].stat().st_mtime_ns
     native.compile_function(_kernel())  # the same source: loaded from the cache
     assert objects[0].stat().st_mtime_ns == stamp
-    assert len(list(Path(tmp_path).glob("test_kernel_*.so"))) == 1
+    assert len(list(Path(cache).glob("test_kernel_*.so"))) == 1
+    assert "compiled" not in capsys.readouterr().err  # nothing built the second time
 
 
-def test_without_a_compiler_the_kernel_stays_interpreted(monkeypatch):
+@needs_cc
+def test_the_cache_key_holds_the_flags(cache):
+    native.compile_functions([_kernel()], label="keyed", flags=("-O0",))
+    native.compile_functions([_kernel()], label="keyed", flags=("-O1",))
+    assert len(list(Path(cache).glob("keyed_*.so"))) == 2
+
+
+@needs_cc
+def test_the_ocp_kernels_use_the_same_cache(cache):
+    assert ocp_native.compile_function(_kernel("nlp_kernel")) is not None
+    assert len(list(Path(cache).glob("nlp_kernel_*.so"))) == 1
+
+
+def test_without_a_compiler_a_notice_and_the_interpreter(monkeypatch, capsys):
+    monkeypatch.setenv("LAKSA_OCP_COMPILE", "1")
     monkeypatch.setattr(native, "c_compiler", lambda: None)
+    monkeypatch.setattr(native, "_notices", set())
     fn = _kernel()
-    with pytest.warns(UserWarning, match="no C compiler"):
-        assert native.compile_function(fn) is fn
+    group = native.compile_group([fn, _point()], label="no_cc")
+    assert not group.compiled and group.functions["test_kernel"] is fn and not group.batched
+    native.compile_group([fn], label="no_cc_again")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no C compiler" in err[0]  # one line, once per process
+
+
+def test_compilation_can_be_switched_off(tmp_path, monkeypatch):
+    monkeypatch.setenv("LAKSA_OCP_CACHE", str(tmp_path))
+    monkeypatch.setenv("LAKSA_OCP_COMPILE", "0")
+    assert not native.compilation_enabled()
+    fn = _kernel()
+    assert native.compile_function(fn) is fn
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.setenv("LAKSA_OCP_COMPILE", "1")
+    assert native.compilation_enabled()
+
+
+@needs_cc
+def test_a_group_too_large_stays_interpreted(cache, monkeypatch, capsys):
+    monkeypatch.setattr(native, "MAX_INSTRUCTIONS", 10)
+    fn = _kernel("big_kernel")
+    assert native.compile_function(fn) is fn
+    assert "too many to compile" in capsys.readouterr().err
+
+
+@needs_cc
+def test_batched_loop_equals_the_pointwise_function(cache):
+    fn = _point()
+    group = native.compile_group([fn], label="batched", batched={"test_point": [2]})
+    loop = group.batched["test_point"]
+    rng = np.random.default_rng(5)
+    n = 37
+    t, X, p = rng.standard_normal(n), rng.standard_normal((n, 3)), rng.standard_normal(2)
+    out = loop(n, t, X, p)
+    expected = np.array([np.asarray(fn(t[k], X[k], p)).ravel() for k in range(n)])
+    np.testing.assert_allclose(out, expected, rtol=1e-14, atol=1e-14)  # same C code, round-off
+    with pytest.raises(ValueError, match="input 1"):
+        loop(n, t, X[:-1], p)
+
+
+def test_buffered_call_equals_a_plain_call():
+    fn = _point()
+    call = native.BufferedCall(fn, ["i0", "i1", "i2"], ["o0"])
+    x, p = np.array([0.1, 0.2, 0.3]), np.array([2.0, -1.0])
+    first = call(i0=0.5, i1=x, i2=p)["o0"]
+    np.testing.assert_array_equal(first, np.asarray(fn(0.5, x, p)).ravel())
+    second = call(i0=1.5, i1=x, i2=p)["o0"]
+    np.testing.assert_array_equal(second, np.asarray(fn(1.5, x, p)).ravel())
+    assert not np.array_equal(first, second)  # a copy, not the reused buffer
+
+
+def test_single_blas_thread_restores_the_thread_counts():
+    libs = native._numpy_openblas()
+    if not libs:
+        pytest.skip("no OpenBLAS loaded in this process")
+    before = [get() for _, get in libs]
+    with native.single_blas_thread():
+        assert all(get() == 1 for _, get in libs)
+    assert [get() for _, get in libs] == before
 
 
 def test_blas_threads_are_set_on_casadis_openblas():
