@@ -15,7 +15,9 @@ seconds (``time.process_time``, user + sys of this process), medians of three ru
   flight's integrator, i.e. what a flight of a saved law spends before integrating;
 * ``flight s``: :func:`~laksa_ocp.ocp.flight.tracking_run` over ``--periods`` periods
   (default 3), trajectory and every model output at every sample included; real-time
-  factor = simulated seconds / that CPU time.
+  factor = simulated seconds / that CPU time, with the default CVODES method (BDF,
+  Newton) and, as ``Adams x``, with Adams and functional iterations
+  (``FlightOptions(multistep="adams", iteration="functional")``).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import resource
 import statistics
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 
@@ -78,6 +81,9 @@ def bench(name: str, folder: Path | None, periods: int) -> dict:
     tracking_run(law, periods=1, options=opts)
     flight_s, rep = cpu_median(lambda: tracking_run(law, periods=periods, options=opts))
     tr = rep.flight.trajectory
+    nonstiff = replace(opts, multistep="adams", iteration="functional")
+    tracking_run(law, periods=1, options=nonstiff)
+    adams_s, rep_a = cpu_median(lambda: tracking_run(law, periods=periods, options=nonstiff))
     return {
         "problem": name,
         "intervals": len(orbit.starts),
@@ -90,6 +96,8 @@ def bench(name: str, folder: Path | None, periods: int) -> dict:
         "converged": gains.converged,
         "start_s": start_s,
         "flight_s": flight_s,
+        "adams_s": adams_s,
+        "adams_status": rep_a.flight.trajectory.status,
         "span_s": float(tr.t[-1] - tr.t[0]),
         "status": tr.status,
         "rms": rep.rms_error,
@@ -105,7 +113,7 @@ def main() -> None:
     folders = dict(f.split("=", 1) for f in args.folder)
     print(
         f"{'problem':<24} {'N':>4} {'nx':>3} {'solve s':>8} {'first s':>8} {'gains s':>8} {'substeps':>8} "
-        f"{'start s':>8} {'flight s':>9} {'span s':>7} {'real time x':>11}  status"
+        f"{'start s':>8} {'flight s':>9} {'span s':>7} {'real time x':>11} {'Adams x':>8}  status"
     )
     for name in args.problems:
         f = folders.get(name)
@@ -113,7 +121,8 @@ def main() -> None:
         print(
             f"{name:<24} {r['intervals']:>4} {r['states']:>3} {r['solve_s']:>8.1f} {r['first_s']:>8.2f} "
             f"{r['gains_s']:>8.3f} {r['substeps']:>8} {r['start_s']:>8.3f} {r['flight_s']:>9.3f} "
-            f"{r['span_s']:>7.1f} {r['span_s'] / r['flight_s']:>11.0f}  {r['status']}, "
+            f"{r['span_s']:>7.1f} {r['span_s'] / r['flight_s']:>11.0f} {r['span_s'] / r['adams_s']:>8.0f}  "
+            f"{r['status']} (Adams: {r['adams_status']}), "
             f"P periodic: {r['converged']}, transition error {r['riccati_error']:.1e}, RMS {r['rms']:.1e}",
             flush=True,
         )

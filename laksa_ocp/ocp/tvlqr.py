@@ -29,13 +29,16 @@ between two times ``a < b``
 
     P(a) = (Psi21 + Psi22 P(b)) (Psi11 + Psi12 P(b))^-1,   Psi = transition of H from b to a.
 
-The transitions ``Psi`` over every gain sample interval do not depend on ``P``: they are
-computed once, as products of matrix exponentials of the sixth-order Magnus expansion
-(three Gauss points per substep, where ``A`` and ``B`` come from the interpolating
-polynomials). The substeps are doubled until two successive refinements agree to
-``rtol`` (Richardson estimate of the sixth-order error, reported as
-:attr:`PeriodicGains.riccati_error`). The backward sweep then costs a few small matrix
-products per sample: it starts from ``P = Q`` at ``tau = T`` and repeats periods until
+The transitions do not depend on ``P``: they are computed once per substep, as matrix
+exponentials of the sixth-order Magnus expansion (three Gauss points per substep, where
+``A`` and ``B`` come from the interpolating polynomials), and ``P`` is carried through
+them substep by substep (a transition over a whole sample interval of an orbit with
+fast unstable modes is too ill-conditioned to apply at once). The substeps are doubled
+until two successive refinements agree to ``rtol`` (Richardson estimate of the
+sixth-order error, reported as :attr:`PeriodicGains.riccati_error`). Consecutive
+substeps are multiplied into one transition while its norm stays below
+:data:`TRANSITION_BOUND`. The backward sweep then costs a few small matrix products per
+such block: it starts from ``P = Q`` at ``tau = T`` and repeats periods until
 ``P(0)`` changes by less than ``tol`` (relative) from one period to the next. For a
 stabilisable and detectable periodic pair this converges to the stabilising periodic
 solution; the contraction per period is about the square of the closed-loop spectral
@@ -322,9 +325,10 @@ def _hamiltonian_transitions(
     s_out: np.ndarray,
     m: int,
 ) -> np.ndarray:
-    """Backward transitions of the Hamiltonian system over every gain sample interval:
-    ``(N, len(s_out) - 1, 2n, 2n)``, entry ``[k, i]`` maps ``[X; Y]`` at ``s_out[i + 1]``
-    of interval ``k`` to ``s_out[i]``; ``m`` Magnus substeps each."""
+    """Backward transitions of the Hamiltonian system over the ``m`` Magnus substeps of
+    every gain sample interval: ``(N, len(s_out) - 1, m, 2n, 2n)``, entry ``[k, i, j]``
+    maps ``[X; Y]`` from the end of substep ``j`` of sample interval ``i`` of interval
+    ``k`` to its start."""
     Ac, Bc = coefficients
     N, n, nv = Ac.shape[0], Q.shape[0], Rinv.shape[0]
     edges = np.concatenate(
@@ -342,11 +346,35 @@ def _hamiltonian_transitions(
     H = H.reshape(N, len(widths), 3, 2 * n, 2 * n)
     h = lengths[:, None, None, None] * widths[None, :, None, None]  # substeps in tau
     E = scipy.linalg.expm(-_magnus_exponent(H[:, :, 0], H[:, :, 1], H[:, :, 2], h))  # backward
-    E = E.reshape(N, len(s_out) - 1, m, 2 * n, 2 * n)
-    Psi = E[:, :, 0]
-    for j in range(1, m):
-        Psi = Psi @ E[:, :, j]
-    return Psi
+    return E.reshape(N, len(s_out) - 1, m, 2 * n, 2 * n)
+
+
+#: largest norm of a product of substep transitions applied at once (a symplectic
+#: transition of norm b has condition number b**2: 1e4 costs at most four digits)
+TRANSITION_BOUND = 100.0
+
+
+def _blocks(E: np.ndarray) -> list[list[list[np.ndarray]]]:
+    """Per interval and sample interval, the substep transitions multiplied into blocks
+    of norm at most :data:`TRANSITION_BOUND`, in the order they are applied (from the
+    end of the sample interval back to its start)."""
+    N, S, m = E.shape[:3]
+    out = []
+    for k in range(N):
+        row = []
+        for i in range(S):
+            seq, cur = [], None
+            for j in range(m - 1, -1, -1):
+                cand = E[k, i, j] if cur is None else E[k, i, j] @ cur
+                if cur is not None and np.linalg.norm(cand) > TRANSITION_BOUND:
+                    seq.append(cur)
+                    cur = E[k, i, j]
+                else:
+                    cur = cand
+            seq.append(cur)
+            row.append(seq)
+        out.append(row)
+    return out
 
 
 def _riccati_step(Psi: np.ndarray, P: np.ndarray, n: int) -> np.ndarray:
@@ -390,15 +418,17 @@ def periodic_lqr(orbit: OptimalOrbit, options: LqrOptions | None = None) -> Peri
         s_out = np.linspace(0.0, 1.0, o.samples)
         Rinv = np.linalg.inv(R)
         m = 2
-        Psi = _hamiltonian_transitions((Ac, Bc), orbit.lengths, Q, Rinv, s_out, m)
+        E = _hamiltonian_transitions((Ac, Bc), orbit.lengths, Q, Rinv, s_out, m)
         err = np.inf
         while m < o.max_substeps:
             finer = _hamiltonian_transitions((Ac, Bc), orbit.lengths, Q, Rinv, s_out, 2 * m)
-            diff = np.linalg.norm(finer - Psi, axis=(2, 3)) / np.linalg.norm(finer, axis=(2, 3))
+            pairs = finer[:, :, 0::2] @ finer[:, :, 1::2]  # the coarse substeps, refined
+            diff = np.linalg.norm(pairs - E, axis=(3, 4)) / np.linalg.norm(pairs, axis=(3, 4))
             err = float(np.max(diff)) / 63.0  # Richardson: sixth order
-            Psi, m = finer, 2 * m
+            E, m = finer, 2 * m
             if err <= o.rtol:
                 break
+        blocks = _blocks(E)
         P = Q.copy()
         P_prev0 = None
         change = np.inf
@@ -410,7 +440,10 @@ def periodic_lqr(orbit: OptimalOrbit, options: LqrOptions | None = None) -> Peri
             for k in range(N - 1, -1, -1):
                 samples[k, -1] = P
                 for i in range(o.samples - 2, -1, -1):
-                    P = _riccati_step(Psi[k, i], P, n)
+                    # block by block: a transition over a long interval of an orbit
+                    # with fast modes is too ill-conditioned to apply at once
+                    for Psi in blocks[k][i]:
+                        P = _riccati_step(Psi, P, n)
                     samples[k, i] = P
             if P_prev0 is not None:
                 change = float(np.linalg.norm(P - P_prev0) / max(np.linalg.norm(P), 1e-300))

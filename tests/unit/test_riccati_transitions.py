@@ -20,8 +20,11 @@ def test_magnus_transitions_match_an_accurate_integration():
     lengths = np.array([0.7, 1.3])
     Q, Rinv = np.diag([1.0, 2.0, 0.5]), np.diag([2.0, 0.5])
     s_out = np.linspace(0.0, 1.0, 4)
-    Psi = tvlqr._hamiltonian_transitions((Ac, Bc), lengths, Q, Rinv, s_out, 8)
-    assert Psi.shape == (N, 3, 2 * n, 2 * n)
+    E = tvlqr._hamiltonian_transitions((Ac, Bc), lengths, Q, Rinv, s_out, 8)
+    assert E.shape == (N, 3, 8, 2 * n, 2 * n)
+    Psi = E[:, :, 0]
+    for j in range(1, 8):
+        Psi = Psi @ E[:, :, j]  # over the sample interval: substep 0 applied last
 
     def H(k, s):
         A = tvlqr._polynomial_values(Ac[k : k + 1], np.array([s]), n, n)[0, 0]
