@@ -60,7 +60,7 @@ LARGE_FLAGS: tuple[str, ...] = ("-O0",)
 LARGE_INSTRUCTIONS = 12_000
 #: instruction count of a group above which it is not compiled (gcc would take more
 #: than about 30 s even at ``-O0``; 359k instructions took 57 s on a loaded machine)
-MAX_INSTRUCTIONS = 250_000
+MAX_INSTRUCTIONS = 300_000
 
 _OFF = {"0", "off", "no", "false", "interpret", "interpreter"}
 _notices: set[str] = set()

@@ -228,12 +228,18 @@ def build_kernels(
         ca.dyn_in()[:5],
         ca.dyn_out()[:4],
     )
-    group = [oracle, signals] + ([altitude] if altitude is not None else [])
-    loops = {f.name(): [2] for f in group[1:]}
+    # two objects: the integrator's right-hand side on its own, so that a large model
+    # (whose outputs alone may be too large to compile quickly) still integrates in C
+    hot = compile_group([oracle], label=f"{model.name}_{label}_rhs", finite_differences={"dae"}, force=True)
+    post = [signals] + ([altitude] if altitude is not None else [])
     built = compile_group(
-        group, label=f"{model.name}_{label}", finite_differences={"dae"}, batched=loops, force=True
+        post, label=f"{model.name}_{label}_signals", batched={f.name(): [2] for f in post}, force=True
     )
-    if not built.compiled:  # no compiler, or it failed
-        return SystemKernels(False, dae, signals, altitude)
     fns = built.functions
-    return SystemKernels(True, fns["dae"], fns["signals"], fns.get("altitude"), built.batched)
+    return SystemKernels(
+        hot.compiled or built.compiled,
+        hot.functions["dae"] if hot.compiled else dae,
+        fns["signals"],
+        fns.get("altitude"),
+        built.batched,
+    )
