@@ -13,11 +13,14 @@ large.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from .model import Model
-from .native import compilation_enabled, compile_group
+from .native import BufferedCall, compilation_enabled, compile_group
+from .quantities import quantity
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,6 +42,23 @@ class PointKernels:
     linearisation: ca.Function
     jacobian: ca.Function
     compiled: bool
+    outputs: ca.Function | None = None
+
+    def output_values(self, model: Model, y: np.ndarray, u: np.ndarray, p: np.ndarray) -> dict[str, Any]:
+        """Every output at ``(y, u)`` in SI, as :meth:`Model.evaluate_outputs` gives them
+        (one call of the stacked output function)."""
+        call = self.__dict__.get("_output_call")
+        if call is None:
+            call = BufferedCall(self.outputs, ["y", "u", "p"], ["h"])
+            self.__dict__["_output_call"] = call
+        flat = call(y=y, u=u, p=p)["h"]
+        L, T, F = model.reference_scales(p)
+        out, at = {}, 0
+        for v in model.outputs:
+            a = flat[at : at + v.size] * quantity(v.quantity).scale(L, T, F)
+            at += v.size
+            out[v.name] = a if v.size > 1 else a[0]
+        return out
 
 
 def point_kernels(model: Model, tau0: float = 0.0, compiled: bool | None = None) -> PointKernels:
@@ -64,14 +84,16 @@ def _build(model: Model, tau0: float, compiled: bool) -> PointKernels:
     residual = ca.Function("trim_residual", [y, u, p], [g], names, ["g"])
     A, B = ca.jacobian(g, y), ca.jacobian(g, u)
     lin = ca.Function("point_linearisation", [y, u, p], [A, B], names, ["A", "B"])
+    h = model.output_function(tau0, y, u, p)
+    h = ca.densify(ca.vertcat(*[ca.vec(v) for v in (h if isinstance(h, (list, tuple)) else [h])]))
+    outs = ca.Function("point_outputs", [y, u, p], [h], names, ["h"])
     if compiled:
-        group = compile_group([residual, lin], label=f"{model.name}_point", force=True)
+        group = compile_group([residual, lin, outs], label=f"{model.name}_point", force=True)
         if group.compiled:
             f = group.functions
-            return PointKernels(
-                f["trim_residual"], f["point_linearisation"], _first(f["point_linearisation"]), True
-            )
-    return PointKernels(residual, lin, _first(lin), False)
+            lin_c = f["point_linearisation"]
+            return PointKernels(f["trim_residual"], lin_c, _first(lin_c), True, f["point_outputs"])
+    return PointKernels(residual, lin, _first(lin), False, outs)
 
 
 def _first(fn: ca.Function) -> ca.Function:

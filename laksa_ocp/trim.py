@@ -340,7 +340,8 @@ def equilibrium(
     p = np.asarray(p, float)
     u = np.asarray(u, float)
     r = trim(model, p, u, guess, tau0=tau0, options=options, free_states=free_states, residuals=residuals)
-    A, B = jacobians(model, tau0, r.y, u, p, compiled=(options or TrimOptions()).compiled)
+    compiled = (options or TrimOptions()).compiled
+    A, B = jacobians(model, tau0, r.y, u, p, compiled=compiled)
     L, T, F = model.reference_scales(p)
     lam, mode_list = modes(A, model.state_names, T)
     return Equilibrium(
@@ -352,7 +353,7 @@ def equilibrium(
         iterations=r.iterations,
         eigenvalues=lam,
         modes=mode_list,
-        outputs=model.evaluate_outputs(tau0, r.y, u, p),
+        outputs=point_kernels(model, tau0, compiled).output_values(model, r.y, u, p),
         units={v.name: v.unit for v in model.outputs},
         jacobian=A,
         statespace=state_space(model, A, B),
