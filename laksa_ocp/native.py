@@ -57,7 +57,7 @@ DEFAULT_FLAGS: tuple[str, ...] = ("-O1",)
 #: flags of functions above :data:`LARGE_INSTRUCTIONS` instructions
 LARGE_FLAGS: tuple[str, ...] = ("-O0",)
 #: instruction count above which a group is compiled with :data:`LARGE_FLAGS`
-LARGE_INSTRUCTIONS = 12_000
+LARGE_INSTRUCTIONS = 20_000
 #: instruction count of a group above which it is not compiled (gcc would take more
 #: than about 30 s even at ``-O0``; 359k instructions took 57 s on a loaded machine)
 MAX_INSTRUCTIONS = 300_000

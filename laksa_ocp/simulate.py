@@ -247,16 +247,17 @@ def trajectory_from_states(
         signals[name] = Y[:, model.n_states + j] * si(q.name)
         units[name], desc[name] = q.unit, "control-law state"
     outputs_named = set(model.output_names)
+    columns = np.ascontiguousarray(table.T)  # one contiguous row per signal component
     for j, v in enumerate(model.controls):
         if v.name in outputs_named:
             continue  # the output of the same name carries it
-        signals[v.name] = table[:, j] * si(v.quantity)
+        signals[v.name] = columns[j] * si(v.quantity)
         units[v.name], desc[v.name] = v.unit, v.description
     col = model.n_controls
     for v in model.outputs:
-        a = table[:, col : col + v.size] * si(v.quantity)
+        a = columns[col : col + v.size] * si(v.quantity)
         col += v.size
-        signals[v.name] = a[:, 0] if v.size == 1 else a
+        signals[v.name] = a[0] if v.size == 1 else np.ascontiguousarray(a.T)
         units[v.name], desc[v.name] = v.unit, v.description
     return Trajectory(
         tau=np.asarray(tau),
