@@ -146,7 +146,8 @@ def run(label: str, sizes: list[int], make, unit: str) -> dict:
         "simulation": fit(sizes, [1.0 / r["rtf"] for r in rows]),
     }
     print("fitted exponents a (cost ~ size**a): " + ", ".join(f"{k} {v:.2f}" for k, v in exps.items()))
-    print("(* Jacobian interpreted: its group was too large to compile quickly)")
+    if not all(r["jac_compiled"] for r in rows):
+        print("(* Jacobian interpreted: its group was too large to compile quickly)")
     return {"sizes": sizes, "rows": rows, "exponents": exps}
 
 
