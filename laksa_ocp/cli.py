@@ -1,4 +1,4 @@
-"""Command line: ``laksa-ocp {list,info,trim,stability,simulate,periodic,optimize,floquet,report}``.
+"""Command line: ``laksa-ocp {list,info,trim,stability,simulate,periodic,optimize,floquet,report,branch}``.
 
 Examples::
 
@@ -8,6 +8,7 @@ Examples::
     laksa-ocp simulate kite_surf/optimal_steering --law results/steering --feedback lqr --periods 10
     laksa-ocp floquet results/steering
     laksa-ocp report results/pull_up --animate
+    laksa-ocp branch kite_surf --param environment.wind_speed=3:15 --csv wind.csv
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import checks
+from .cli_branch import add_branch_parser
 from .cli_law import add_floquet_parser, add_law_arguments
 from .cli_report import add_report_arguments, add_report_parser, write_run_outputs
 from .exceptions import ConvergenceError, LaksaError, SimulationError
@@ -404,6 +406,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_report_arguments(p)
     p.set_defaults(func=cmd_optimize)
     add_report_parser(sub)
+    add_branch_parser(sub)
     return parser
 
 

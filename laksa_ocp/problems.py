@@ -31,6 +31,7 @@ Format (every key is checked; unknown keys are errors)::
     [expected]                    reference numbers for the regression tests
     [ocp]                         an optimal-control problem, see laksa_ocp.ocp.problem_setup
     [periodic_orbit]              periodic-orbit shooting, see laksa_ocp.periodic.read_periodic_settings
+    [branch]                      an equilibrium branch, see laksa_ocp.branch_setup
 """
 
 from __future__ import annotations
@@ -44,7 +45,10 @@ from typing import Any
 import numpy as np
 
 from . import checks
+from .branch_results import Branch
+from .branch_setup import BranchSettings, problem_branch, read_branch
 from .checks import ArgumentError, structure_limits
+from .continuation import BranchOptions
 from .control_laws import ConstantControls, ControlLaw
 from .dynamics import MODELS, build_model, parameter_format
 from .exceptions import ProblemError
@@ -72,6 +76,7 @@ SECTIONS = (
     "expected",
     "ocp",
     "periodic_orbit",
+    "branch",
 )
 
 
@@ -99,6 +104,7 @@ class Problem:
     plots: list[Panel] = field(default_factory=list)
     ocp: OcpSetup | None = None
     periodic: PeriodicSettings | None = None
+    branch_settings: BranchSettings | None = None
 
     @property
     def p(self) -> np.ndarray:
@@ -248,6 +254,24 @@ class Problem:
         return problem_periodic_orbit(
             self, guess=guess, period=period, free_period=free_period, with_trajectory=with_trajectory
         )
+
+    def branch(
+        self,
+        parameter: str | None = None,
+        start: float | None = None,
+        stop: float | None = None,
+        *,
+        options: BranchOptions | None = None,
+        guess: np.ndarray | None = None,
+    ) -> Branch:
+        """Branch of equilibria in ``parameter`` from ``start`` to ``stop`` (SI) through
+        the problem's own equilibrium, with eigenvalues, folds and Hopf points.
+
+        ``parameter`` is a parameter (``"environment.wind_speed"``), a control
+        (``"power_ratio"``) or ``"homotopy"``; the defaults come from the ``[branch]``
+        section (see :func:`laksa_ocp.branch_setup.problem_branch`).
+        """
+        return problem_branch(self, parameter, start, stop, options=options, guess=guess)
 
     def initial_state(self) -> np.ndarray:
         """Closed-loop initial state (LAKSA order and scaling)."""
@@ -498,6 +522,7 @@ def load_problem(name_or_path: str | Path) -> Problem:
     expected = root.get("expected", dict, {})
     ocp = read_ocp(root.sub("ocp"), model, T) if "ocp" in data else None
     periodic = read_periodic_settings(root.sub("periodic_orbit"), T) if "periodic_orbit" in data else None
+    branch = read_branch(root.sub("branch"), model) if "branch" in data else None
     problem_name = name if _resolve(name) and not Path(name).suffix else path.stem
     return Problem(
         name=problem_name,
@@ -516,4 +541,5 @@ def load_problem(name_or_path: str | Path) -> Problem:
         plots=plots,
         ocp=ocp,
         periodic=periodic,
+        branch_settings=branch,
     )
