@@ -1,7 +1,8 @@
 """Equilibrium branches as results: table (CSV/JSON, SI units in the headers), physical
 checks, plots with stable and unstable parts and the bifurcations marked.
 
-Table columns, in order: ``point`` (``regular``, ``fold``, ``hopf``, ``branch_point``),
+Table columns, in order: ``point`` (``regular``, ``fold``, ``hopf``, ``branch_point``,
+``corner``),
 the continuation parameter with its unit (``environment.wind_speed [m/s]``), the
 abscissa when one is defined, every state in SI (``gamma [rad]``), the outputs (vector
 components as ``position_G[2] [m]``), the leading eigenvalues in SI (``eig1_re [1/s]``,
@@ -29,6 +30,9 @@ import numpy as np
 
 #: a tension below ``-TENSION_TOL * force_scale`` is compression
 TENSION_TOL = 1e-9
+
+#: plot marker of each bifurcation kind
+MARKERS = (("fold", "o"), ("hopf", "s"), ("branch_point", "^"), ("corner", "D"))
 
 _COMPONENT = re.compile(r"^(?P<name>.+)\[(?P<index>\d+)\]$")
 
@@ -68,7 +72,8 @@ class Bifurcation:
     Attributes
     ----------
     kind
-        ``"fold"``, ``"hopf"`` or ``"branch_point"``.
+        ``"fold"``, ``"hopf"``, ``"branch_point"`` or ``"corner"`` (the parameter turns
+        back across a switch of the model, without a zero eigenvalue).
     value
         Parameter value (SI).
     y
@@ -126,6 +131,8 @@ class Bifurcation:
                 f"Hopf at {where}: frequency {self.frequency:.6g} rad/s (period {self.period:.5g} s), "
                 f"eigenvalue {self.eigenvalue_si.real:+.2e}{self.eigenvalue_si.imag:+.6g}j 1/s{tag}"
             )
+        if self.kind == "corner":
+            return f"corner (non-smooth turning point) at {where}{tag}"
         name = "fold" if self.kind == "fold" else "branch point"
         return f"{name} at {where}: eigenvalue {self.eigenvalue_si.real:+.2e} 1/s{tag}"
 
@@ -371,7 +378,7 @@ class Branch:
         """Draw ``panel`` on ``ax`` (a new figure when ``None``); returns the axes.
 
         Solid: stable; dashed: unstable; grey dotted: physically impossible. Markers:
-        fold (circle), Hopf (square), branch point (triangle).
+        fold (circle), Hopf (square), branch point (triangle), corner (diamond).
         """
         import matplotlib
 
@@ -398,7 +405,7 @@ class Branch:
                 lab = f"{spec} ({what})" if s not in used else None
                 used.add(s)
                 ax.plot(x[i0 : i1 + 1], y[i0 : i1 + 1], ls, color=c or colour, label=lab)
-            for kind, marker in (("fold", "o"), ("hopf", "s"), ("branch_point", "^")):
+            for kind, marker in MARKERS:
                 idx = [b.index for b in self.bifurcations if b.kind == kind and b.index >= 0]
                 if idx:
                     lab = kind.replace("_", " ") if k == 0 else None
@@ -417,7 +424,7 @@ class Branch:
         for j in range(min(count, E.shape[1])):
             ax.plot(x, E[:, j], "-", lw=1.2, label=f"Re eig{j + 1}")
         ax.axhline(0.0, color="k", lw=0.8)
-        for kind, marker in (("fold", "o"), ("hopf", "s"), ("branch_point", "^")):
+        for kind, marker in MARKERS:
             pts = [
                 (x[b.index], b.eigenvalue_si.real)
                 for b in self.bifurcations

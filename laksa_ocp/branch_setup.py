@@ -177,7 +177,7 @@ def read_branch(r: Reader, model: Model) -> BranchSettings:
     stop = _value(r, "stop", spec, 1.0 if homotopy else ...)
     if start == stop:
         raise ProblemError("start and stop must differ", file=r.file, key=r.key("stop"))
-    n_eig = int(r.number("n_eigenvalues", 4, minimum=0))
+    n_eig = int(r.number("n_eigenvalues", min(4, model.n_states), minimum=0))
     if n_eig > model.n_states:
         raise ProblemError(f"at most {model.n_states} eigenvalues", file=r.file, key=r.key("n_eigenvalues"))
     outputs = None

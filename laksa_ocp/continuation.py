@@ -30,7 +30,13 @@ Algorithm (Keller's pseudo-arclength method):
   - **fold**: the tangent's parameter component changes sign;
   - **Hopf**: a complex pair crosses the imaginary axis (its real part changes sign);
   - **branch point**: a real eigenvalue crosses zero without a fold (branch switching
-    is not attempted).
+    is not attempted);
+  - **corner**: the parameter turns back without a zero eigenvalue, across a switch of
+    the model (stall clamp, slack rule...) where the equations are not smooth.
+
+  A refined Hopf or branch point whose critical eigenvalue is not on the imaginary axis
+  (the sign change was a jump of the eigenvalue tracking or a switch of the model) is
+  discarded and counted in ``stats["discarded_detections"]``.
 
 The residual and its extended Jacobian are one CasADi function of
 ``(y, lam, p0, dp, u0, du)``, compiled to C once per model structure (see
@@ -98,7 +104,14 @@ class BranchOptions:
     refine_tol
         Tolerance of the refinement, in scaled arclength.
     imag_tol
-        Eigenvalues with ``|Im| <= imag_tol`` (dimensionless) count as real.
+        Eigenvalues with ``|Im| <= imag_tol max(1, |lambda|_max)`` count as real (the
+        round-off of a nearly defective pair of real eigenvalues is about
+        ``sqrt(eps) |A|``).
+    crossing_tol
+        A refined Hopf point is kept only if its critical eigenvalue has
+        ``|Re| <= crossing_tol max(1, |lambda|)`` (otherwise the sign change was a jump
+        of the eigenvalue tracking, not a crossing); likewise a refined fold or branch
+        point needs a real eigenvalue that small.
     compile
         Compile the residual and Jacobian kernel to C (cached on disk).
     tau0
@@ -118,7 +131,8 @@ class BranchOptions:
     detect: tuple[str, ...] = ("fold", "hopf", "branch_point")
     refine: bool = True
     refine_tol: float = 1e-12
-    imag_tol: float = 1e-8
+    imag_tol: float = 1e-6
+    crossing_tol: float = 1e-6
     compile: bool = True
     tau0: float = 0.0
 
@@ -136,6 +150,7 @@ class BranchOptions:
             ("max_angle", 0 < self.max_angle < 90),
             ("refine_tol", self.refine_tol > 0),
             ("imag_tol", self.imag_tol >= 0),
+            ("crossing_tol", self.crossing_tol > 0),
         ]
         for name, ok in checks:
             if not ok:
@@ -330,6 +345,7 @@ class _Run:
     message: str = ""
     rejected: int = 0
     corrector_iterations: int = 0
+    discarded: int = 0
 
 
 class Continuation:
@@ -380,8 +396,8 @@ class Continuation:
         for it in range(o.max_corrector_iterations + 1):
             g, J = self.evaluate(x)
             r = float(np.max(np.abs(g))) if g.size else 0.0
-            if not math.isfinite(r):
-                raise ConvergenceError("non-finite residual in the corrector", last_iterate=x)
+            if not (math.isfinite(r) and np.all(np.isfinite(J))):
+                raise ConvergenceError("non-finite residual or Jacobian in the corrector", last_iterate=x)
             if r <= o.tol:
                 return x, it, J
             if it == o.max_corrector_iterations or (it >= 2 and r > 2.0 * prev):
@@ -524,7 +540,20 @@ class Continuation:
                 found.append(self._locate(a, b, h, "branch_point", None))
         index = len(run.points)
         for bif in sorted(found, key=lambda f: f.arclength):
+            if not self._confirmed(bif):
+                if bif.kind != "fold":
+                    run.discarded += 1
+                    continue
+                bif.kind = "corner"  # the parameter turns back without a zero eigenvalue
             run.events.append((index, bif))
+
+    def _confirmed(self, bif: Bifurcation) -> bool:
+        """Whether a refined point has its critical eigenvalue on the imaginary axis
+        (Hopf) or at zero (fold, branch point)."""
+        ev = bif.eigenvalue
+        if bif.kind == "hopf":
+            return abs(ev.real) <= self.o.crossing_tol * max(1.0, abs(ev))
+        return abs(ev) <= self.o.crossing_tol * max(1.0, float(np.max(np.abs(bif.eigenvalues))))
 
     def _trial(
         self, a: _Point, b: _Point, h: float | None
@@ -548,6 +577,17 @@ class Continuation:
         return at_line
 
     def _locate(self, a: _Point, b: _Point, h: float | None, kind: str, pair) -> Bifurcation:
+        """Refine a bifurcation between ``a`` and ``b``; when even the interpolated point
+        cannot be corrected, report it at the nearer end point (not refined)."""
+        try:
+            return self._refine(a, b, h, kind, pair)
+        except (ConvergenceError, np.linalg.LinAlgError):
+            f = 1.0 if kind == "hopf" else 0.0
+            end = b if f else a
+            step = h if h is not None else float(np.linalg.norm(b.x - a.x))
+            return self._bifurcation(kind, end.x, self.evaluate(end.x)[1], pair, f, False, f * step)
+
+    def _refine(self, a: _Point, b: _Point, h: float | None, kind: str, pair) -> Bifurcation:
         """Refine a bifurcation between ``a`` and ``b`` (Brent's method on the step)."""
         o = self.o
         at = self._trial(a, b, h)
@@ -574,11 +614,11 @@ class Continuation:
         if not refined:  # linear interpolation of the test function between a and b
             pa, pb = psi(0.0), psi(1.0)
             f_star = pa / (pa - pb) if pa != pb else 0.5
-            try:
-                x, J = state(f_star)
-            except (ConvergenceError, np.linalg.LinAlgError):
-                x = a.x + f_star * (b.x - a.x)
-                J = self.evaluate(x)[1]
+            x, J = state(f_star)
+        return self._bifurcation(kind, x, J, pair, f_star, refined, f_star * step)
+
+    def _bifurcation(self, kind, x, J, pair, f_star, refined, arclength) -> Bifurcation:
+        """The :class:`Bifurcation` of ``kind`` at ``x`` (Jacobian ``J``)."""
         A = J[:, : self.n]
         lam_all, vecs = np.linalg.eig(A)
         if kind == "hopf":
@@ -598,26 +638,29 @@ class Continuation:
             eigenvector=vec,
             eigenvalues=sorted_eigenvalues(A),
             refined=refined,
-            arclength=f_star * step,
+            arclength=arclength,
         )
+
+
+def _imag_threshold(eig: np.ndarray, imag_tol: float) -> float:
+    return imag_tol * max(1.0, float(np.max(np.abs(eig)))) if eig.size else imag_tol
 
 
 def _real_sign(eig: np.ndarray, imag_tol: float) -> int:
     """Sign of ``det A`` from its eigenvalues (complex pairs count positive)."""
-    real = eig[np.abs(eig.imag) <= imag_tol].real
+    real = eig[np.abs(eig.imag) <= _imag_threshold(eig, imag_tol)].real
     return int(np.prod(np.sign(real))) if real.size else 1
 
 
 def _crossing_pairs(ea: np.ndarray, eb: np.ndarray, imag_tol: float) -> list[tuple[complex, complex]]:
-    """Complex eigenvalues (upper half-plane) of ``eb`` whose nearest one in ``ea`` had a
-    real part of the other sign: the pairs that crossed the imaginary axis."""
-    ca_ = ea[ea.imag > imag_tol]
+    """Complex eigenvalues (upper half-plane) of ``eb`` whose nearest eigenvalue of ``ea``
+    is complex too, with a real part of the other sign: the pairs that crossed the
+    imaginary axis (a pair born from two real eigenvalues is not one)."""
     out = []
-    for lb in eb[eb.imag > imag_tol]:
-        if ca_.size == 0:
-            break
-        la = ca_[np.argmin(np.abs(ca_ - lb))]
-        if np.sign(la.real) != np.sign(lb.real) and la.real != 0 and lb.real != 0:
+    ta, tb = _imag_threshold(ea, imag_tol), _imag_threshold(eb, imag_tol)
+    for lb in eb[eb.imag > tb]:
+        la = ea[np.argmin(np.abs(ea - lb))]
+        if la.imag > ta and la.real * lb.real < 0:
             out.append((complex(la), complex(lb)))
     return out
 
@@ -630,11 +673,11 @@ def _test_function(kind, J, border, f, pair, imag_tol, cont: Continuation) -> fl
     lam = np.linalg.eigvals(J[:, : cont.n])
     if kind == "hopf":
         target = pair[0] + f * (pair[1] - pair[0])
-        upper = lam[lam.imag > imag_tol]
+        upper = lam[lam.imag > _imag_threshold(lam, imag_tol)]
         if upper.size == 0:
             return float(target.real)
         return float(upper[np.argmin(np.abs(upper - target))].real)
-    real = lam[np.abs(lam.imag) <= imag_tol].real
+    real = lam[np.abs(lam.imag) <= _imag_threshold(lam, imag_tol)].real
     if real.size == 0:
         return 1.0
     return float(np.prod(np.sign(real)) * np.min(np.abs(real)))
@@ -733,7 +776,7 @@ def _reverse(run: _Run) -> _Run:
     n = len(run.points)
     pts = [_Point(p.x, -p.tangent, p.eig, p.iterations, p.kind) for p in reversed(run.points)]
     events = [(n - i, bif) for i, bif in reversed(run.events)]
-    return _Run(pts, events, run.status, run.message, run.rejected, run.corrector_iterations)
+    return _Run(pts, events, run.status, run.message, run.rejected, run.corrector_iterations, run.discarded)
 
 
 def _assemble(
@@ -802,6 +845,7 @@ def _assemble(
             "points": len(rows),
             "rejected_steps": sum(r.rejected for r in runs),
             "corrector_iterations": sum(r.corrector_iterations for r in runs),
+            "discarded_detections": sum(r.discarded for r in runs),
         },
         meta={"model": model.name},
     )
