@@ -46,10 +46,13 @@ parameter, control and problem of that model.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -320,6 +323,43 @@ def cached_kernel(model: Model, tau0: float, compile: bool) -> ca.Function:
             fn = compile_function(fn)
         _KERNELS[key] = fn
     return _KERNELS[key]
+
+
+def _numpy_openblas() -> tuple[Callable, Callable] | None:
+    """``(get, set)`` of the thread count of the OpenBLAS bundled with NumPy, if found."""
+    folder = Path(np.__file__).parent.parent / "numpy.libs"
+    names = [("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_")]
+    names += [("openblas_get_num_threads", "openblas_set_num_threads")]
+    for lib in sorted(folder.glob("*openblas*.so*")):
+        try:
+            handle = ctypes.CDLL(str(lib))
+        except OSError:
+            continue
+        for get, put in names:
+            if hasattr(handle, get) and hasattr(handle, put):
+                return getattr(handle, get), getattr(handle, put)
+    return None
+
+
+@contextmanager
+def single_threaded_blas() -> Iterator[None]:
+    """Run NumPy's linear algebra on one thread inside the block.
+
+    The continuation solves and diagonalises many small dense matrices (10 to 120
+    rows); OpenBLAS's threads do not speed those up, and on a loaded machine their
+    spinning made a 109-row solve 400 times slower (48 ms instead of 0.11 ms CPU).
+    """
+    blas = _numpy_openblas()
+    if blas is None:
+        yield
+        return
+    get, put = blas
+    before = int(get())
+    put(1)
+    try:
+        yield
+    finally:
+        put(before)
 
 
 def sorted_eigenvalues(A: np.ndarray) -> np.ndarray:
@@ -729,7 +769,11 @@ def continue_equilibria(
         If no equilibrium is found at ``origin`` from ``y0``, or the branch through it
         never reaches ``start``.
     """
-    o = options or BranchOptions()
+    with single_threaded_blas():
+        return _continue(model, path, start, stop, y0, origin, options or BranchOptions(), meta)
+
+
+def _continue(model, path, start, stop, y0, origin, o: BranchOptions, meta) -> Branch:
     if start == stop:
         raise ValueError("start and stop must differ")
     origin = start if origin is None else float(origin)
