@@ -11,9 +11,10 @@ and writes the table (``branch.csv``, ``branch.json``) and plots to ``DIR``.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
-from .exceptions import LaksaError
+from .exceptions import ConvergenceError, LaksaError
 
 
 def parse_param(text: str) -> tuple[str, float, float]:
@@ -66,6 +67,9 @@ def cmd_branch(args: argparse.Namespace) -> int:
         branch = prob.branch(key, start, stop)
     except (KeyError, ValueError) as exc:
         raise LaksaError(str(exc).strip("\"'")) from None
+    except ConvergenceError as exc:
+        print(f"error: no branch: {exc}", file=sys.stderr)
+        return 3
     print(f"Problem {prob.name} (model {prob.model.name})")
     print(branch.summary())
     settings = prob.branch_settings
