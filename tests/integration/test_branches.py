@@ -208,3 +208,22 @@ def test_kite_acrobat_fold_loses_the_solution_beyond_it():
     spread = max(np.max(np.abs(a - c)) for a in before for c in before)
     assert spread > 1e-3  # two distinct equilibria
     assert not solutions(f.value - d)
+
+
+@pytest.mark.parametrize(
+    "count", [pytest.param(4, id="four"), pytest.param(0, id="all", marks=pytest.mark.slow)]
+)
+def test_kite_elastic_train_branch_points_are_equilibria(count):
+    """The two-kite train's points against LAKSA's procedure (symmetric stage, then the
+    full Newton) from the model's guess at the same wind speed: ``count`` points spread
+    along the branch (0: all of them)."""
+    prob, b = _branch("kite_elastic/branch_wind_speed")
+    assert b.status == "completed" and b.eigenvalues.shape == (len(b), 108)
+    points = _regular(b)
+    if count:
+        points = [points[int(k)] for k in np.linspace(0, len(points) - 1, count)]
+    worst = 0.0
+    for i in points:
+        p, _ = _at(prob, b, i)
+        worst = max(worst, float(np.max(np.abs(p.equilibrium().y - b.y[i]))))
+    assert worst < AGREEMENT
