@@ -386,6 +386,7 @@ class _Run:
     rejected: int = 0
     corrector_iterations: int = 0
     discarded: int = 0
+    reversed: bool = False
 
 
 class Continuation:
@@ -748,9 +749,9 @@ def continue_equilibria(
     y0
         An equilibrium (or a close guess) at ``lam = origin``.
     origin
-        Value of ``lam`` at ``y0`` (default ``start``). Inside the range, the branch is
-        continued from it to both ends and joined; outside, it is first continued (not
-        recorded) to ``start``.
+        Value of ``lam`` at ``y0`` (default ``start``). Inside the range (or at
+        ``stop``), the branch is continued from it to both ends and joined; outside, it
+        is first continued (not recorded) to ``start``.
     options
         Settings.
     meta
@@ -791,7 +792,9 @@ def _continue(model, path, start, stop, y0, origin, o: BranchOptions, meta) -> B
             last_iterate=getattr(exc, "last_iterate", None),
         ) from None
     runs: list[_Run]
-    if lo < so < hi:
+    if so == s1:  # at the stop: continue back to the start and reverse
+        runs = [_reverse(cont.run(first, -toward, (lo, hi)))]
+    elif lo < so < hi:
         back = cont.run(first, -toward, (lo, hi))
         first_fwd = _Point(first.x.copy(), first.tangent.copy(), first.eig, first.iterations)
         fwd = cont.run(first_fwd, toward, (lo, hi))
@@ -820,7 +823,7 @@ def _reverse(run: _Run) -> _Run:
     n = len(run.points)
     pts = [_Point(p.x, -p.tangent, p.eig, p.iterations, p.kind) for p in reversed(run.points)]
     events = [(n - i, bif) for i, bif in reversed(run.events)]
-    return _Run(pts, events, run.status, run.message, run.rejected, run.corrector_iterations, run.discarded)
+    return _Run(pts, events, run.status, run.message, run.rejected, run.corrector_iterations, run.discarded, True)
 
 
 def _assemble(
@@ -863,6 +866,8 @@ def _assemble(
     last = runs[-1]
     status = last.status
     message = last.message
+    if len(runs) == 1 and runs[0].reversed and status == "completed":
+        message = f"{message} (continued from the stop)"
     if len(runs) == 2 and runs[0].status != "completed":
         status, message = (
             runs[0].status,
