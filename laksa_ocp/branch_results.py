@@ -341,9 +341,9 @@ class Branch:
         }
 
     def to_json(self, path: str | Path) -> Path:
-        """Write :meth:`as_dict` as JSON."""
+        """Write :meth:`as_dict` as JSON (a non-finite number is written ``null``)."""
         path = Path(path)
-        path.write_text(json.dumps(self.as_dict(), indent=1, allow_nan=False, default=_plain))
+        path.write_text(json.dumps(_finite(self.as_dict()), indent=1, allow_nan=False, default=_plain))
         return path
 
     def summary(self) -> str:
@@ -492,6 +492,17 @@ def _runs(style: np.ndarray) -> list[tuple[int, int, int]]:
             out.append((i0, min(i, len(style) - 1), int(style[i0])))
             i0 = i
     return out
+
+
+def _finite(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by ``None`` (valid JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
 
 
 def _plain(obj: Any) -> Any:

@@ -265,48 +265,44 @@ def value_of(path: BranchPath, model: Model, p: np.ndarray, u: np.ndarray) -> fl
     return float(control_si(model, u, p)[k])
 
 
+def _path_symbols(model: Model):
+    """Symbolic inputs ``(y, lam, p0, dp, u0, du)`` of a :class:`BranchPath`, the
+    parameters ``p(lam)``, the dimensionless controls ``u(lam)`` and the scales
+    ``(L, T, F)`` of ``p(lam)``."""
+    n, nu, n_p = model.n_states, model.n_controls, model.n_parameters
+    y = ca.SX.sym("y", n)
+    lam = ca.SX.sym("lam")
+    p0, dp = ca.SX.sym("p0", n_p), ca.SX.sym("dp", n_p)
+    u0, du = ca.SX.sym("u0", nu), ca.SX.sym("du", nu)
+    p = p0 + lam * dp
+    L, T, F = model.scales(p)
+    scale = ca.vertcat(*[quantity(c.quantity).scale(L, T, F) for c in model.controls])
+    return [y, lam, p0, dp, u0, du], p, (u0 + lam * du) / scale, (L, T, F)
+
+
 def branch_kernel(model: Model, tau0: float = 0.0) -> ca.Function:
     """``Function(y, lam, p0, dp, u0, du) -> (g, [g_y g_lam])`` of a :class:`BranchPath`.
 
     ``g`` is ``dy/dtau`` (dimensionless) with ``p = p0 + lam dp`` and the controls
     ``(u0 + lam du)`` in SI turned dimensionless with the scales of ``p``.
     """
-    n, nu, n_p = model.n_states, model.n_controls, model.n_parameters
-    y = ca.SX.sym("y", n)
-    lam = ca.SX.sym("lam")
-    p0, dp = ca.SX.sym("p0", n_p), ca.SX.sym("dp", n_p)
-    u0, du = ca.SX.sym("u0", nu), ca.SX.sym("du", nu)
-    p = p0 + lam * dp
-    L, T, F = model.scales(p)
-    scale = ca.vertcat(*[quantity(c.quantity).scale(L, T, F) for c in model.controls])
-    u = (u0 + lam * du) / scale
+    inputs, p, u, _ = _path_symbols(model)
+    y, lam = inputs[0], inputs[1]
     g = model.ode(tau0, y, u, p)
     jac = ca.jacobian(g, ca.vertcat(y, lam))
-    return ca.Function(
-        f"branch_{model.name}",
-        [y, lam, p0, dp, u0, du],
-        [g, jac],
-        ["y", "lam", "p0", "dp", "u0", "du"],
-        ["g", "jac"],
-    )
+    names = ["y", "lam", "p0", "dp", "u0", "du"]
+    return ca.Function(f"branch_{model.name}", inputs, [g, jac], names, ["g", "jac"])
 
 
 def branch_outputs(model: Model, tau0: float = 0.0) -> ca.Function:
     """``Function(y, lam, p0, dp, u0, du) -> (outputs in SI..., state SI factors, (L, T, F))``
     on the same path as :func:`branch_kernel` (mapped over all points of a branch)."""
-    n, nu, n_p = model.n_states, model.n_controls, model.n_parameters
-    y = ca.SX.sym("y", n)
-    lam = ca.SX.sym("lam")
-    p0, dp = ca.SX.sym("p0", n_p), ca.SX.sym("dp", n_p)
-    u0, du = ca.SX.sym("u0", nu), ca.SX.sym("du", nu)
-    p = p0 + lam * dp
-    L, T, F = model.scales(p)
-    scale = ca.vertcat(*[quantity(c.quantity).scale(L, T, F) for c in model.controls])
-    outs = model.output_function(tau0, y, (u0 + lam * du) / scale, p)
+    inputs, p, u, (L, T, F) = _path_symbols(model)
+    outs = model.output_function(tau0, inputs[0], u, p)
     outs = outs if isinstance(outs, (list, tuple)) else [outs]
     si = [ca.vec(o) * quantity(v.quantity).scale(L, T, F) for o, v in zip(outs, model.outputs, strict=True)]
     factors = ca.vertcat(*[quantity(v.quantity).scale(L, T, F) for v in model.states])
-    return ca.Function("branch_outputs", [y, lam, p0, dp, u0, du], [*si, factors, ca.vertcat(L, T, F)])
+    return ca.Function("branch_outputs", inputs, [*si, factors, ca.vertcat(L, T, F)])
 
 
 _KERNELS: dict[tuple[int, float, bool], ca.Function] = {}
@@ -823,7 +819,9 @@ def _reverse(run: _Run) -> _Run:
     n = len(run.points)
     pts = [_Point(p.x, -p.tangent, p.eig, p.iterations, p.kind) for p in reversed(run.points)]
     events = [(n - i, bif) for i, bif in reversed(run.events)]
-    return _Run(pts, events, run.status, run.message, run.rejected, run.corrector_iterations, run.discarded, True)
+    return _Run(
+        pts, events, run.status, run.message, run.rejected, run.corrector_iterations, run.discarded, True
+    )
 
 
 def _assemble(
