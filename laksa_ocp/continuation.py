@@ -305,20 +305,26 @@ def branch_outputs(model: Model, tau0: float = 0.0) -> ca.Function:
     return ca.Function("branch_outputs", inputs, [*si, factors, ca.vertcat(L, T, F)])
 
 
-_KERNELS: dict[tuple[int, float, bool], ca.Function] = {}
+#: kernels by (model id, what, tau0, compiled); each entry keeps its model alive, so an
+#: id is never reused by another model while its kernel is cached
+_KERNELS: dict[tuple[int, str, float, bool], tuple[Model, ca.Function]] = {}
 
 
-def cached_kernel(model: Model, tau0: float, compile: bool) -> ca.Function:
-    """:func:`branch_kernel`, built (and compiled) once per model object."""
-    key = (id(model), float(tau0), bool(compile))
+def cached_kernel(model: Model, tau0: float, compile: bool, what: str = "residual") -> ca.Function:
+    """:func:`branch_kernel` (``what = "residual"``) or :func:`branch_outputs`
+    (``"outputs"``, never compiled), built (and compiled) once per model object."""
+    key = (id(model), what, float(tau0), bool(compile))
     if key not in _KERNELS:
-        fn = branch_kernel(model, tau0)
-        if compile:
-            from .ocp.native import compile_function
+        if what == "outputs":
+            fn = branch_outputs(model, tau0)
+        else:
+            fn = branch_kernel(model, tau0)
+            if compile:
+                from .ocp.native import compile_function
 
-            fn = compile_function(fn)
-        _KERNELS[key] = fn
-    return _KERNELS[key]
+                fn = compile_function(fn)
+        _KERNELS[key] = (model, fn)
+    return _KERNELS[key][1]
 
 
 def _numpy_openblas() -> tuple[Callable, Callable] | None:
@@ -531,7 +537,7 @@ class Continuation:
                         run.status, run.message = "completed", f"reached {where}"
                     else:
                         run.status = "turned_back"
-                        run.message = f"turned back (a fold) and left the range at {where}"
+                        run.message = f"turned back (at a fold or corner) and left the range at {where}"
                     return run
                 h *= 0.5
                 run.rejected += 1
@@ -850,7 +856,7 @@ def _assemble(
     kinds = [r[2] for r in rows]
     N = len(rows)
     P = path
-    vals = branch_outputs(model, o.tau0).map(N)(Y.T, lam[None, :], P.p0, P.dp, P.u0, P.du)
+    vals = cached_kernel(model, o.tau0, False, "outputs").map(N)(Y.T, lam[None, :], P.p0, P.dp, P.u0, P.du)
     vals = [np.asarray(v) for v in vals]
     outputs = {}
     for v, arr in zip(model.outputs, vals, strict=False):
