@@ -46,15 +46,9 @@ from typing import Any
 
 import numpy as np
 
+from .branch_path import HOMOTOPY, homotopy_path, parameter_path, value_of
 from .branch_results import Abscissa, Branch, BranchPanel
-from .continuation import (
-    HOMOTOPY,
-    BranchOptions,
-    continue_equilibria,
-    homotopy_path,
-    parameter_path,
-    value_of,
-)
+from .continuation import BranchOptions, continue_equilibria
 from .exceptions import ProblemError
 from .model import Model
 from .parameters import ParameterSpec, parse_quantity

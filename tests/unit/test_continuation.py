@@ -13,9 +13,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from laksa_ocp.branch_path import homotopy_path, parameter_path
 from laksa_ocp.branch_results import BranchPanel
 from laksa_ocp.branch_setup import read_branch
-from laksa_ocp.continuation import BranchOptions, continue_equilibria, homotopy_path, parameter_path
+from laksa_ocp.continuation import BranchOptions, continue_equilibria
 from laksa_ocp.exceptions import ConvergenceError, ParameterError
 from laksa_ocp.model import Model, Variable
 from laksa_ocp.parameters import ParameterSpec
