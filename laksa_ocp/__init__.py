@@ -6,8 +6,11 @@ Typical use::
     prob = lk.load_problem("kite_surf/pull_up")
     eq = prob.equilibrium()
     traj = prob.simulate()
+    branch = prob.branch("environment.wind_speed", 3.0, 15.0)
 """
 
+from .branch_results import Bifurcation, Branch
+from .continuation import BranchOptions, continue_equilibria
 from .control_laws import ConstantControls, OpenLoop, RatePID, Sinusoid, TanhRamp
 from .dynamics import MODELS, build_model
 from .exceptions import (
@@ -37,6 +40,9 @@ from .trim import TrimOptions, equilibrium, trim
 __version__ = "0.1.0"
 
 __all__ = [
+    "Bifurcation",
+    "Branch",
+    "BranchOptions",
     "ConstantControls",
     "ConvergenceError",
     "Equilibrium",
@@ -63,6 +69,7 @@ __all__ = [
     "TrimOptions",
     "Variable",
     "build_model",
+    "continue_equilibria",
     "equilibrium",
     "find_periodic_orbit",
     "floquet_multipliers",
