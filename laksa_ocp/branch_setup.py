@@ -39,7 +39,6 @@ start set.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -150,8 +149,8 @@ def _options(r: Reader) -> BranchOptions:
 
 def _overrides(r: Reader, specs: Mapping[str, ParameterSpec], what: str) -> dict[str, float]:
     out = {}
-    for k, entry in r.data.items():
-        r.used.add(k)
+    for k in r.data:
+        entry = r.get(k, dict)
         if k not in specs:
             raise ProblemError(f"unknown {what}; allowed: {', '.join(specs)}", file=r.file, key=r.key(k))
         spec = dataclasses.replace(specs[k], name=r.key(k))
@@ -214,15 +213,16 @@ def read_branch(r: Reader, model: Model) -> BranchSettings:
 
 
 def _abscissa(r: Reader, model: Model) -> Abscissa:
-    terms = r.get("terms", dict)
-    for k, c in terms.items():
+    tr = r.sub("terms")
+    terms = {}
+    for k in tr.data:
         if k not in model.output_names or model.output(k).size != 1:
-            raise ProblemError(f"'{k}' is not a scalar output of the model", file=r.file, key=r.key("terms"))
-        if isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c):
-            raise ProblemError(f"coefficient of '{k}' must be a number", file=r.file, key=r.key("terms"))
+            raise ProblemError("not a scalar output of the model", file=r.file, key=tr.key(k))
+        terms[k] = tr.number(k)
+    tr.finish()
     if not terms:
         raise ProblemError("expected at least one output", file=r.file, key=r.key("terms"))
-    a = Abscissa(r.get("name", str), r.get("unit", str), {k: float(c) for k, c in terms.items()})
+    a = Abscissa(r.get("name", str), r.get("unit", str), terms)
     r.finish()
     return a
 

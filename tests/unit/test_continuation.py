@@ -241,7 +241,7 @@ def test_branch_reader_values_units_and_errors():
                 "stop": 1.0,
                 "abscissa": {"name": "a", "unit": "m", "terms": {"x": 1}},
             },
-            "branch.abscissa.terms",
+            "branch.abscissa.terms.x",
         ),
     ]
     for table, key in bad:
