@@ -136,9 +136,11 @@ def _oscillation(tau, x):
 def test_kite_flex_hopf_confirmed_by_simulation():
     """Below the Hopf wind speed the equilibrium's oscillation grows, above it decays,
     at the predicted frequency. Simulated 3 % on either side from the equilibrium
-    displaced by 1e-4 along the critical eigenvector (real part): the linear rates there
-    are a few 1e-3 1/s, so ten periods change the amplitude by 5 to 20 %, far above the
-    integrator error (rtol 1e-10)."""
+    displaced by 1e-4 along the critical eigenvector (real part): the pair's real parts
+    there are about -0.017 and +0.016 1/s, so ten periods (80 s) shrink or grow the
+    amplitude about threefold (measured 0.33 and 2.6), far beyond the 3 % the test
+    asks and the integrator error (rtol 1e-10); the periods came out within 0.9 % of
+    the predicted one."""
     prob, b = _branch("kite_flex/branch_wind_speed")
     hopf = [h for h in b.bifurcations if h.kind == "hopf" and h.value > 5.0]
     assert len(hopf) == 1 and hopf[0].refined
