@@ -9,10 +9,11 @@ components as ``position_G[2] [m]``), the leading eigenvalues in SI (``eig1_re [
 ``eig1_im [rad/s]``, ... by decreasing real part), ``stable`` (every eigenvalue in the
 left half-plane), ``physical`` and ``issues``.
 
-An equilibrium is *physical* unless an output named ``tension*``, ``*_tension`` or
-``*_tensions`` is negative (a compressed line) or an output named ``altitude`` is negative
-(the vehicle, or a tether mass, below the ground). Such points stay on the branch (they
-are equilibria of the equations) but are flagged in ``issues`` and drawn apart.
+Each point is checked by :func:`laksa_ocp.physical.physical_warnings`: ``issues`` lists
+its findings, and a point is *physical* unless a line is compressed (a negative
+tension), the vehicle or a tether mass is at or below the ground, or a value is not
+finite (a slack line is listed but possible). Impossible points stay on the branch (they
+are equilibria of the equations) but are flagged and drawn apart.
 """
 
 from __future__ import annotations
@@ -28,41 +29,21 @@ from typing import Any
 
 import numpy as np
 
-#: a tension below ``-TENSION_TOL * force_scale`` is compression
-TENSION_TOL = 1e-9
-
 #: plot marker of each bifurcation kind
 MARKERS = (("fold", "o"), ("hopf", "s"), ("branch_point", "^"), ("corner", "D"))
 
 _COMPONENT = re.compile(r"^(?P<name>.+)\[(?P<index>\d+)\]$")
 
 
-def _is_tension(name: str) -> bool:
-    return name.startswith("tension") or name.endswith("_tension") or name.endswith("_tensions")
+def physical_issues(outputs: Mapping[str, Any], y: np.ndarray) -> tuple[str, bool]:
+    """The findings of :func:`laksa_ocp.physical.physical_warnings` at one equilibrium
+    (``"; "``-joined, ``""`` when none), and whether it is physically possible: a slack
+    line is listed but possible; a compressed line, the ground or non-finite values are
+    not."""
+    from .physical import physical_warnings
 
-
-def physical_issues(model, outputs: Mapping[str, Any], force_scale: float) -> str:
-    """Why an equilibrium is physically impossible (``""`` when it is not).
-
-    Parameters
-    ----------
-    model
-        The model (for the output names).
-    outputs
-        Its outputs in SI (:meth:`~laksa_ocp.model.Model.evaluate_outputs`).
-    force_scale
-        The model's force scale, N (sets the tolerance on compression).
-    """
-    issues = []
-    for name, value in outputs.items():
-        v = np.atleast_1d(np.asarray(value, float))
-        if _is_tension(name) and np.any(v < -TENSION_TOL * force_scale):
-            k = int(np.argmin(v))
-            where = f"{name}[{k}]" if v.size > 1 else name
-            issues.append(f"compressed line ({where} = {v[k]:.4g} N)")
-        elif name == "altitude" and np.any(v < 0):
-            issues.append(f"below ground (altitude = {float(np.min(v)):.4g} m)")
-    return "; ".join(issues)
+    impossible = physical_warnings(outputs, y, slack=False)
+    return "; ".join(physical_warnings(outputs, y, slack=True)), not impossible
 
 
 @dataclass
@@ -199,7 +180,9 @@ class Branch:
     outputs, output_units
         Model outputs (SI) at every point.
     issues
-        Physical problems of each point (``""``: none).
+        Physical findings at each point (``""``: none).
+    possible
+        Whether each point is physically possible (see the module docstring).
     bifurcations
         The bifurcations, in branch order.
     status, message
@@ -224,6 +207,7 @@ class Branch:
     outputs: dict[str, np.ndarray]
     output_units: dict[str, str]
     issues: list[str]
+    possible: list[bool]
     bifurcations: list[Bifurcation]
     status: str
     message: str
@@ -242,7 +226,7 @@ class Branch:
     @property
     def physical(self) -> np.ndarray:
         """Whether every point is physically possible (see the module docstring)."""
-        return np.array([not s for s in self.issues], bool)
+        return np.array(self.possible, bool)
 
     @property
     def states(self) -> np.ndarray:
@@ -358,7 +342,7 @@ class Branch:
             lines.append("  " + b.describe(self.parameter, self.unit))
         if not self.bifurcations:
             lines.append("  no fold, Hopf or branch point detected")
-        bad = [i for i, s in enumerate(self.issues) if s]
+        bad = [i for i, ok in enumerate(self.possible) if not ok]
         if bad:
             lo, hi = float(np.min(self.values[bad])), float(np.max(self.values[bad]))
             lines.append(

@@ -11,10 +11,9 @@ and writes the table (``branch.csv``, ``branch.json``) and plots to ``DIR``.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-from .exceptions import ConvergenceError, LaksaError
+from .exceptions import LaksaError
 
 
 def parse_param(text: str) -> tuple[str, float, float]:
@@ -54,7 +53,8 @@ def add_branch_parser(sub) -> None:
 
 
 def cmd_branch(args: argparse.Namespace) -> int:
-    from .cli import _apply_sets
+    from .cli import _apply_sets, _finish
+    from .output import StagedFolder, check_output_file, check_output_folder
     from .problems import load_problem
 
     prob = _apply_sets(load_problem(args.target), args.set)
@@ -63,29 +63,32 @@ def cmd_branch(args: argparse.Namespace) -> int:
         key, start, stop = parse_param(args.param)
     elif prob.branch_settings is None:
         raise LaksaError(f"problem '{prob.name}' has no [branch] section: give --param KEY=START:STOP")
+    out = check_output_folder(args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_branch"))
+    extra_csv = check_output_file(args.csv) if args.csv else None
+    extra_json = check_output_file(args.json) if args.json else None
     try:
         branch = prob.branch(key, start, stop)
     except (KeyError, ValueError) as exc:
         raise LaksaError(str(exc).strip("\"'")) from None
-    except ConvergenceError as exc:
-        print(f"error: no branch: {exc}", file=sys.stderr)
-        return 3
     print(f"Problem {prob.name} (model {prob.model.name})")
     print(branch.summary())
     settings = prob.branch_settings
     same = settings is not None and settings.parameter == branch.parameter
-    n_eig = settings.n_eigenvalues if same else 4
+    n_eig = settings.n_eigenvalues if same else min(4, prob.model.n_states)
     outputs = settings.outputs if same else None
-    out = Path(args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_branch"))
-    out.mkdir(parents=True, exist_ok=True)
-    files = [branch.to_csv(out / "branch.csv", n_eig, outputs), branch.to_json(out / "branch.json")]
-    if args.csv:
-        files.append(branch.to_csv(args.csv, n_eig, outputs))
-    if args.json:
-        files.append(branch.to_json(args.json))
-    if not args.no_plots:
-        panels = list(settings.plots) if same and settings.plots else branch.default_panels()
-        files += branch.save_plots(panels, out)
-    for f in files:
-        print(f"  wrote {f}")
-    return 0 if branch.status in ("completed", "turned_back") else 3
+    with StagedFolder(out) as staged:
+        branch.to_csv(staged.path / "branch.csv", n_eig, outputs)
+        branch.to_json(staged.path / "branch.json")
+        plots = []
+        if not args.no_plots:
+            panels = list(settings.plots) if same and settings.plots else branch.default_panels()
+            plots = [f.name for f in branch.save_plots(panels, staged.path)]
+        # a branch is a good result when it covers the range (physically impossible
+        # points are part of it, flagged in the table)
+        good = branch.status in ("completed", "turned_back")
+        code = _finish(staged, good, "Branch (branch.csv: SI table; branch.json)", plots)
+    if extra_csv is not None:
+        print(f"  wrote {branch.to_csv(extra_csv, n_eig, outputs)}")
+    if extra_json is not None:
+        print(f"  wrote {branch.to_json(extra_json)}")
+    return code

@@ -645,9 +645,9 @@ def _assemble(
     for v, arr in zip(model.outputs, vals, strict=False):
         outputs[v.name] = arr[0] if v.size == 1 else arr.T
     state_factor = vals[-2].T
-    LTF = vals[-1]
-    T = LTF[1]
-    issues = [physical_issues(model, {k: outputs[k][i] for k in outputs}, float(LTF[2, i])) for i in range(N)]
+    T = vals[-1][1]
+    checks = [physical_issues({k: outputs[k][i] for k in outputs}, Y[i]) for i in range(N)]
+    issues, possible = [c[0] for c in checks], [c[1] for c in checks]
     for bif in bifs:
         bif.index = next(i for i, r in enumerate(rows) if r[3] is bif)
     last = runs[-1]
@@ -674,6 +674,7 @@ def _assemble(
         outputs=outputs,
         output_units={v.name: v.unit for v in model.outputs},
         issues=issues,
+        possible=possible,
         bifurcations=bifs,
         status=status,
         message=message,

@@ -120,10 +120,10 @@ def test_physical_flags_mark_compression_and_ground():
     m = fold_model()
     b = branch_of(m, 1.0, -1.0, [1.0, 0.0])
     x0 = b.y[:, 0]
-    compressed = np.array(["compressed line" in s for s in b.issues])
-    below = np.array(["below ground" in s for s in b.issues])
-    np.testing.assert_array_equal(compressed, x0 < -1e-9)
-    np.testing.assert_array_equal(below, x0 + 0.5 < 0)
+    compressed = np.array(["compressive" in s for s in b.issues])
+    below = np.array(["below the ground" in s for s in b.issues])
+    np.testing.assert_array_equal(compressed, x0 < 0)
+    np.testing.assert_array_equal(below, x0 + 0.5 <= 0)
     np.testing.assert_array_equal(b.physical, ~(compressed | below))
 
 
