@@ -53,7 +53,7 @@ from .model import Model
 from .ocp.problem_setup import OcpSetup, read_ocp, solve_problem
 from .parameters import ParameterSet, parse_quantity, read_toml
 from .periodic import PeriodicOrbit, PeriodicSettings, problem_periodic_orbit, read_periodic_settings
-from .plotting import Panel, unknown_signal
+from .plotting import PANEL_KINDS, Panel, unknown_signal
 from .resources import data_dir, model_file
 from .results import Equilibrium, Trajectory
 from .simulate import SimulationOptions, simulate
@@ -489,11 +489,12 @@ def load_problem(name_or_path: str | Path) -> Problem:
         names = pr.get("signals", list)
         if not names or not all(isinstance(n, str) for n in names):
             raise ProblemError("expected a non-empty list of signal names", file=file, key=pr.key("signals"))
+        kind = pr.get("kind", str, "time", choices=PANEL_KINDS)
         for n in names:
             why = unknown_signal(n, sizes)
-            if why:
+            if why and not (kind == "wind_window" and sizes.get(n) == 3):  # a position vector
                 raise ProblemError(f"{why}; signals: {', '.join(sizes)}", file=file, key=pr.key("signals"))
-        plots.append(Panel(pr.get("name", str), tuple(names), pr.get("title", str, "")))
+        plots.append(Panel(pr.get("name", str), tuple(names), pr.get("title", str, ""), kind))
         pr.finish()
     expected = root.get("expected", dict, {})
     ocp = read_ocp(root.sub("ocp"), model, T) if "ocp" in data else None

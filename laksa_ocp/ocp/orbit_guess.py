@@ -1,9 +1,10 @@
-"""Cold starts from a prescribed circular orbit (crosswind loops).
+"""Cold starts from a prescribed crosswind path (loops and figure-eights).
 
 A loop cannot come from simulating an equilibrium plus a law when no law flies it; it is
 prescribed instead: the kite moves at constant ground speed on a circle of the tether
-sphere (the cone about an axis at a given elevation, pointing downwind), oriented as a
-wing on that path. The model converts the path into its states (a registered pose
+sphere (the cone about an axis at a given elevation, pointing downwind), or along a
+figure-eight (a Lissajous curve in azimuth and elevation about a centre of the wind
+window), oriented as a wing on that path. The model converts the path into its states (a registered pose
 converter); the homotopy of :mod:`laksa_ocp.ocp.solve` then turns this kinematic guess
 into a solution of the dynamics near it.
 
@@ -102,8 +103,72 @@ class CircularOrbit:
         return self.radius * (math.cos(c) * axis + math.sin(c) * ring)
 
 
+@dataclass(frozen=True)
+class FigureEightOrbit:
+    """A figure-eight on the tether sphere (SI, radians): a Lissajous curve in the wind
+    window, azimuth ``axis_azimuth + half_width sin s`` and elevation
+    ``axis_elevation + half_height sin 2s``, with ``s`` advancing uniformly in time.
+
+    With ``rotation = +1`` the kite crosses the centre twice per period, climbing both
+    times (towards ``+y`` at ``s = 0``), and dives at the sides; ``-1`` runs the same
+    curve backwards: diving through the centre (towards ``-y`` at ``s = 0``), climbing at
+    the sides, as pumping kites usually fly their figure-eights. The heading
+    turns once one way in one lobe and once the other way in the other, so no attitude
+    angle winds over the period. ``period`` is the path length
+    over ``ground_speed`` (the speed varies along the curve; its mean is
+    ``ground_speed``). Other attributes as :class:`CircularOrbit`.
+    """
+
+    axis_elevation: float
+    half_width: float
+    half_height: float
+    ground_speed: float
+    radius: float
+    rotation: int = 1
+    start_angle: float = 0.0
+    axis_azimuth: float = 0.0
+    angle_of_attack: float = 0.0
+    rotor_speed: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.half_width < math.pi / 2 or not 0 < self.half_height < math.pi / 2:
+            raise ValueError("half_width and half_height must lie in (0, 90) deg")
+        if self.ground_speed <= 0 or self.radius <= 0:
+            raise ValueError("ground_speed and radius must be positive")
+        if self.rotation not in (1, -1):
+            raise ValueError("rotation must be +1 or -1")
+        if not math.isfinite(self.rotor_speed):
+            raise ValueError("rotor_speed must be finite")
+        if (
+            self.axis_elevation - self.half_height <= 0
+            or self.axis_elevation + self.half_height >= math.pi / 2
+        ):
+            raise ValueError("the figure-eight must stay above the ground and below the zenith")
+
+    def _directions(self, s: np.ndarray) -> np.ndarray:
+        az = self.axis_azimuth + self.half_width * np.sin(s)
+        el = self.axis_elevation + self.half_height * np.sin(2 * s)
+        return np.column_stack([-np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), -np.sin(el)])
+
+    @property
+    def period(self) -> float:
+        """Time of one figure-eight (s): its length over the mean ground speed."""
+        d = self._directions(np.linspace(0.0, 2 * math.pi, 2049))
+        length = self.radius * float(np.sum(np.linalg.norm(np.diff(d, axis=0), axis=1)))
+        return length / self.ground_speed
+
+    def positions(self, times: np.ndarray) -> np.ndarray:
+        """Kite positions (m, Earth axes) at ``times`` (s), shape ``(len(times), 3)``."""
+        s = self.start_angle + self.rotation * 2 * math.pi * np.asarray(times, float) / self.period
+        return self.radius * self._directions(s)
+
+
+#: the prescribed paths a cold start can follow
+Orbit = CircularOrbit | FigureEightOrbit
+
+
 def orbit_states(
-    model: Model, p: np.ndarray, orbit: CircularOrbit, samples: int = 256
+    model: Model, p: np.ndarray, orbit: Orbit, samples: int = 256
 ) -> tuple[np.ndarray, float, dict[str, int]]:
     """Model states on ``orbit`` at ``samples`` equally spaced times over one loop.
 

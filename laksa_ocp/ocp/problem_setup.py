@@ -20,6 +20,8 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
                                 # from = "circle": radius, axis_elevation, cone_angle,
                                 # ground_speed, rotation, start_angle, axis_azimuth,
                                 # angle_of_attack, rotor_speed (on-board rotors; "rpm" allowed)
+                                # from = "figure_eight": the same keys with half_width and
+                                # half_height (azimuth and elevation amplitudes) for cone_angle
     [[ocp.objective]]
     term = "mean_output"; output = "line_pull"; projection = [-1, 0, 0]; sense = "max"
     weight = 1e-3               # every other key is an option of the term
@@ -66,7 +68,7 @@ from ..parameters import UNIT_ALTERNATIVES
 from ..quantities import quantity
 from ..toml_reader import Reader, time_value
 from .chains import ControlChains
-from .orbit_guess import CircularOrbit, orbit_states, periodic_sampler
+from .orbit_guess import CircularOrbit, FigureEightOrbit, Orbit, orbit_states, periodic_sampler
 from .spec import (
     DYNAMICS_FORMS,
     MUMPS_ORDERINGS,
@@ -85,7 +87,9 @@ from .terms import TERMS
 
 log = logging.getLogger(__name__)
 
-GUESS_SOURCES = ("simulation", "equilibrium", "circle")
+GUESS_SOURCES = ("simulation", "equilibrium", "circle", "figure_eight")
+#: the sources that prescribe a crosswind path (:mod:`laksa_ocp.ocp.orbit_guess`)
+PATH_SOURCES = ("circle", "figure_eight")
 
 
 @dataclass(frozen=True)
@@ -94,13 +98,14 @@ class GuessSetup:
 
     ``source`` ``"simulation"``: the problem's law is flown from its initial state and
     the window ``[start, start + horizon guess]`` (tau) is sampled; ``"equilibrium"``:
-    the equilibrium state at every node; ``"circle"``: the kinematic loop ``circle``
-    (:mod:`laksa_ocp.ocp.orbit_guess`), whose period is the horizon guess.
+    the equilibrium state at every node; ``"circle"`` or ``"figure_eight"``: the
+    kinematic path ``circle`` (a loop or a figure-eight,
+    :mod:`laksa_ocp.ocp.orbit_guess`), whose period is the horizon guess.
     """
 
     source: str = "simulation"
     start_tau: float = 0.0
-    circle: CircularOrbit | None = None
+    circle: Orbit | None = None
 
 
 @dataclass(frozen=True)
@@ -196,7 +201,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
 
     gr = r.sub("guess", {})
     source = gr.get("from", str, "simulation", choices=GUESS_SOURCES)
-    circle = _read_circle(gr) if source == "circle" else None
+    circle = _read_path(gr, source) if source in PATH_SOURCES else None
     guess = GuessSetup(source=source, start_tau=time_value(gr, "start", time_scale, 0.0), circle=circle)
     gr.finish()
 
@@ -430,13 +435,23 @@ def _integer(r: Reader, k: str, default: int, low: int, high: int) -> int:
         raise ProblemError(str(exc).split(": ", 1)[1], file=r.file, key=r.key(k)) from None
 
 
-def _read_circle(gr: Reader) -> CircularOrbit:
-    """The ``[ocp.guess]`` keys of a circular-orbit cold start (SI after reading)."""
+def _read_path(gr: Reader, source: str) -> Orbit:
+    """The ``[ocp.guess]`` keys of a loop or figure-eight cold start (SI after reading)."""
     rotation = gr.get("rotation", str, "positive", choices=("positive", "negative"))
+    if source == "figure_eight":
+        kind, size = (
+            FigureEightOrbit,
+            {
+                "half_width": _si(gr, "half_width", "angle", math.radians(20.0)),
+                "half_height": _si(gr, "half_height", "angle", math.radians(8.0)),
+            },
+        )
+    else:
+        kind, size = CircularOrbit, {"cone_angle": _si(gr, "cone_angle", "angle", math.radians(15.0))}
     try:
-        return CircularOrbit(
+        return kind(
             axis_elevation=_si(gr, "axis_elevation", "angle", math.radians(30.0)),
-            cone_angle=_si(gr, "cone_angle", "angle", math.radians(15.0)),
+            **size,
             ground_speed=_si(gr, "ground_speed", "velocity", 0.0),
             radius=_si(gr, "radius", "length", 0.0),
             rotation=1 if rotation == "positive" else -1,
@@ -446,7 +461,7 @@ def _read_circle(gr: Reader) -> CircularOrbit:
             rotor_speed=_si(gr, "rotor_speed", "angular_velocity", 0.0),
         )
     except ValueError as exc:
-        raise ProblemError(str(exc), file=gr.file, key=gr.key("cone_angle")) from None
+        raise ProblemError(str(exc), file=gr.file, key=gr.key(next(iter(size)))) from None
 
 
 def sampled_guess(problem: Any, setup: OcpSetup):
@@ -464,11 +479,11 @@ def sampled_guess(problem: Any, setup: OcpSetup):
         # levels beyond the model's controls start at zero
         return np.array([u[iu[n]] if n in iu else 0.0 for n in names])
 
-    if setup.guess.source == "circle":
+    if setup.guess.source in PATH_SOURCES:
         length = model.reference_scales(p)[0]
         if abs(setup.guess.circle.radius - length) > 1e-9 * length:
             raise ProblemError(
-                f"the circle's radius must be the model's reference tether length {length:g} m "
+                f"the guess path's radius must be the model's reference tether length {length:g} m "
                 f"(got {setup.guess.circle.radius:g} m)",
                 file=problem.file,
                 key="ocp.guess.radius",
@@ -476,9 +491,9 @@ def sampled_guess(problem: Any, setup: OcpSetup):
         Y, T_loop, windings = orbit_states(model, p, setup.guess.circle)
         if windings != dict(setup.spec.windings):
             raise ProblemError(
-                f"the circular guess winds {windings or 'no angle'} per loop, the problem declares "
-                f"{dict(setup.spec.windings) or 'none'}; set [ocp] windings to match (or flip "
-                "ocp.guess.rotation)",
+                f"the {setup.guess.source} guess winds {windings or 'no angle'} per period, the "
+                f"problem declares {dict(setup.spec.windings) or 'none'}; set [ocp] windings to "
+                "match (or flip ocp.guess.rotation)",
                 file=problem.file,
                 key="ocp.windings",
             )
