@@ -121,6 +121,7 @@ def _check_loop(problem, sol, suffix: str = "") -> None:
     assert sol.period == pytest.approx(expected["period" + suffix], rel=expected["rel_tol"])
 
 
+@pytest.mark.slow  # the fly-gen homotopy from its cold start: about 1 min of CPU
 def test_flygen_loop_coarse_grid_from_cold_start(problem):
     sol = problem.solve(intervals=20)
     _check_loop(problem, sol, "_20")
