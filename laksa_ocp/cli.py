@@ -1,4 +1,4 @@
-"""Command line: ``laksa-ocp {list,info,trim,stability,simulate,periodic,optimize,floquet,report}``.
+"""Command line: ``laksa-ocp {list,info,trim,stability,simulate,periodic,optimize,floquet,report,branch}``.
 
 Examples::
 
@@ -8,6 +8,7 @@ Examples::
     laksa-ocp simulate kite_surf/optimal_steering --law results/steering --feedback lqr --periods 10
     laksa-ocp floquet results/steering
     laksa-ocp report results/pull_up --animate
+    laksa-ocp branch kite_surf --param environment.wind_speed=3:15 --csv wind.csv
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import checks
+from .cli_branch import add_branch_parser
 from .cli_common import EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK
 from .cli_common import apply_sets as _apply_sets
 from .cli_common import finish as _finish
@@ -358,6 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_report_arguments(p)
     p.set_defaults(func=cmd_optimize)
     add_report_parser(sub)
+    add_branch_parser(sub)
     return parser
 
 

@@ -1,6 +1,6 @@
 """Declarative problems: model, parameters, law, initial state, integration span (and
-optionally an optimal-control problem and a periodic orbit), loaded by name or path into
-a :class:`Problem`. The file format is that of :mod:`laksa_ocp.inputs.problem`.
+optionally an optimal-control problem, a periodic orbit and an equilibrium branch),
+loaded by name or path into a :class:`Problem`. The file format is that of :mod:`laksa_ocp.inputs.problem`.
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from .branch_results import Branch
+from .branch_setup import BranchSettings, problem_branch
 from .checks import (
     MAX_DEGREE,
     MAX_INTERVALS,
@@ -24,6 +26,7 @@ from .checks import (
     optional,
     positive_number,
 )
+from .continuation import BranchOptions
 from .exceptions import ProblemError
 from .inputs.problem import read_problem, resolve_problem
 from .laws.base import ControlLaw
@@ -66,6 +69,7 @@ class Problem:
     plots: list[Panel] = field(default_factory=list)
     ocp: OcpSetup | None = None
     periodic: PeriodicSettings | None = None
+    branch_settings: BranchSettings | None = None
 
     @property
     def p(self) -> np.ndarray:
@@ -215,6 +219,24 @@ class Problem:
         return problem_periodic_orbit(
             self, guess=guess, period=period, free_period=free_period, with_trajectory=with_trajectory
         )
+
+    def branch(
+        self,
+        parameter: str | None = None,
+        start: float | None = None,
+        stop: float | None = None,
+        *,
+        options: BranchOptions | None = None,
+        guess: np.ndarray | None = None,
+    ) -> Branch:
+        """Branch of equilibria in ``parameter`` from ``start`` to ``stop`` (SI) through
+        the problem's own equilibrium, with eigenvalues, folds and Hopf points.
+
+        ``parameter`` is a parameter (``"environment.wind_speed"``), a control
+        (``"power_ratio"``) or ``"homotopy"``; the defaults come from the ``[branch]``
+        section (see :func:`laksa_ocp.branch_setup.problem_branch`).
+        """
+        return problem_branch(self, parameter, start, stop, options=options, guess=guess)
 
     def initial_state(self) -> np.ndarray:
         """Closed-loop initial state (LAKSA order and scaling)."""

@@ -8,5 +8,5 @@
   :mod:`~laksa_ocp.inputs.kite_elastic` - model-specific parameter files;
 * :mod:`~laksa_ocp.inputs.laws` - the ``[control]`` table;
 * :mod:`~laksa_ocp.inputs.ocp`, :mod:`~laksa_ocp.inputs.periodic`,
-  :mod:`~laksa_ocp.inputs.problem` - problem files.
+  :mod:`~laksa_ocp.inputs.branch`, :mod:`~laksa_ocp.inputs.problem` - problem files.
 """

@@ -20,6 +20,8 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
                                 # from = "circle": radius, axis_elevation, cone_angle,
                                 # ground_speed, rotation, start_angle, axis_azimuth,
                                 # angle_of_attack, rotor_speed (on-board rotors; "rpm" allowed)
+                                # from = "figure_eight": the same keys with half_width and
+                                # half_height (azimuth and elevation amplitudes) for cone_angle
     [[ocp.objective]]
     term = "mean_output"; output = "line_pull"; projection = [-1, 0, 0]; sense = "max"
     weight = 1e-3               # every other key is an option of the term (checked)
@@ -47,8 +49,8 @@ from typing import Any
 from ..exceptions import ProblemError
 from ..model import Model
 from ..ocp.chains import ControlChains
-from ..ocp.orbit_guess import CircularOrbit
-from ..ocp.problem_setup import GUESS_SOURCES, GuessSetup, OcpSetup
+from ..ocp.orbit_guess import CircularOrbit, FigureEightOrbit, Orbit
+from ..ocp.problem_setup import GUESS_SOURCES, PATH_SOURCES, GuessSetup, OcpSetup
 from ..ocp.spec import (
     Bound,
     Collocation,
@@ -134,7 +136,7 @@ def _controls(r: Reader, chains: ControlChains) -> tuple[tuple[str, ...], dict[s
     return tuple(free), fixed
 
 
-def _horizon(r: Reader, time_scale: float, circle: CircularOrbit | None) -> tuple[Horizon, float]:
+def _horizon(r: Reader, time_scale: float, circle: Orbit | None) -> tuple[Horizon, float]:
     """The horizon and its guess (tau)."""
     hr = r.sub("horizon")
     fixed_T = time_value(hr, "fixed", time_scale, None)
@@ -289,7 +291,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
 
     gr = r.sub("guess", {})
     source = gr.get("from", str, default_of(GuessSetup, "source"), choices=GUESS_SOURCES)
-    circle = _read_circle(gr) if source == "circle" else None
+    circle = _read_path(gr, source) if source in PATH_SOURCES else None
     start = time_value(gr, "start", time_scale, default_of(GuessSetup, "start_tau"))
     gr.finish()
     horizon, T_guess = _horizon(r, time_scale, circle)
@@ -337,17 +339,25 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
     )
 
 
-def _read_circle(gr: Reader) -> CircularOrbit:
-    """The ``[ocp.guess]`` keys of a circular-orbit cold start (SI after reading)."""
+def _read_path(gr: Reader, source: str) -> Orbit:
+    """The ``[ocp.guess]`` keys of a loop or figure-eight cold start (SI after reading)."""
     rotation = gr.get("rotation", str, "positive", choices=("positive", "negative"))
+    kind = FigureEightOrbit if source == "figure_eight" else CircularOrbit
 
     def si(key: str, q: str, default: float | None = None) -> float:
-        return si_quantity(gr, key, q, default_of(CircularOrbit, key) if default is None else default)
+        return si_quantity(gr, key, q, default_of(kind, key) if default is None else default)
 
+    if kind is FigureEightOrbit:
+        size = {
+            "half_width": si("half_width", "angle", math.radians(20.0)),
+            "half_height": si("half_height", "angle", math.radians(8.0)),
+        }
+    else:
+        size = {"cone_angle": si("cone_angle", "angle", math.radians(15.0))}
     try:
-        return CircularOrbit(
+        return kind(
             axis_elevation=si("axis_elevation", "angle", math.radians(30.0)),
-            cone_angle=si("cone_angle", "angle", math.radians(15.0)),
+            **size,
             ground_speed=si("ground_speed", "velocity", 0.0),
             radius=si("radius", "length", 0.0),
             rotation=1 if rotation == "positive" else -1,
@@ -357,4 +367,4 @@ def _read_circle(gr: Reader) -> CircularOrbit:
             rotor_speed=si("rotor_speed", "angular_velocity"),
         )
     except ValueError as exc:
-        raise ProblemError(str(exc), file=gr.file, key=gr.key("cone_angle")) from None
+        raise ProblemError(str(exc), file=gr.file, key=gr.key(next(iter(size)))) from None

@@ -1,5 +1,5 @@
 """Problem files (``problems/*.toml``): model, parameters, law, initial state,
-integration span, optimal control, periodic orbit.
+integration span, optimal control, periodic orbit, equilibrium branch.
 
 Format (every key is checked; unknown keys are errors)::
 
@@ -29,8 +29,9 @@ Format (every key is checked; unknown keys are errors)::
     step = { value = 0.001, unit = "tau" }
     method = "cvodes"; rtol = 1e-8; atol = 1e-10
     [expected]                    reference numbers for the regression tests
-    [ocp]                         an optimal-control problem, see laksa_ocp.ocp.problem_setup
-    [periodic_orbit]              periodic-orbit shooting, see laksa_ocp.periodic.read_periodic_settings
+    [ocp]                         an optimal-control problem, see laksa_ocp.inputs.ocp
+    [periodic_orbit]              periodic-orbit shooting, see laksa_ocp.inputs.periodic
+    [branch]                      an equilibrium branch, see laksa_ocp.inputs.branch
 """
 
 from __future__ import annotations
@@ -45,11 +46,12 @@ from ..laws.base import ControlLaw
 from ..laws.open_loop import ConstantControls
 from ..model import Model
 from ..parameters import ParameterSet
-from ..plotting import Panel, unknown_signal
+from ..plotting import PANEL_KINDS, Panel, unknown_signal
 from ..registry import LAWS, MODELS, build_model, parameter_format
 from ..resources import data_dir, model_file
 from ..simulate import SimulationOptions
 from ..trim import subset_residual_functions
+from .branch import read_branch
 from .laws import read_law
 from .ocp import read_ocp
 from .parameters import parse_quantity
@@ -68,6 +70,7 @@ SECTIONS = (
     "expected",
     "ocp",
     "periodic_orbit",
+    "branch",
 )
 
 
@@ -205,13 +208,14 @@ def _plots(root: Reader, sizes: dict[str, int]) -> list[Panel]:
             raise ProblemError(
                 "expected a non-empty list of signal names", file=root.file, key=pr.key("signals")
             )
+        kind = pr.get("kind", str, "time", choices=PANEL_KINDS)
         for n in names:
             why = unknown_signal(n, sizes)
-            if why:
+            if why and not (kind == "wind_window" and sizes.get(n) == 3):  # a position vector
                 raise ProblemError(
                     f"{why}; signals: {', '.join(sizes)}", file=root.file, key=pr.key("signals")
                 )
-        plots.append(Panel(pr.get("name", str), tuple(names), pr.get("title", str, "")))
+        plots.append(Panel(pr.get("name", str), tuple(names), pr.get("title", str, ""), kind))
         pr.finish()
     return plots
 
@@ -259,4 +263,5 @@ def read_problem(path: Path, defaults: dict[str, Any]) -> dict[str, Any]:
         "periodic": read_periodic_settings(root.sub("periodic_orbit"), T)
         if "periodic_orbit" in data
         else None,
+        "branch_settings": read_branch(root.sub("branch"), model) if "branch" in data else None,
     }

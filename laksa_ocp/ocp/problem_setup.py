@@ -18,7 +18,7 @@ from ..exceptions import ProblemError
 from .chains import ControlChains
 from .collocation import Transcription, guess_from_samples
 from .layout import Guess
-from .orbit_guess import CircularOrbit, orbit_states, periodic_sampler
+from .orbit_guess import Orbit, orbit_states, periodic_sampler
 from .protocols import OcpProblem
 from .refine import grid_continuation
 from .refine import refine as refine_solution
@@ -33,7 +33,9 @@ log = logging.getLogger(__name__)
 #: ``sample(tau) -> (x, v)``: augmented state and decisions of a cold start at ``tau``
 Sampler = Callable[[float], tuple[np.ndarray, np.ndarray]]
 
-GUESS_SOURCES = ("simulation", "equilibrium", "circle")
+GUESS_SOURCES = ("simulation", "equilibrium", "circle", "figure_eight")
+#: the sources that prescribe a crosswind path (:mod:`laksa_ocp.ocp.orbit_guess`)
+PATH_SOURCES = ("circle", "figure_eight")
 
 
 @dataclass(frozen=True)
@@ -42,13 +44,14 @@ class GuessSetup:
 
     ``source`` ``"simulation"``: the problem's law is flown from its initial state and
     the window ``[start, start + horizon guess]`` (tau) is sampled; ``"equilibrium"``:
-    the equilibrium state at every node; ``"circle"``: the kinematic loop ``circle``
-    (:mod:`laksa_ocp.ocp.orbit_guess`), whose period is the horizon guess.
+    the equilibrium state at every node; ``"circle"`` or ``"figure_eight"``: the
+    kinematic path ``circle`` (a loop or a figure-eight,
+    :mod:`laksa_ocp.ocp.orbit_guess`), whose period is the horizon guess.
     """
 
     source: str = "simulation"
     start_tau: float = 0.0
-    circle: CircularOrbit | None = None
+    circle: Orbit | None = None
 
 
 @dataclass(frozen=True)
@@ -88,11 +91,11 @@ def sampled_guess(problem: OcpProblem, setup: OcpSetup) -> tuple[Sampler, np.nda
         # levels beyond the model's controls start at zero
         return np.array([u[iu[n]] if n in iu else 0.0 for n in names])
 
-    if setup.guess.source == "circle":
+    if setup.guess.source in PATH_SOURCES:
         length = model.reference_scales(p)[0]
         if abs(setup.guess.circle.radius - length) > 1e-9 * length:
             raise ProblemError(
-                f"the circle's radius must be the model's reference tether length {length:g} m "
+                f"the guess path's radius must be the model's reference tether length {length:g} m "
                 f"(got {setup.guess.circle.radius:g} m)",
                 file=problem.file,
                 key="ocp.guess.radius",
@@ -100,9 +103,9 @@ def sampled_guess(problem: OcpProblem, setup: OcpSetup) -> tuple[Sampler, np.nda
         Y, T_loop, windings = orbit_states(model, p, setup.guess.circle)
         if windings != dict(setup.spec.windings):
             raise ProblemError(
-                f"the circular guess winds {windings or 'no angle'} per loop, the problem declares "
-                f"{dict(setup.spec.windings) or 'none'}; set [ocp] windings to match (or flip "
-                "ocp.guess.rotation)",
+                f"the {setup.guess.source} guess winds {windings or 'no angle'} per period, the "
+                f"problem declares {dict(setup.spec.windings) or 'none'}; set [ocp] windings to "
+                "match (or flip ocp.guess.rotation)",
                 file=problem.file,
                 key="ocp.windings",
             )

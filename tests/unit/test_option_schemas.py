@@ -48,7 +48,7 @@ def test_defaults_come_from_the_declaration():
 @pytest.mark.parametrize(
     ("cls", "table", "key", "words"),
     [
-        (Collocation, {"intervals": 0}, "ocp.collocation.intervals", "[1, inf)"),
+        (Collocation, {"intervals": 0}, "ocp.collocation.intervals", "[1, 5000]"),
         (Collocation, {"degree": 12}, "ocp.collocation.degree", "[1, 9]"),
         (Collocation, {"scheme": "gauss"}, "ocp.collocation.scheme", "radau, legendre"),
         (Collocation, {"intervals": 4.5}, "ocp.collocation.intervals", "expected int"),
