@@ -190,26 +190,28 @@ def test_kite_acrobat_fold_loses_the_solution_beyond_it():
     f = folds[0]
     assert 1.0 < f.value < 1.1 and abs(f.eigenvalue) < 1e-8
     # the branch points on either side of the fold lie on the side with two solutions
-    ia, ib = f.index - 1, f.index + 1
-    up = b.values[ia] > f.value
-    assert (b.values[ib] > f.value) == up
-    d = 0.5 * min(abs(b.values[ia] - f.value), abs(b.values[ib] - f.value))
-    d = d if up else -d
+    sign = 1.0 if b.values[f.index - 1] > f.value else -1.0
+    assert sign * (b.values[f.index + 1] - f.value) > 0
 
-    def solutions(delta):
-        found = []
-        for guess in (b.y[ia], f.y, b.y[ib]):
-            try:
-                found.append(prob.equilibrium(controls={"delta": float(delta)}, guess=guess).y)
-            except ConvergenceError:
-                pass
-        return found
+    def beyond(j):
+        return sign * (b.values[j] - f.value)
 
-    before = solutions(f.value + d)
-    assert len(before) == 3
-    spread = max(np.max(np.abs(a - c)) for a in before for c in before)
-    assert spread > 1e-3  # two distinct equilibria
-    assert not solutions(f.value - d)
+    # one arm's point 5e-4 rad or more past the fold, and the other arm's state at the
+    # same delta interpolated between its bracketing points (where the continuation's
+    # steps fall depends on round-off; Newton from a guess nearer the fold than its
+    # target may be drawn to the other arm)
+    jb = next(j for j in range(f.index + 1, len(b)) if beyond(j) >= 5e-4)
+    target = float(b.values[jb])
+    ja = next(j for j in range(f.index, -1, -1) if beyond(j) >= beyond(jb))
+    w = (target - b.values[ja + 1]) / (b.values[ja] - b.values[ja + 1])
+    guess_a = b.y[ja + 1] + w * (b.y[ja] - b.y[ja + 1])
+    ya = prob.equilibrium(controls={"delta": target}, guess=guess_a).y
+    yb = prob.equilibrium(controls={"delta": target}, guess=b.y[jb]).y
+    assert np.max(np.abs(ya - yb)) > 1e-2  # two distinct equilibria (0.07 measured)
+    below = f.value - sign * beyond(jb)
+    for guess in (guess_a, f.y, b.y[jb]):
+        with pytest.raises(ConvergenceError):
+            prob.equilibrium(controls={"delta": float(below)}, guess=guess)
 
 
 @pytest.mark.parametrize(

@@ -50,7 +50,7 @@ def test_bad_input_is_refused():
     m = one_dof_model("spring", lambda t, y, u: -y[0])
     with pytest.raises(ValueError, match="increasing"):
         simulate(System(m), np.zeros(0), np.zeros(2), np.array([0.0, 0.0, 1.0]))
-    with pytest.raises(ValueError, match="x0 has"):
+    with pytest.raises(ValueError, match="x0: 3 entries, the system has 2 states"):
         simulate(System(m), np.zeros(0), np.zeros(3), np.linspace(0, 1, 3))
     with pytest.raises(ValueError, match="method"):
         SimulationOptions(method="rk4")
