@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from .physical import physical_warnings
+
 #: plot marker of each bifurcation kind
 MARKERS = (("fold", "o"), ("hopf", "s"), ("branch_point", "^"), ("corner", "D"))
 
@@ -40,8 +42,6 @@ def physical_issues(outputs: Mapping[str, Any], y: np.ndarray) -> tuple[str, boo
     (``"; "``-joined, ``""`` when none), and whether it is physically possible: a slack
     line is listed but possible; a compressed line, the ground or non-finite values are
     not."""
-    from .physical import physical_warnings
-
     impossible = physical_warnings(outputs, y, slack=False)
     return "; ".join(physical_warnings(outputs, y, slack=True)), not impossible
 

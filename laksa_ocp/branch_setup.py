@@ -24,6 +24,7 @@ from .branch_results import Abscissa, Branch, BranchPanel
 from .continuation import BranchOptions, continue_equilibria
 from .model import Model
 from .parameters import ParameterSpec
+from .trim import equilibrium
 
 
 @dataclass(frozen=True)
@@ -143,8 +144,6 @@ def problem_branch(
         p_start = start_params.vector()
         controls = {**problem.law.frozen_controls(model), **settings.homotopy_controls}
         u_start = model.control_vector(controls, p_start)
-        from .trim import equilibrium
-
         eq = equilibrium(model, p_start, u_start, guess, tau0=options.tau0, options=problem.trim_options)
         u_end = problem.equilibrium_controls(laksa_quirk=False, tau0=options.tau0)
         path = homotopy_path(model, p_start, u_start, problem.p, u_end)

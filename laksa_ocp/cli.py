@@ -24,7 +24,15 @@ import numpy as np
 
 from . import checks
 from .cli_branch import add_branch_parser
-from .cli_common import EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK
+from .cli_common import (
+    EXIT_FAILED,
+    EXIT_INPUT,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    trajectory_summary,
+    write_trajectory_run,
+)
 from .cli_common import apply_sets as _apply_sets
 from .cli_common import finish as _finish
 from .cli_common import plots as _plots
@@ -172,18 +180,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     options = replace(prob.sim_options, max_wall_time=args.time_limit)
     traj = prob.simulate(end=args.end, options=options, progress=_progress_printer("integration"))
     wall = time.perf_counter() - t0
-    summary = {
-        "problem": prob.name,
-        "status": traj.status,
-        "message": traj.message,
-        "warnings": traj.warnings,
-        "t_end_s": float(traj.t[-1]),
-        "tau_end": float(traj.tau[-1]),
-        "samples": len(traj),
-        "wall_time_s": wall,
-        "real_time_factor": float(traj.t[-1] - traj.t[0]) / wall,
-        "final_state": dict(zip(traj.state_names, traj.y[-1].tolist(), strict=True)),
-    }
+    summary = {"problem": prob.name, **trajectory_summary(traj, wall)}
     print(f"  {traj.status}: {traj.message}")
     print(
         f"  {len(traj)} samples, t = {traj.t[-1]:.3f} s in {wall:.2f} s wall "
@@ -191,12 +188,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     )
     _print_warnings(traj.warnings)
     with StagedFolder(out) as staged:
-        traj.save(staged.path / "trajectory.npz")
-        write_json(staged.path / "summary.json", summary)
-        plots = [] if args.no_plots else _plots(prob.plots, traj, staged)
-        write_run_outputs(args, traj, summary, staged.path, prob.plots)
-        what = "Results (trajectory.npz: SI signals, named; summary.json)"
-        return _finish(staged, traj.completed and traj.plausible, what, plots)
+        return write_trajectory_run(args, prob, traj, summary, staged)
 
 
 def cmd_periodic(args: argparse.Namespace) -> int:

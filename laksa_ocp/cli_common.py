@@ -3,12 +3,16 @@ warnings, plots and the commit of a staged result folder."""
 
 from __future__ import annotations
 
+import argparse
 import math
+from typing import Any
 
 from . import checks
-from .output import StagedFolder
+from .cli_report import write_run_outputs
+from .output import StagedFolder, write_json
 from .plotting import default_panels, save_panels
 from .problems import Problem
+from .results import Trajectory
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -41,6 +45,34 @@ def print_warnings(warnings: list[str]) -> None:
 def plots(panels, traj, staged: StagedFolder) -> list[str]:
     """Draw the plots into the staged folder; their file names."""
     return [p.name for p in save_panels(traj, list(panels) or default_panels(traj), staged.path)]
+
+
+def trajectory_summary(traj: Trajectory, wall: float) -> dict[str, Any]:
+    """The ``summary.json`` entries of a flown trajectory that took ``wall`` seconds."""
+    return {
+        "status": traj.status,
+        "message": traj.message,
+        "warnings": traj.warnings,
+        "t_end_s": float(traj.t[-1]),
+        "tau_end": float(traj.tau[-1]),
+        "samples": len(traj),
+        "wall_time_s": wall,
+        "real_time_factor": float(traj.t[-1] - traj.t[0]) / wall,
+        "final_state": dict(zip(traj.state_names, traj.y[-1].tolist(), strict=True)),
+    }
+
+
+def write_trajectory_run(
+    args: argparse.Namespace, prob: Problem, traj: Trajectory, summary: dict[str, Any], staged: StagedFolder
+) -> int:
+    """Write a flown trajectory, its summary, plots and report outputs into the staged
+    folder and commit it (a good result when the flight completed and is plausible)."""
+    traj.save(staged.path / "trajectory.npz")
+    write_json(staged.path / "summary.json", summary)
+    drawn = [] if args.no_plots else plots(prob.plots, traj, staged)
+    write_run_outputs(args, traj, summary, staged.path, prob.plots)
+    what = "Results (trajectory.npz: SI signals, named; summary.json)"
+    return finish(staged, traj.completed and traj.plausible, what, drawn)
 
 
 def finish(staged: StagedFolder, good: bool, what: str, plots: list[str] = ()) -> int:

@@ -17,9 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import checks
-from .cli_common import apply_sets, finish, print_warnings
-from .cli_common import plots as draw_plots
-from .cli_report import write_run_outputs
+from .cli_common import apply_sets, print_warnings, trajectory_summary, write_trajectory_run
 from .exceptions import LaksaError
 from .mechanics.wind import WIND_TYPES
 from .ocp.flight import FlightOptions, orbit_multipliers, tracking_run
@@ -181,32 +179,19 @@ def simulate_law(args: argparse.Namespace) -> int:
         "feedback": args.feedback,
         "saturated_decisions": bool(args.saturate),
         "plant": rep.perturbation,
-        "status": traj.status,
-        "message": traj.message,
-        "warnings": traj.warnings,
-        "t_end_s": float(traj.t[-1]),
-        "tau_end": float(traj.tau[-1]),
+        **trajectory_summary(traj, wall),
         "periods": rep.periods,
-        "samples": len(traj),
-        "wall_time_s": wall,
-        "real_time_factor": float(traj.t[-1] - traj.t[0]) / wall,
         "rms_tracking_error": rep.rms_error,
         "max_tracking_error": rep.max_error,
         "rms_by_state": rep.rms_by_state,
         "mean_objective": rep.mean_objective,
         "ocp_objective": rep.ocp_objective,
         "lqr_build_s": None if gains is None else gains.build_s,
-        "final_state": dict(zip(traj.state_names, traj.y[-1].tolist(), strict=True)),
     }
     print(rep.summary())
     print_warnings(traj.warnings)
     with StagedFolder(out) as staged:
-        traj.save(staged.path / "trajectory.npz")
-        write_json(staged.path / "summary.json", summary)
-        plots = [] if args.no_plots else draw_plots(prob.plots, traj, staged)
-        write_run_outputs(args, traj, summary, staged.path, prob.plots)
-        good = traj.completed and traj.plausible
-        return finish(staged, good, "Results (trajectory.npz: SI signals, named; summary.json)", plots)
+        return write_trajectory_run(args, prob, traj, summary, staged)
 
 
 def cmd_floquet(args: argparse.Namespace) -> int:

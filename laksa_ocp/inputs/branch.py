@@ -85,9 +85,8 @@ def read_branch(r: Reader, model: Model) -> BranchSettings:
     n_eig = int(r.number("n_eigenvalues", min(4, model.n_states), minimum=0))
     if n_eig > model.n_states:
         raise ProblemError(f"at most {model.n_states} eigenvalues", file=r.file, key=r.key("n_eigenvalues"))
-    outputs = None
-    if "outputs" in r.data:
-        outputs = tuple(r.get("outputs", list))
+    outputs = r.strings("outputs", None, what="output names")
+    if outputs is not None:
         bad = [o for o in outputs if o not in model.output_names]
         if bad:
             raise ProblemError(
@@ -113,12 +112,8 @@ def read_branch(r: Reader, model: Model) -> BranchSettings:
     plots = []
     for i, entry in enumerate(r.get("plots", list, [])):
         pr = Reader(entry, r.file, f"{r.key('plots')}[{i}]")
-        signals = pr.get("signals", list)
-        if not signals or not all(isinstance(s, str) for s in signals):
-            raise ProblemError(
-                "expected a non-empty list of signal names", file=r.file, key=pr.key("signals")
-            )
-        plots.append(BranchPanel(pr.get("name", str), tuple(signals), pr.get("title", str, "")))
+        signals = pr.strings("signals", what="signal names", nonempty=True)
+        plots.append(BranchPanel(pr.get("name", str), signals, pr.get("title", str, "")))
         pr.finish()
     r.finish()
     return BranchSettings(key, start, stop, options, n_eig, outputs, abscissa, hp, hc, tuple(plots))

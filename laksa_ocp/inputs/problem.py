@@ -158,10 +158,7 @@ def _equilibrium(r: Reader, model: Model) -> tuple[bool, dict[str, tuple[str, ..
         ls = r.sub("laksa_solve")
         laksa_solve = {}
         for k in ("free_states", "residuals"):
-            v = ls.get(k, list)
-            if not all(isinstance(e, str) for e in v):
-                raise ProblemError("expected a list of strings", file=r.file, key=ls.key(k))
-            laksa_solve[k] = tuple(v)
+            laksa_solve[k] = ls.strings(k)
         ls.finish()
         try:
             subset_residual_functions(model, laksa_solve["free_states"], laksa_solve["residuals"])
@@ -203,11 +200,7 @@ def _plots(root: Reader, sizes: dict[str, int]) -> list[Panel]:
     plots = []
     for k, entry in enumerate(root.get("plots", list, [])):
         pr = Reader(entry, root.file, f"plots[{k}]")
-        names = pr.get("signals", list)
-        if not names or not all(isinstance(n, str) for n in names):
-            raise ProblemError(
-                "expected a non-empty list of signal names", file=root.file, key=pr.key("signals")
-            )
+        names = pr.strings("signals", what="signal names", nonempty=True)
         kind = pr.get("kind", str, "time", choices=PANEL_KINDS)
         for n in names:
             why = unknown_signal(n, sizes)
@@ -215,7 +208,7 @@ def _plots(root: Reader, sizes: dict[str, int]) -> list[Panel]:
                 raise ProblemError(
                     f"{why}; signals: {', '.join(sizes)}", file=root.file, key=pr.key("signals")
                 )
-        plots.append(Panel(pr.get("name", str), tuple(names), pr.get("title", str, ""), kind))
+        plots.append(Panel(pr.get("name", str), names, pr.get("title", str, ""), kind))
         pr.finish()
     return plots
 

@@ -67,6 +67,17 @@ class Reader:
             raise ProblemError(f"value {v:g} outside {rng}", file=self.file, key=self.key(k))
         return v
 
+    def strings(self, k: str, default: Any = ..., *, what: str = "strings", nonempty: bool = False):
+        """A list of strings as a tuple (``nonempty``: at least one); ``what`` names
+        them in the error."""
+        v = self.get(k, list, default)
+        if v is default and default is not ...:
+            return v
+        if (nonempty and not v) or not all(isinstance(e, str) for e in v):
+            some = "a non-empty" if nonempty else "a"
+            raise ProblemError(f"expected {some} list of {what}", file=self.file, key=self.key(k))
+        return tuple(v)
+
     def sub(self, k: str, default: Any = ...) -> Reader:
         v = self.get(k, dict, {} if default is not ... else ...)
         return Reader(v, self.file, self.key(k))

@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
+from ..model import Model
 from ..results import Trajectory
 from .orbit_guess import POSE_CONVERTERS
 
@@ -57,7 +57,7 @@ class LoydLimit:
     elevation: float
 
 
-def _rest_states(model: Any, p: np.ndarray, position: np.ndarray, pitch: float) -> np.ndarray:
+def _rest_states(model: Model, p: np.ndarray, position: np.ndarray, pitch: float) -> np.ndarray:
     """The model's state with the kite at rest at ``position`` (dimensionless), nose
     upwind and pitched ``pitch`` above the wind."""
     convert = POSE_CONVERTERS[model.name]
@@ -66,7 +66,7 @@ def _rest_states(model: Any, p: np.ndarray, position: np.ndarray, pitch: float) 
 
 
 def loyd_limit(
-    model: Any,
+    model: Model,
     p: np.ndarray,
     *,
     elevation: float,

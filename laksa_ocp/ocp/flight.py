@@ -36,6 +36,7 @@ from ..simulate import trajectory_from_states
 from ..system import System, SystemKernels, build_kernels
 from .optimal_law import OptimalControlLaw, SegmentForm
 from .reference import OptimalOrbit
+from .spec import Term
 
 
 @dataclass(frozen=True)
@@ -439,7 +440,7 @@ def plant_model(model: Model, wind: str | None = None) -> Model:
     return build_model(model.name, **{**dict(model.options), "wind": wind})
 
 
-def mean_objective(term: Any, traj: Trajectory, tau0: float = -np.inf) -> float:
+def mean_objective(term: Term | None, traj: Trajectory, tau0: float = -np.inf) -> float:
     """Time average of a ``mean_output`` objective term over ``traj`` from ``tau0``
     (trapezoidal rule, SI); ``nan`` for other terms."""
     if term is None or term.kind != "mean_output":

@@ -20,15 +20,19 @@ The law is periodic (:meth:`period`) and its decisions jump at the interval boun
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from ..laws.base import ControlLaw, LawContext, LawExpressions
 from ..model import Model
+from .protocols import SavedProblem
 from .reference import OptimalOrbit
+from .solve import OcpSolution, SavedSolution
+from .spec import Bound
+from .tvlqr import PeriodicGains
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,20 +60,22 @@ class OptimalControlLaw(ControlLaw):
     """
 
     orbit: OptimalOrbit
-    gains: Any = None
+    gains: PeriodicGains | None = None
     limits: tuple[np.ndarray, np.ndarray] | None = None
 
     @classmethod
-    def from_solution(cls, solution: Any, gains: Any = None) -> OptimalControlLaw:
+    def from_solution(cls, solution: OcpSolution, gains: PeriodicGains | None = None) -> OptimalControlLaw:
         """The law of an :class:`~laksa_ocp.ocp.solve.OcpSolution`."""
         return cls(OptimalOrbit.from_solution(solution), gains)
 
     @classmethod
-    def from_saved(cls, saved: Any, problem: Any, gains: Any = None) -> OptimalControlLaw:
+    def from_saved(
+        cls, saved: SavedSolution, problem: SavedProblem, gains: PeriodicGains | None = None
+    ) -> OptimalControlLaw:
         """The law of a :class:`~laksa_ocp.ocp.solve.SavedSolution` of ``problem``."""
         return cls(OptimalOrbit.from_saved(saved, problem), gains)
 
-    def with_gains(self, gains: Any) -> OptimalControlLaw:
+    def with_gains(self, gains: PeriodicGains | None) -> OptimalControlLaw:
         """The same law with feedback ``gains`` (``None``: open loop)."""
         return OptimalControlLaw(self.orbit, gains, self.limits)
 
@@ -248,7 +254,7 @@ class SegmentForm:
         return self.law._expressions(ctx, (v_ref, x_ref, K))
 
 
-def decision_limits(orbit: OptimalOrbit, bounds: Any) -> tuple[np.ndarray, np.ndarray]:
+def decision_limits(orbit: OptimalOrbit, bounds: Sequence[Bound]) -> tuple[np.ndarray, np.ndarray]:
     """Dimensionless ``(lower, upper)`` of the orbit's decisions from declared bounds.
 
     Parameters

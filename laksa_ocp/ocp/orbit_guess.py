@@ -30,8 +30,28 @@ PoseConverter = Callable[..., tuple[np.ndarray, dict[str, int]]]
 POSE_CONVERTERS: dict[str, PoseConverter] = {}
 
 
+@dataclass(frozen=True, kw_only=True)
+class PathMotion:
+    """How a prescribed path is flown, beyond its shape (keyword-only fields of
+    :class:`CircularOrbit` and :class:`FigureEightOrbit`, described there)."""
+
+    rotation: int = 1
+    start_angle: float = 0.0
+    axis_azimuth: float = 0.0
+    angle_of_attack: float = 0.0
+    rotor_speed: float = 0.0
+
+    def _check_motion(self, ground_speed: float, radius: float) -> None:
+        if ground_speed <= 0 or radius <= 0:
+            raise ValueError("ground_speed and radius must be positive")
+        if self.rotation not in (1, -1):
+            raise ValueError("rotation must be +1 or -1")
+        if not math.isfinite(self.rotor_speed):
+            raise ValueError("rotor_speed must be finite")
+
+
 @dataclass(frozen=True)
-class CircularOrbit:
+class CircularOrbit(PathMotion):
     """A circle on the tether sphere flown at constant ground speed (SI, radians).
 
     Attributes
@@ -62,21 +82,11 @@ class CircularOrbit:
     cone_angle: float
     ground_speed: float
     radius: float
-    rotation: int = 1
-    start_angle: float = 0.0
-    axis_azimuth: float = 0.0
-    angle_of_attack: float = 0.0
-    rotor_speed: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0 < self.cone_angle < math.pi / 2:
             raise ValueError("cone_angle must lie in (0, 90) deg")
-        if self.ground_speed <= 0 or self.radius <= 0:
-            raise ValueError("ground_speed and radius must be positive")
-        if self.rotation not in (1, -1):
-            raise ValueError("rotation must be +1 or -1")
-        if not math.isfinite(self.rotor_speed):
-            raise ValueError("rotor_speed must be finite")
+        self._check_motion(self.ground_speed, self.radius)
         lowest = self.axis_elevation - self.cone_angle
         if lowest <= 0 or self.axis_elevation + self.cone_angle >= math.pi:
             raise ValueError("the circle must stay above the ground: need 0 < elevation - cone")
@@ -102,7 +112,7 @@ class CircularOrbit:
 
 
 @dataclass(frozen=True)
-class FigureEightOrbit:
+class FigureEightOrbit(PathMotion):
     """A figure-eight on the tether sphere (SI, radians): a Lissajous curve in the wind
     window, azimuth ``axis_azimuth + half_width sin s`` and elevation
     ``axis_elevation + half_height sin 2s``, with ``s`` advancing uniformly in time.
@@ -122,21 +132,11 @@ class FigureEightOrbit:
     half_height: float
     ground_speed: float
     radius: float
-    rotation: int = 1
-    start_angle: float = 0.0
-    axis_azimuth: float = 0.0
-    angle_of_attack: float = 0.0
-    rotor_speed: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0 < self.half_width < math.pi / 2 or not 0 < self.half_height < math.pi / 2:
             raise ValueError("half_width and half_height must lie in (0, 90) deg")
-        if self.ground_speed <= 0 or self.radius <= 0:
-            raise ValueError("ground_speed and radius must be positive")
-        if self.rotation not in (1, -1):
-            raise ValueError("rotation must be +1 or -1")
-        if not math.isfinite(self.rotor_speed):
-            raise ValueError("rotor_speed must be finite")
+        self._check_motion(self.ground_speed, self.radius)
         if (
             self.axis_elevation - self.half_height <= 0
             or self.axis_elevation + self.half_height >= math.pi / 2
