@@ -46,6 +46,7 @@ from .branch_path import BranchPath, cached_kernel, single_threaded_blas
 from .branch_results import Bifurcation, Branch, physical_issues
 from .exceptions import ConvergenceError
 from .model import Model
+from .options import check, option
 
 
 @dataclass(frozen=True)
@@ -102,43 +103,38 @@ class BranchOptions:
         Time at which the right-hand side is evaluated.
     """
 
-    initial_step: float = 0.01
-    min_step: float = 1e-7
-    max_step: float = 0.05
-    max_points: int = 2000
-    tol: float = 1e-11
-    stall_accept: float = 1e-8
-    max_corrector_iterations: int = 10
-    target_iterations: int = 3
-    growth: float = 1.5
-    max_angle: float = 15.0
+    initial_step: float = option(0.01, minimum=0.0, positive=True)
+    min_step: float = option(1e-7, minimum=0.0, positive=True)
+    max_step: float = option(0.05, minimum=0.0, positive=True)
+    max_points: int = option(2000, minimum=1)
+    tol: float = option(1e-11, minimum=0.0, positive=True)
+    stall_accept: float = option(1e-8, minimum=0.0, positive=True)
+    max_corrector_iterations: int = option(10, minimum=1)
+    target_iterations: int = option(3, minimum=1)
+    growth: float = option(1.5, minimum=1.0, positive=True)
+    max_angle: float = option(15.0, minimum=0.0, positive=True, unit="deg")
     detect: tuple[str, ...] = ("fold", "hopf", "branch_point")
     refine: bool = True
-    refine_tol: float = 1e-12
-    imag_tol: float = 1e-6
-    crossing_tol: float = 1e-6
+    refine_tol: float = option(1e-12, minimum=0.0, positive=True)
+    imag_tol: float = option(1e-6, minimum=0.0)
+    crossing_tol: float = option(1e-6, minimum=0.0, positive=True)
     compile: bool = True
     tau0: float = 0.0
 
     def __post_init__(self) -> None:
-        checks = [
-            ("initial_step", self.initial_step > 0),
-            ("min_step", 0 < self.min_step <= self.initial_step),
+        check(self)
+        relations = [
+            ("min_step", self.min_step <= self.initial_step),
             ("max_step", self.max_step >= self.initial_step),
-            ("max_points", self.max_points >= 1),
-            ("tol", self.tol > 0),
             ("stall_accept", self.stall_accept >= self.tol),
-            ("max_corrector_iterations", self.max_corrector_iterations >= 1),
-            ("target_iterations", self.target_iterations >= 1),
-            ("growth", self.growth > 1),
-            ("max_angle", 0 < self.max_angle < 90),
-            ("refine_tol", self.refine_tol > 0),
-            ("imag_tol", self.imag_tol >= 0),
-            ("crossing_tol", self.crossing_tol > 0),
+            ("max_angle", self.max_angle < 90),
         ]
-        for name, ok in checks:
+        for name, ok in relations:
             if not ok:
-                raise ValueError(f"BranchOptions.{name} = {getattr(self, name)!r} is out of range")
+                raise ValueError(
+                    f"BranchOptions.{name} = {getattr(self, name)!r} is out of range "
+                    "(min_step <= initial_step <= max_step, stall_accept >= tol, max_angle < 90)"
+                )
         bad = [k for k in self.detect if k not in BIFURCATION_KINDS]
         if bad:
             raise ValueError(f"BranchOptions.detect: unknown kind(s) {bad}; allowed: {BIFURCATION_KINDS}")

@@ -37,7 +37,6 @@ from dataclasses import asdict, dataclass
 import casadi as ca
 
 from ..mechanics import aero as aero_mod
-from ..mechanics.drawing import wing_outline_output
 from ..mechanics.lagrange import generalized_forces, lagrange_equations, total_derivative
 from ..mechanics.linalg import spd_solve
 from ..mechanics.rotations import body_angular_velocity, rot_x, rot_y, rot_z, unit_vectors
@@ -47,6 +46,7 @@ from ..model import Model, Variable
 from ..model_builder import ModelBuilder, build_options, gravity_scales
 from ..parameters import ParameterSpec
 from .rigid_kite import (
+    drawing_outputs,
     environment_groups,
     environment_specs,
     flight_limit_specs,
@@ -274,15 +274,7 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
             ("position_O2", "length", "midpoint O_2 of A+ A-, Earth axes", r_O2),
             ("position_A+", "length", "point A+, Earth axes", r_Ap),
             ("position_A-", "length", "point A-, Earth axes", r_Am),
-            ("rotation_BE", "dimensionless", "R_BE, row-major (body <- Earth)", ca.vec(RBE.T)),
-            wing_outline_output(
-                r_G,
-                RBE,
-                d["b"],
-                d["c"],
-                p["kite.height"] / p["lines.length"],
-                p["kite.tip_height"] / p["lines.length"],
-            ),
+            *drawing_outputs(r_G, RBE, d, p, p["lines.length"]),
             ("kinetic_energy", "energy", "kinetic energy", T_kin),
             ("potential_energy", "energy", "gravitational potential energy", U_pot),
             ("hamiltonian", "energy", "Hamiltonian p . qdot - L (= T + U with fixed lines)", hamiltonian),

@@ -22,7 +22,6 @@ from dataclasses import asdict, dataclass
 import casadi as ca
 
 from ..mechanics import aero as aero_mod
-from ..mechanics.drawing import wing_outline_output
 from ..mechanics.lagrange import generalized_forces, lagrange_equations
 from ..mechanics.rotations import body_angular_velocity, rot_x, rot_y, rot_z, unit_vectors
 from ..mechanics.tether import SLACK_RULES, spring_damper_tension, two_line_tensions
@@ -31,6 +30,7 @@ from ..model import Model, Variable
 from ..model_builder import ModelBuilder, build_options, gravity_scales
 from ..parameters import ParameterSpec
 from .rigid_kite import (
+    drawing_outputs,
     environment_groups,
     environment_specs,
     flight_limit_specs,
@@ -317,15 +317,7 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
             ("position_B-", "length", "point B-, Earth axes", k["B-"]),
             ("position_C+", "length", "bar end C+, Earth axes", k["C+"]),
             ("position_C-", "length", "bar end C-, Earth axes", k["C-"]),
-            ("rotation_BE", "dimensionless", "R_BE, row-major (body <- Earth)", ca.vec(RBE.T)),
-            wing_outline_output(
-                r_G,
-                RBE,
-                d["b"],
-                d["c"],
-                p["kite.height"] / p["lines.leading_length"],
-                p["kite.tip_height"] / p["lines.leading_length"],
-            ),
+            *drawing_outputs(r_G, RBE, d, p, p["lines.leading_length"]),
             ("kinetic_energy", "energy", "kinetic energy", T_kin),
             ("potential_energy", "energy", "gravitational potential energy", U_pot),
             (

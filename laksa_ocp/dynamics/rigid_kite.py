@@ -13,6 +13,7 @@ from collections.abc import Callable, Mapping
 
 import casadi as ca
 
+from ..mechanics.drawing import wing_outline_output
 from ..mechanics.rotations import euler_321
 from ..mechanics.wind import wind_velocity
 from ..parameters import ParameterSpec
@@ -181,6 +182,20 @@ def rigid_kite_outputs(
         ("wind_velocity", "velocity", "wind at G, Earth axes", wind),
         ("aero_force", "force", "aerodynamic force, Earth axes", RT @ aero.force),
         ("aero_moment", "moment", "aerodynamic moment about G, Earth axes", RT @ aero.moment),
+    ]
+
+
+def drawing_outputs(
+    r_G: ca.SX, R_BE: ca.SX, d: Mapping[str, ca.SX], p: Mapping[str, ca.SX], length: ca.SX
+) -> list[tuple]:
+    """The attitude matrix and the wing outline of a rigid kite, for pictures: span
+    ``d["b"]`` and chord ``d["c"]`` (dimensionless), arch sizes ``kite.height`` and
+    ``kite.tip_height`` over the length scale ``length``."""
+    return [
+        ("rotation_BE", "dimensionless", "R_BE, row-major (body <- Earth)", ca.vec(R_BE.T)),
+        wing_outline_output(
+            r_G, R_BE, d["b"], d["c"], p["kite.height"] / length, p["kite.tip_height"] / length
+        ),
     ]
 
 

@@ -10,6 +10,7 @@ import pytest
 import laksa_ocp as lk
 from laksa_ocp.simulate import SimulationOptions, simulate
 from laksa_ocp.system import System
+from tests.conftest import assert_ocp_bounds_hold
 
 
 @pytest.fixture(scope="module")
@@ -73,10 +74,8 @@ def loop():
 def test_traction_loop_converges_periodic_within_bounds(loop):
     prob, sol = loop
     assert sol.success, sol.summary()
+    assert_ocp_bounds_hold(prob, sol)
     tr = sol.trajectory
-    assert np.all(tr["lift_coefficient"] <= 1.0 + 1e-6) and np.all(tr["lift_coefficient"] >= 0.1 - 1e-6)
-    assert np.all(np.abs(tr["roll_angle"]) <= np.radians(30.0) + 1e-6)
-    assert np.min(tr["altitude"]) >= 30.0 - 1e-3
     # periodic: the last node is the first (IPOPT's constraint tolerance)
     np.testing.assert_allclose(tr.y[-1], tr.y[0], atol=1e-6)
 
