@@ -94,7 +94,7 @@ def measure(model, p: np.ndarray, y0: np.ndarray, tau_end: float) -> dict:
 
 def kite_flex_case(n_rods: int) -> tuple:
     from laksa_ocp.dynamics.kite_flex import kite_flex
-    from laksa_ocp.parameters import load_parameters
+    from laksa_ocp.inputs.parameters import load_parameters
     from laksa_ocp.resources import model_file
 
     model = kite_flex(n_rods=n_rods, rotors=0)

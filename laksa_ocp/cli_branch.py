@@ -13,7 +13,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .cli_common import apply_sets, finish
 from .exceptions import LaksaError
+from .output import StagedFolder, check_output_file, check_output_folder
+from .problems import load_problem
 
 
 def parse_param(text: str) -> tuple[str, float, float]:
@@ -53,11 +56,7 @@ def add_branch_parser(sub) -> None:
 
 
 def cmd_branch(args: argparse.Namespace) -> int:
-    from .cli import _apply_sets, _finish
-    from .output import StagedFolder, check_output_file, check_output_folder
-    from .problems import load_problem
-
-    prob = _apply_sets(load_problem(args.target), args.set)
+    prob = apply_sets(load_problem(args.target), args.set)
     key = start = stop = None
     if args.param:
         key, start, stop = parse_param(args.param)
@@ -86,7 +85,7 @@ def cmd_branch(args: argparse.Namespace) -> int:
         # a branch is a good result when it covers the range (physically impossible
         # points are part of it, flagged in the table)
         good = branch.status in ("completed", "turned_back")
-        code = _finish(staged, good, "Branch (branch.csv: SI table; branch.json)", plots)
+        code = finish(staged, good, "Branch (branch.csv: SI table; branch.json)", plots)
     if extra_csv is not None:
         print(f"  wrote {branch.to_csv(extra_csv, n_eig, outputs)}")
     if extra_json is not None:

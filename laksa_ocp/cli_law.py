@@ -17,9 +17,16 @@ from pathlib import Path
 import numpy as np
 
 from . import checks
+from .cli_common import apply_sets, print_warnings, trajectory_summary, write_trajectory_run
 from .exceptions import LaksaError
 from .mechanics.wind import WIND_TYPES
+from .ocp.flight import FlightOptions, orbit_multipliers, tracking_run
+from .ocp.optimal_law import OptimalControlLaw, decision_limits
+from .ocp.reference import OptimalOrbit
+from .ocp.solve import load_solution
+from .ocp.tvlqr import LqrOptions, gains_for_folder
 from .output import StagedFolder, check_output_file, check_output_folder, write_json
+from .problems import load_problem
 
 FEEDBACKS = ("none", "lqr")
 
@@ -82,9 +89,6 @@ def add_floquet_parser(sub) -> None:
 
 
 def _orbit(folder: str, problem_name: str | None):
-    from .ocp.reference import OptimalOrbit
-    from .ocp.solve import load_solution
-    from .problems import load_problem
 
     saved = load_solution(folder)
     name = problem_name or saved.problem
@@ -105,7 +109,6 @@ def _orbit(folder: str, problem_name: str | None):
 def _gains(orbit, args, folder: str):
     """The TV-LQR gains of the saved law: its ``gains.npz`` when they match the orbit
     and the weights, else built now and saved there."""
-    from .ocp.tvlqr import LqrOptions, gains_for_folder
 
     kw = {}
     if args.state_weight is not None:
@@ -129,15 +132,11 @@ def _gains(orbit, args, folder: str):
 
 def simulate_law(args: argparse.Namespace) -> int:
     """``simulate --law``: fly the saved law, write trajectory, summary and plots."""
-    from .cli import _apply_sets, _finish, _plots, _print_warnings
-    from .cli_report import write_run_outputs
-    from .ocp.flight import FlightOptions, tracking_run
-    from .ocp.optimal_law import OptimalControlLaw, decision_limits
 
     if args.out:
         check_output_folder(args.out)
     prob, orbit = _orbit(args.law, args.target)
-    plant = _apply_sets(prob, args.set) if args.set else None
+    plant = apply_sets(prob, args.set) if args.set else None
     changes = {}
     if plant is not None:
         nominal = dict(zip(orbit.model.parameter_names, orbit.p.tolist(), strict=True))
@@ -180,38 +179,23 @@ def simulate_law(args: argparse.Namespace) -> int:
         "feedback": args.feedback,
         "saturated_decisions": bool(args.saturate),
         "plant": rep.perturbation,
-        "status": traj.status,
-        "message": traj.message,
-        "warnings": traj.warnings,
-        "t_end_s": float(traj.t[-1]),
-        "tau_end": float(traj.tau[-1]),
+        **trajectory_summary(traj, wall),
         "periods": rep.periods,
-        "samples": len(traj),
-        "wall_time_s": wall,
-        "real_time_factor": float(traj.t[-1] - traj.t[0]) / wall,
         "rms_tracking_error": rep.rms_error,
         "max_tracking_error": rep.max_error,
         "rms_by_state": rep.rms_by_state,
         "mean_objective": rep.mean_objective,
         "ocp_objective": rep.ocp_objective,
         "lqr_build_s": None if gains is None else gains.build_s,
-        "final_state": dict(zip(traj.state_names, traj.y[-1].tolist(), strict=True)),
     }
     print(rep.summary())
-    _print_warnings(traj.warnings)
+    print_warnings(traj.warnings)
     with StagedFolder(out) as staged:
-        traj.save(staged.path / "trajectory.npz")
-        write_json(staged.path / "summary.json", summary)
-        plots = [] if args.no_plots else _plots(prob.plots, traj, staged)
-        write_run_outputs(args, traj, summary, staged.path, prob.plots)
-        good = traj.completed and traj.plausible
-        return _finish(staged, good, "Results (trajectory.npz: SI signals, named; summary.json)", plots)
+        return write_trajectory_run(args, prob, traj, summary, staged)
 
 
 def cmd_floquet(args: argparse.Namespace) -> int:
     """``floquet``: multipliers of the saved orbit, open loop and with the feedback law."""
-    from .ocp.flight import FlightOptions, orbit_multipliers
-    from .ocp.optimal_law import OptimalControlLaw
 
     json_path = check_output_file(args.json) if args.json else None
     prob, orbit = _orbit(args.folder, args.problem)

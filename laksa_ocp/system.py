@@ -30,7 +30,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from .control_laws import ConstantControls, ControlLaw, LawContext, LawExpressions
+from .laws.base import ControlLaw, LawContext, LawExpressions
+from .laws.open_loop import ConstantControls
 from .model import Model
 from .native import BatchedFunction, compilation_enabled, compile_group
 

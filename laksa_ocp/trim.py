@@ -32,6 +32,7 @@ from .native import BufferedCall
 from .point_kernels import point_kernels
 from .quantities import quantity
 from .results import Equilibrium
+from .stability import jacobians, modes, state_space
 
 
 @dataclass(frozen=True)
@@ -338,29 +339,59 @@ def equilibrium(
         not a physical equilibrium (compressive or slack lines, the vehicle at or below
         the ground, non-finite values).
     """
-    from .stability import jacobians, modes, state_space
-
     p = np.asarray(p, float)
     u = np.asarray(u, float)
     r = trim(model, p, u, guess, tau0=tau0, options=options, free_states=free_states, residuals=residuals)
-    compiled = (options or TrimOptions()).compiled
-    A, B = jacobians(model, tau0, r.y, u, p, compiled=compiled)
+    return equilibrium_result(
+        model,
+        p,
+        r.y,
+        u,
+        tau0=tau0,
+        iterations=r.iterations,
+        history=r.history,
+        residual=r.residual,
+        compiled=(options or TrimOptions()).compiled,
+    )
+
+
+def equilibrium_result(
+    model: Model,
+    p: np.ndarray,
+    y: np.ndarray,
+    u: np.ndarray,
+    *,
+    tau0: float = 0.0,
+    iterations: int = 0,
+    history: Sequence[float] = (),
+    residual: float | None = None,
+    compiled: bool | None = None,
+) -> Equilibrium:
+    """The :class:`Equilibrium` at the state ``y`` with controls ``u``: exact-Jacobian
+    stability, named ``StateSpace``, outputs in SI.
+
+    ``residual``: the norm of the equations solved (default ``|dy/dtau|_inf`` at ``y``);
+    ``compiled``: the point kernels compiled or not (see :class:`TrimOptions`).
+    """
+    A, B = jacobians(model, tau0, y, u, p, compiled=compiled)
     L, T, F = model.reference_scales(p)
     lam, mode_list = modes(A, model.state_names, T)
+    if residual is None:
+        residual = float(np.max(np.abs(model.rhs(tau0, y, u, p))))
     return Equilibrium(
-        y=r.y,
+        y=y,
         controls=u,
         state_names=model.state_names,
         control_names=model.control_names,
-        residual=r.residual,
-        iterations=r.iterations,
+        residual=residual,
+        iterations=iterations,
         eigenvalues=lam,
         modes=mode_list,
-        outputs=point_kernels(model, tau0, compiled).output_values(model, r.y, u, p),
+        outputs=point_kernels(model, tau0, compiled).output_values(model, y, u, p),
         units={v.name: v.unit for v in model.outputs},
         jacobian=A,
         statespace=state_space(model, A, B),
         time_scale=T,
-        history=r.history,
+        history=list(history),
         state_si=[(quantity(v.quantity).scale(L, T, F), v.unit) for v in model.states],
     )

@@ -4,9 +4,10 @@ A loop cannot come from simulating an equilibrium plus a law when no law flies i
 prescribed instead: the kite moves at constant ground speed on a circle of the tether
 sphere (the cone about an axis at a given elevation, pointing downwind), or along a
 figure-eight (a Lissajous curve in azimuth and elevation about a centre of the wind
-window), oriented as a wing on that path. The model converts the path into its states (a registered pose
-converter); the homotopy of :mod:`laksa_ocp.ocp.solve` then turns this kinematic guess
-into a solution of the dynamics near it.
+window), oriented as a wing on that path. The model converts the path into its states (a
+registered pose converter, :data:`laksa_ocp.registry.POSE_CONVERTERS`); the homotopy of
+:mod:`laksa_ocp.ocp.solve` then turns this kinematic guess into a solution of the
+dynamics near it.
 
 Earth axes are the models' (LAKSA's): ``x`` upwind (the wind blows along ``-x``), ``z``
 down, the anchor at the origin.
@@ -22,18 +23,35 @@ import numpy as np
 
 from ..model import Model
 
-#: model name -> ``(model, p, positions, period, angle_of_attack, *, rotor_speed) -> (Y, windings)``
+#: ``(model, p, positions, period, angle_of_attack, *, rotor_speed) -> (Y, windings)``
 #: (``rotor_speed`` dimensionless, passed only when the orbit sets one)
-POSE_CONVERTERS: dict[str, Callable[..., tuple[np.ndarray, dict[str, int]]]] = {}
+PoseConverter = Callable[..., tuple[np.ndarray, dict[str, int]]]
+#: pose converters by model name (the built-in ones are registered in :mod:`laksa_ocp.registry`)
+POSE_CONVERTERS: dict[str, PoseConverter] = {}
 
 
-def register_pose_converter(model_name: str, fn: Callable[..., tuple[np.ndarray, dict[str, int]]]) -> None:
-    """Let circular-orbit guesses be used with model ``model_name``."""
-    POSE_CONVERTERS[model_name] = fn
+@dataclass(frozen=True, kw_only=True)
+class PathMotion:
+    """How a prescribed path is flown, beyond its shape (keyword-only fields of
+    :class:`CircularOrbit` and :class:`FigureEightOrbit`, described there)."""
+
+    rotation: int = 1
+    start_angle: float = 0.0
+    axis_azimuth: float = 0.0
+    angle_of_attack: float = 0.0
+    rotor_speed: float = 0.0
+
+    def _check_motion(self, ground_speed: float, radius: float) -> None:
+        if ground_speed <= 0 or radius <= 0:
+            raise ValueError("ground_speed and radius must be positive")
+        if self.rotation not in (1, -1):
+            raise ValueError("rotation must be +1 or -1")
+        if not math.isfinite(self.rotor_speed):
+            raise ValueError("rotor_speed must be finite")
 
 
 @dataclass(frozen=True)
-class CircularOrbit:
+class CircularOrbit(PathMotion):
     """A circle on the tether sphere flown at constant ground speed (SI, radians).
 
     Attributes
@@ -64,21 +82,11 @@ class CircularOrbit:
     cone_angle: float
     ground_speed: float
     radius: float
-    rotation: int = 1
-    start_angle: float = 0.0
-    axis_azimuth: float = 0.0
-    angle_of_attack: float = 0.0
-    rotor_speed: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0 < self.cone_angle < math.pi / 2:
             raise ValueError("cone_angle must lie in (0, 90) deg")
-        if self.ground_speed <= 0 or self.radius <= 0:
-            raise ValueError("ground_speed and radius must be positive")
-        if self.rotation not in (1, -1):
-            raise ValueError("rotation must be +1 or -1")
-        if not math.isfinite(self.rotor_speed):
-            raise ValueError("rotor_speed must be finite")
+        self._check_motion(self.ground_speed, self.radius)
         lowest = self.axis_elevation - self.cone_angle
         if lowest <= 0 or self.axis_elevation + self.cone_angle >= math.pi:
             raise ValueError("the circle must stay above the ground: need 0 < elevation - cone")
@@ -104,7 +112,7 @@ class CircularOrbit:
 
 
 @dataclass(frozen=True)
-class FigureEightOrbit:
+class FigureEightOrbit(PathMotion):
     """A figure-eight on the tether sphere (SI, radians): a Lissajous curve in the wind
     window, azimuth ``axis_azimuth + half_width sin s`` and elevation
     ``axis_elevation + half_height sin 2s``, with ``s`` advancing uniformly in time.
@@ -124,21 +132,11 @@ class FigureEightOrbit:
     half_height: float
     ground_speed: float
     radius: float
-    rotation: int = 1
-    start_angle: float = 0.0
-    axis_azimuth: float = 0.0
-    angle_of_attack: float = 0.0
-    rotor_speed: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0 < self.half_width < math.pi / 2 or not 0 < self.half_height < math.pi / 2:
             raise ValueError("half_width and half_height must lie in (0, 90) deg")
-        if self.ground_speed <= 0 or self.radius <= 0:
-            raise ValueError("ground_speed and radius must be positive")
-        if self.rotation not in (1, -1):
-            raise ValueError("rotation must be +1 or -1")
-        if not math.isfinite(self.rotor_speed):
-            raise ValueError("rotor_speed must be finite")
+        self._check_motion(self.ground_speed, self.radius)
         if (
             self.axis_elevation - self.half_height <= 0
             or self.axis_elevation + self.half_height >= math.pi / 2
@@ -211,12 +209,3 @@ def periodic_sampler(Y: np.ndarray, period: float, offsets: np.ndarray) -> Calla
         return y + turns * offsets
 
     return sample
-
-
-def _register() -> None:
-    from ..dynamics.kite_flex_pose import states_on_path
-
-    register_pose_converter("kite_flex", states_on_path)
-
-
-_register()

@@ -15,12 +15,12 @@ import pytest
 
 from laksa_ocp.branch_path import homotopy_path, parameter_path
 from laksa_ocp.branch_results import BranchPanel
-from laksa_ocp.branch_setup import read_branch
 from laksa_ocp.continuation import BranchOptions, continue_equilibria
 from laksa_ocp.exceptions import ConvergenceError, ParameterError
+from laksa_ocp.inputs.branch import read_branch
+from laksa_ocp.inputs.toml import Reader
 from laksa_ocp.model import Model, Variable
 from laksa_ocp.parameters import ParameterSpec
-from laksa_ocp.toml_reader import Reader
 from laksa_ocp.trim import trim
 
 #: interpreted kernels: these models are tiny, compiling them would only cost time

@@ -1,12 +1,28 @@
-"""Strict reading of TOML tables: every error names the file and the dotted key."""
+"""Strict reading of TOML files and tables: every error names the file and the dotted key."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
-from .exceptions import ProblemError
+import tomllib
+
+from ..exceptions import ParameterError, ProblemError
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file, turning every failure into a :class:`ParameterError`."""
+    path = Path(path)
+    try:
+        text = path.read_bytes()
+    except OSError as exc:
+        raise ParameterError(f"cannot read file: {exc.strerror}", file=str(path)) from None
+    try:
+        return tomllib.loads(text.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"not a valid TOML file: {exc}", file=str(path)) from None
 
 
 class Reader:
@@ -50,6 +66,17 @@ class Reader:
             rng = f"({minimum:g}, inf)" if positive else f"[{minimum:g}, inf)"
             raise ProblemError(f"value {v:g} outside {rng}", file=self.file, key=self.key(k))
         return v
+
+    def strings(self, k: str, default: Any = ..., *, what: str = "strings", nonempty: bool = False):
+        """A list of strings as a tuple (``nonempty``: at least one); ``what`` names
+        them in the error."""
+        v = self.get(k, list, default)
+        if v is default and default is not ...:
+            return v
+        if (nonempty and not v) or not all(isinstance(e, str) for e in v):
+            some = "a non-empty" if nonempty else "a"
+            raise ProblemError(f"expected {some} list of {what}", file=self.file, key=self.key(k))
+        return tuple(v)
 
     def sub(self, k: str, default: Any = ...) -> Reader:
         v = self.get(k, dict, {} if default is not ... else ...)
