@@ -4,9 +4,12 @@ The page is rendered from :class:`KeyDoc` entries, whatever produces them. Two s
 
 * :func:`keys_from_readers` records every key the readers ask for while they load the
   bundled problems (type, default, allowed values or range, unit of ``{ value, unit }``
-  pairs). It documents what the readers accept on the paths those problems take; a
-  branch no bundled problem takes is missing. It stands in until the options blocks have
-  schemas of their own: a schema source only has to yield :class:`KeyDoc` entries.
+  pairs), and every option block (a dataclass of :mod:`laksa_ocp.options`) they read
+  through :func:`laksa_ocp.inputs.schema.read_fields`. The keys of such a block are then
+  written from its schema (:func:`laksa_ocp.options.keys`: type, default, range or
+  choices, unit and meaning), all of them, whether a bundled problem sets them or not.
+  Keys read one by one (outside a block) are documented on the paths the bundled
+  problems take; a branch no bundled problem takes is missing.
 * :func:`parameter_keys` and :func:`option_keys` read the models' parameter schemas
   (:class:`~laksa_ocp.parameters.ParameterSpec`) and build-option dataclasses directly.
 """
@@ -22,6 +25,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
+from .. import options as option_schema
+from ..inputs import schema as schema_reader
 from ..inputs import toml as toml_reader
 from ..inputs.toml import Reader
 
@@ -80,11 +85,18 @@ def _type_names(kind: Any) -> set[str]:
 
 
 @contextmanager
-def _recording(records: dict[str, _Record]) -> Iterator[None]:
+def _recording(records: dict[str, _Record], blocks: dict[str, type] | None = None) -> Iterator[None]:
     """Record every key read through :class:`~laksa_ocp.inputs.toml.Reader` and the
-    ``{ value, unit }`` helpers while the block runs."""
+    ``{ value, unit }`` helpers while the block runs, and in ``blocks`` the option-block
+    class read at each table (``{table key: dataclass}``)."""
     get, number = Reader.get, Reader.number
     time_value, si_value = toml_reader.time_value, toml_reader.si_value
+    read_fields = schema_reader.read_fields
+
+    def read_fields_(cls, r, **kw):
+        if blocks is not None:
+            blocks[_norm(r.prefix)] = cls
+        return read_fields(cls, r, **kw)
 
     def rec(r: Reader, k: str) -> _Record:
         return records.setdefault(_norm(r.key(k)), _Record())
@@ -123,7 +135,11 @@ def _recording(records: dict[str, _Record]) -> Iterator[None]:
         pair(r, k, tuple(units), default)
         return si_value(r, k, units, default)
 
-    swaps = [(Reader, "get", get, get_), (Reader, "number", number, number_)]
+    swaps = [
+        (Reader, "get", get, get_),
+        (Reader, "number", number, number_),
+        (schema_reader, "read_fields", read_fields, read_fields_),
+    ]
     for mod in list(sys.modules.values()):
         if getattr(mod, "__name__", "").startswith("laksa_ocp"):
             for name, old, new in (
@@ -203,8 +219,9 @@ def keys_from_readers(load: Callable[[str], Any], names: Iterable[str]) -> list[
     ``[control.values]``, say) is written ``<name>``.
     """
     records: dict[str, _Record] = {}
+    blocks: dict[str, type] = {}
     variables: set[str] = set()
-    with _recording(records):
+    with _recording(records, blocks):
         for name in names:
             loaded = load(name)
             model = getattr(loaded, "model", None)
@@ -214,11 +231,41 @@ def keys_from_readers(load: Callable[[str], Any], names: Iterable[str]) -> list[
     pairs = {k for k, r in records.items() if "{ value, unit }" in r.kinds}
     records = {k: r for k, r in records.items() if k.rsplit(".", 1)[0] not in pairs or k in pairs}
     records = _generalise(records, variables)
-    return [
-        _record_to_doc(key, records[key], variables)
-        for key in sorted(records)
+    docs = {
+        key: _record_to_doc(key, records[key], variables)
+        for key in records
         if not (records[key].table and not records[key].units)
-    ]
+    }
+    for prefix, cls in blocks.items():
+        for doc in block_keys(cls, prefix):
+            docs[doc.key] = doc
+    return [docs[key] for key in sorted(docs)]
+
+
+def _unit_text(unit: str | None) -> str:
+    if unit is None:
+        return ""
+    if unit == "time":
+        return ", ".join(f"`{u}`" for u in toml_reader.TIME_UNITS)
+    return f"`{unit}`"
+
+
+def block_keys(cls: type, prefix: str = "") -> list[KeyDoc]:
+    """Every key of the option block ``cls`` from its schema, under the table ``prefix``."""
+    out = []
+    for k in option_schema.keys(cls):
+        kind = k.kind + (" or { value, unit }" if k.unit is not None else "")
+        out.append(
+            KeyDoc(
+                key=f"{prefix}.{k.name}" if prefix else k.name,
+                kind=kind,
+                default="required" if k.required else f"`{k.default!r}`",
+                allowed=k.range_text(),
+                unit=_unit_text(k.unit),
+                description=k.doc,
+            )
+        )
+    return out
 
 
 def parameter_keys(model) -> list[KeyDoc]:
@@ -267,13 +314,14 @@ def problem_file_reference(docs: list[KeyDoc], sections_text: str = "") -> str:
     lines = [
         "# Problem-file reference",
         "",
-        "Every key the problem readers accept, generated from the readers themselves while they",
-        "read the bundled problems (`laksa_ocp.docgen.problem_reference`): its type, its default",
-        "(or *required*), the allowed values or range and the accepted units of",
-        "`{ value = ..., unit = ... }` entries. Unknown keys are errors that name the file and",
-        "the key. `[]` stands for any entry of an array of tables, `<name>` for a name of the",
-        "model's variables. A key read only on a path that no bundled problem takes (another",
-        "law's option, say) is not listed; the readers' docstrings describe those.",
+        "Every key the problem readers accept, generated from the code",
+        "(`laksa_ocp.docgen.problem_reference`): its type, its default (or *required*), the",
+        "allowed values or range, the accepted units of `{ value = ..., unit = ... }` entries",
+        "and, for the option blocks (`[simulation]`, `[ocp.solver]`, `[branch.options]`...),",
+        "its meaning, all from the block's schema. Unknown keys are errors that name the file",
+        "and the key. `[]` stands for any entry of an array of tables, `<name>` for a name of",
+        "the model's variables. A key read one by one on a path that no bundled problem takes",
+        "(another law's option, say) is not listed; the readers' docstrings describe those.",
         "",
     ]
     if sections_text:
@@ -284,6 +332,6 @@ def problem_file_reference(docs: list[KeyDoc], sections_text: str = "") -> str:
         groups.setdefault(head, []).append(d)
     for head, items in groups.items():
         lines += [f"## `[{head}]`" if "." in items[0].key else f"## `{head}`", ""]
-        lines += key_table(items, with_description=False)
+        lines += key_table(items, with_description=any(d.description for d in items))
         lines.append("")
     return "\n".join(lines)

@@ -88,6 +88,27 @@ def test_problem_reference_records_defaults_and_choices(problem_keys):
     assert "{ value, unit }" in end.kind and "`tau`" in end.unit and "`s`" in end.unit
 
 
+def test_option_blocks_are_documented_from_their_schema(problem_keys):
+    """Every key of an option block read by the bundled problems is listed from the
+    block's schema (with its meaning and range), set in a file or not."""
+    from laksa_ocp import options
+    from laksa_ocp.continuation import BranchOptions
+    from laksa_ocp.ocp.spec import SolverOptions
+    from laksa_ocp.simulate import SimulationOptions
+
+    by_key = {d.key: d for d in problem_keys}
+    for prefix, cls in (
+        ("ocp.solver", SolverOptions),
+        ("simulation", SimulationOptions),
+        ("branch.options", BranchOptions),
+    ):
+        for k in options.keys(cls):
+            doc = by_key[f"{prefix}.{k.name}"]
+            assert doc.description == k.doc and doc.allowed == k.range_text(), doc
+    assert by_key["ocp.solver.max_iter"].allowed == "[1, inf)"
+    assert by_key["ocp.solver.print_level"].allowed == "[0, 12]"
+
+
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_parameter_reference_covers_the_schema(name):
     model = build_model(name)
