@@ -14,7 +14,17 @@ then the refinement runs, and the next line gives the refined solution: the size
 the final grid, iterations and times added up over both, and ``grid`` listing the
 interval counts pass by pass.
 
-Run: ``python bench/bench_ocp.py [problem ...] [--intervals N] [--refine N]``
+Every IPOPT run (homotopy stage, grid, refinement pass) is listed under its problem with
+its iterations, wall and CPU seconds and the iterations that needed an inertia
+correction (a regularised KKT matrix: the non-convexity met on the way).
+
+Reproducibility: ``--perturb EPS --seeds 1 2 3`` solves each problem once from the
+declared cold start and once per seed from the start perturbed by ``EPS`` (relative,
+:mod:`laksa_ocp.ocp.multistart`), and prints the spread of the optima; run it under
+``OPENBLAS_NUM_THREADS``/``--blas-threads`` 1 and 2 to see the BLAS's share.
+
+Run: ``python bench/bench_ocp.py [problem ...] [--intervals N] [--refine N]
+[--perturb EPS --seeds S ...] [--blas-threads N]``
 """
 
 from __future__ import annotations
@@ -26,6 +36,7 @@ from dataclasses import replace
 
 import laksa_ocp as lk
 from laksa_ocp.ocp import refine as refine_solution
+from laksa_ocp.ocp.problem_setup import solve_problem
 from laksa_ocp.resources import bundled_problems
 
 
@@ -39,10 +50,21 @@ def children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def bench(name: str, intervals: int | None, refine: int | None = None) -> list[dict]:
+def bench(
+    name: str,
+    intervals: int | None,
+    refine: int | None = None,
+    perturbation: float = 0.0,
+    seed: int | None = None,
+    blas_threads: int | None = None,
+) -> list[dict]:
     """Rows of the table: the declared grid's solve, then (with refinement) the
     refined solution, whose times include the declared grid's."""
     prob = lk.load_problem(name)
+    setup = prob.ocp
+    if blas_threads is not None:
+        spec = setup.spec
+        setup = replace(setup, spec=replace(spec, solver=replace(spec.solver, blas_threads=blas_threads)))
     passes = prob.ocp.spec.refinement.passes if refine is None else refine
     t0 = time.perf_counter()
     cpu0 = time.process_time() + children_cpu()
@@ -50,8 +72,10 @@ def bench(name: str, intervals: int | None, refine: int | None = None) -> list[d
     def measured(sol) -> dict:
         return row(name, sol, time.perf_counter() - t0, time.process_time() + children_cpu() - cpu0)
 
-    sol = prob.solve(intervals=intervals, refine=0)
+    sol = solve_problem(prob, setup, intervals=intervals, refine=0, perturbation=perturbation, seed=seed)
     rows = [measured(sol)]
+    if seed is not None:
+        rows[0]["problem"] += f" (seed {seed})"
     if passes > 0 and sol.success:
         rows[0]["problem"] += " (declared)"
         rows.append(measured(refine_solution(sol, replace(prob.ocp.spec.refinement, passes=passes))))
@@ -96,7 +120,12 @@ def print_row(r: dict, refined: bool) -> None:
             continue
         grid = f", {s['intervals']} intervals" if "intervals" in s else ""
         what = f"refinement pass {s['pass']}" if s.get("pass") else f"stage s={s['s']:g}"
-        print(f"    {what} ({s['horizon']}{grid}): {s['status']}, {s['iterations']} it, {s['solve_s']:.2f} s")
+        cpu = f", {s['cpu_s']:.2f} s CPU" if "cpu_s" in s else ""
+        corr = f", {s['inertia_corrections']} inertia corrections" if "inertia_corrections" in s else ""
+        print(
+            f"    {what} ({s['horizon']}{grid}): {s['status']}, {s['iterations']} it, "
+            f"{s['solve_s']:.2f} s{cpu}{corr}"
+        )
 
 
 def main() -> None:
@@ -104,6 +133,9 @@ def main() -> None:
     ap.add_argument("problems", nargs="*")
     ap.add_argument("--intervals", type=int)
     ap.add_argument("--refine", type=int, help="mesh refinement passes (overrides the problem)")
+    ap.add_argument("--perturb", type=float, default=0.0, help="relative perturbation of the cold start")
+    ap.add_argument("--seeds", type=int, nargs="*", default=[], help="one perturbed solve per seed")
+    ap.add_argument("--blas-threads", type=int, help="threads of MUMPS' BLAS (overrides the problem)")
     args = ap.parse_args()
     names = args.problems or ocp_problems()
     print(
@@ -111,9 +143,22 @@ def main() -> None:
         f"{'solve s':>8s} {'total s':>8s} {'cpu s':>7s} {'objective':>11s} {'period s':>9s} "
         f"{'interval':>9s} {'horizon':>9s} {'RSS MB':>7s}  grid"
     )
+    seeds: list[int | None] = [None] + list(args.seeds) if args.perturb > 0 else [None]
     for name in names:
-        for n, r in enumerate(bench(name, args.intervals, args.refine)):
-            print_row(r, refined=n > 0)
+        declared = []
+        for seed in seeds:
+            rows = bench(name, args.intervals, args.refine, args.perturb, seed, args.blas_threads)
+            for n, r in enumerate(rows):
+                print_row(r, refined=n > 0)
+                if n == 0 and r["success"]:
+                    declared.append(r["objective"])
+        if len(seeds) > 1:
+            lo, hi = min(declared, default=float("nan")), max(declared, default=float("nan"))
+            print(
+                f"  {name}: {len(declared)} of {len(seeds)} starts converged "
+                f"(perturbation {args.perturb:g}); declared-grid objective {lo:.6g} ... {hi:.6g}, "
+                f"spread {(hi - lo) / abs(hi):.2%}"
+            )
     print(
         "interval: max relative mismatch re-integrating each interval from its node; "
         "horizon: flying the whole period open loop"

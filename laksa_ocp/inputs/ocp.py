@@ -34,6 +34,8 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
     [ocp.solver.ipopt]           any other IPOPT option by its own name
     [ocp.homotopy]               the keys of laksa_ocp.ocp.spec.Homotopy
     [ocp.refinement]             the keys of laksa_ocp.ocp.spec.Refinement
+    [ocp.multistart]             the keys of laksa_ocp.ocp.multistart.Multistart (several
+                                 cold starts, the best kept)
     [ocp.expected]               objective = 139.4, rel_tol = 0.01 (regression tests)
 
 The keys of each block, with their types, defaults, ranges and descriptions, are those
@@ -49,6 +51,7 @@ from typing import Any
 from ..exceptions import ProblemError
 from ..model import Model
 from ..ocp.chains import ControlChains
+from ..ocp.multistart import Multistart
 from ..ocp.orbit_guess import CircularOrbit, FigureEightOrbit, Orbit
 from ..ocp.problem_setup import GUESS_SOURCES, PATH_SOURCES, GuessSetup, OcpSetup
 from ..ocp.spec import (
@@ -328,6 +331,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         windings=_windings(r, model),
         **scalars,
     )
+    multistart = read_block(Multistart, r.sub("multistart", {}))
     expected = dict(r.get("expected", dict, {}))
     r.finish()
     return OcpSetup(
@@ -336,6 +340,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         horizon_guess_tau=T_guess,
         phase_from_guess=phase_from_guess,
         expected=expected,
+        multistart=multistart,
     )
 
 

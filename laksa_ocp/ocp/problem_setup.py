@@ -18,6 +18,7 @@ from ..exceptions import ProblemError
 from .chains import ControlChains
 from .collocation import Transcription, guess_from_samples
 from .layout import Guess
+from .multistart import Multistart, best_start, perturbed_sampler, spread, start_record
 from .orbit_guess import Orbit, orbit_states, periodic_sampler
 from .protocols import OcpProblem
 from .refine import grid_continuation
@@ -66,6 +67,7 @@ class OcpSetup:
     horizon_guess_tau: float = 1.0
     phase_from_guess: bool = False
     expected: dict[str, Any] = field(default_factory=dict)
+    multistart: Multistart = field(default_factory=Multistart)
 
     def with_grid(self, intervals: int | None = None, degree: int | None = None) -> OcpSetup:
         """Same problem on another collocation grid."""
@@ -177,6 +179,8 @@ def solve_problem(
     degree: int | None = None,
     print_level: int | None = None,
     refine: int | None = None,
+    perturbation: float = 0.0,
+    seed: int | None = None,
 ) -> OcpSolution:
     """Build the problem's optimal-control NLP, cold-start it and solve (then refine
     the grid if the problem asks for it, see :mod:`laksa_ocp.ocp.refine`).
@@ -195,12 +199,17 @@ def solve_problem(
     refine
         Refinement passes (overrides ``[ocp.refinement] passes``; 0 solves on the grid
         alone).
+    perturbation, seed
+        Solve once from the cold start perturbed by this relative amount with this seed
+        (:func:`~laksa_ocp.ocp.multistart.perturbed_sampler`), instead of the
+        ``[ocp.multistart]`` starts.
 
     Returns
     -------
     OcpSolution
         Never raises on a failed solve: ``success`` is false, the last iterate and the
-        worst violations are kept.
+        worst violations are kept. With several starts (``[ocp.multistart]``) the best
+        converged one, ``stats["multistart"]`` listing every start and the spread.
     """
     setup = setup or problem.ocp
     if setup is None:
@@ -210,7 +219,44 @@ def solve_problem(
     spec = setup.spec
     if print_level is not None:
         spec = replace(spec, solver=replace(spec.solver, print_level=print_level))
+        setup = replace(setup, spec=spec)
+    ms = setup.multistart
+    if seed is not None or ms.total == 1:
+        sol = _solve_from_start(problem, setup, perturbation, seed)
+    else:
+        plan = ms.plan()
+        sols = [
+            _solve_from_start(
+                problem, replace(setup, horizon_guess_tau=setup.horizon_guess_tau * f), ms.perturbation, k
+            )
+            for f, k in plan
+        ]
+        records = [start_record(f, k, s) for (f, k), s in zip(plan, sols, strict=True)]
+        sol = sols[best_start(sols)]
+        sol.stats["multistart"] = {
+            "starts": records,
+            "perturbation": ms.perturbation,
+            "kept": best_start(sols),
+            **spread(records),
+        }
+    sol.problem = problem.name
+    passes = spec.refinement.passes if refine is None else int(refine)
+    if passes > 0 and sol.success:
+        multistart = sol.stats.get("multistart")
+        sol = refine_solution(sol, replace(spec.refinement, passes=passes))
+        if multistart is not None:
+            sol.stats["multistart"] = multistart
+    return sol
+
+
+def _solve_from_start(
+    problem: OcpProblem, setup: OcpSetup, perturbation: float, seed: int | None
+) -> OcpSolution:
+    """One solve on the declared grid from the cold start perturbed with ``seed``
+    (``None``: as declared)."""
+    spec = setup.spec
     sample, x_start = sampled_guess(problem, setup)
+    sample = perturbed_sampler(sample, x_start, perturbation, seed)
     tr = Transcription(problem.model, problem.p, spec)
     if setup.phase_from_guess and spec.phase_fix is not None:
         name = spec.phase_fix[0]
@@ -224,8 +270,6 @@ def solve_problem(
         sol = _solve_coarse_to_fine(setup, tr, coarse, sample, guess)
     else:
         sol = solve(tr, guess)
-    sol.problem = problem.name
-    passes = spec.refinement.passes if refine is None else int(refine)
-    if passes > 0 and sol.success:
-        sol = refine_solution(sol, replace(spec.refinement, passes=passes))
+    if seed is not None:
+        sol.stats["perturbation"] = {"relative": perturbation, "seed": seed}
     return sol

@@ -323,7 +323,7 @@ def run_stage(
     variable bounds than the transcription's, and initial multipliers for a warm
     start)."""
     lbw, ubw = bounds if bounds is not None else (tr.lbw, tr.ubw)
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     args = {"x0": np.clip(w0, lbw, ubw), "p": params, "lbx": lbw, "ubx": ubw, "lbg": tr.lbg, "ubg": tr.ubg}
     if multipliers is not None:
         args["lam_x0"], args["lam_g0"] = multipliers
@@ -331,10 +331,18 @@ def run_stage(
         res = solver_fn(**args)
     stats = dict(solver_fn.stats())
     stats["solve_s"] = time.perf_counter() - t0
+    stats["cpu_s"] = time.process_time() - cpu0
     stats["g"] = np.asarray(res["g"]).ravel()
     stats["f"] = float(res["f"])
     stats["multipliers"] = (np.asarray(res["lam_x"]).ravel(), np.asarray(res["lam_g"]).ravel())
     return np.asarray(res["x"]).ravel(), stats
+
+
+def inertia_corrections(stats: dict[str, Any]) -> int:
+    """Iterations of an IPOPT run whose KKT matrix needed a regularisation (IPOPT's
+    ``lg(rg)`` column) to get the right inertia: a measure of the non-convexity met."""
+    sizes = stats.get("iterations", {}).get("regularization_size", [])
+    return int(sum(1 for r in sizes if r > 0))
 
 
 def solve_transcription(
@@ -396,6 +404,8 @@ def solve_transcription(
                 "status": status,
                 "iterations": int(stats.get("iter_count", -1)),
                 "solve_s": stats["solve_s"],
+                "cpu_s": stats["cpu_s"],
+                "inertia_corrections": inertia_corrections(stats),
             }
         )
         ok = bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level"

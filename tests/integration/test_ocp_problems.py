@@ -218,3 +218,26 @@ def test_pumping_power_is_positive_and_below_loyd_limit(pumping):
     loyd = 2 / 27 * ps["environment.air_density"] * ps["kite.area"] * cl * (cl / cd) ** 2
     loyd *= ps["environment.wind_speed"] ** 3
     assert P < loyd
+
+
+def test_multistart_keeps_the_best_start_and_reports_the_spread(steering, tmp_path):
+    """Three cold starts of the steering problem, two of them perturbed by 1e-12
+    (relative): each converges and the optima agree within 0.5 % (round-off in the
+    start, like another BLAS kernel, must not change the optimum); the kept solution
+    is the start of least cost, and its record lists every start."""
+    prob, sol = steering
+    f = tmp_path / "ms.toml"
+    f.write_text(
+        'extends = "kite_surf/optimal_steering"\n'
+        "[ocp.multistart]\nstarts = 3\nperturbation = 1e-12\nseed = 1\n"
+    )
+    multi = lk.load_problem(f).solve()
+    ms = multi.stats["multistart"]
+    assert [r["seed"] for r in ms["starts"]] == [None, 2, 3]
+    assert all(r["success"] for r in ms["starts"]), ms
+    assert ms["relative_spread"] <= 5e-3, ms
+    kept = ms["starts"][ms["kept"]]
+    assert kept["cost"] == min(r["cost"] for r in ms["starts"])
+    assert multi.objective == pytest.approx(kept["objective"], rel=1e-12)
+    # the unperturbed start is the plain solve
+    assert ms["starts"][0]["objective"] == pytest.approx(sol.objective, rel=1e-9)
