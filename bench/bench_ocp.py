@@ -93,6 +93,7 @@ def row(name: str, sol, wall: float, cpu: float) -> dict:
         "iterations": st["iterations"],
         "solve_s": st["solve_s"],
         "stages": st.get("stages", []),
+        "multistart": st.get("multistart"),
         "total_wall_s": wall,
         "total_cpu_s": cpu,
         "objective": sol.objective,
@@ -115,6 +116,15 @@ def print_row(r: dict, refined: bool) -> None:
         f"{r['period_s']:9.3f} {r['interval_error']:9.2e} {r['resimulation_error']:9.2e} "
         f"{r['peak_rss_mb']:7.0f}  {r['grid']}"
     )
+    ms = r.get("multistart")
+    if ms and not refined:
+        for k, st in enumerate(ms["starts"]):
+            kept = " (kept)" if k == ms["kept"] else ""
+            print(
+                f"    start {k} (horizon guess x{st['horizon_factor']:g}, seed {st['seed']}): "
+                f"{st['status']}, {st['objective']:.6g} at {st['period_s']:.3f} s, "
+                f"{st['iterations']} it{kept}"
+            )
     for s in r["stages"]:
         if refined and not s.get("pass"):
             continue

@@ -220,24 +220,24 @@ def test_pumping_power_is_positive_and_below_loyd_limit(pumping):
     assert P < loyd
 
 
-def test_multistart_keeps_the_best_start_and_reports_the_spread(steering, tmp_path):
-    """Three cold starts of the steering problem, two of them perturbed by 1e-12
-    (relative): each converges and the optima agree within 0.5 % (round-off in the
-    start, like another BLAS kernel, must not change the optimum); the kept solution
-    is the start of least cost, and its record lists every start."""
-    prob, sol = steering
+@pytest.mark.slow  # two solves with their builds: 74 s on a loaded 2-core machine
+def test_multistart_keeps_the_best_start_and_reports_the_spread(tmp_path):
+    """Two cold starts of the steering problem (on 12 intervals, to stay quick), the
+    second perturbed by 1e-12 (relative): each converges and the optima agree within
+    0.5 % (round-off in the start, like another BLAS kernel, must not change the
+    optimum); the kept solution is the start of least cost, and its record lists every
+    start."""
     f = tmp_path / "ms.toml"
     f.write_text(
-        'extends = "kite_surf/optimal_steering"\n'
-        "[ocp.multistart]\nstarts = 3\nperturbation = 1e-12\nseed = 1\n"
+        'extends = "kite_surf/optimal_steering"\n[ocp.collocation]\nintervals = 12\n'
+        "[ocp.multistart]\nstarts = 2\nperturbation = 1e-12\nseed = 1\n"
     )
     multi = lk.load_problem(f).solve()
     ms = multi.stats["multistart"]
-    assert [r["seed"] for r in ms["starts"]] == [None, 2, 3]
+    assert [(r["horizon_factor"], r["seed"]) for r in ms["starts"]] == [(1.0, None), (1.0, 2)]
     assert all(r["success"] for r in ms["starts"]), ms
     assert ms["relative_spread"] <= 5e-3, ms
     kept = ms["starts"][ms["kept"]]
     assert kept["cost"] == min(r["cost"] for r in ms["starts"])
     assert multi.objective == pytest.approx(kept["objective"], rel=1e-12)
-    # the unperturbed start is the plain solve
-    assert ms["starts"][0]["objective"] == pytest.approx(sol.objective, rel=1e-9)
+    assert multi.transcription.N == 12

@@ -29,7 +29,7 @@ def test_multistart_reads_into_its_options(tmp_path):
     assert ms.plan() == [(1.0, None), (1.0, 8), (1.0, 9)]
     two = _read(tmp_path, "[ocp.multistart]\nhorizon_factors = [1.0, 1.5]\n").ocp.multistart
     assert two.plan() == [(1.0, None), (1.5, None)] and two.total == 2
-    assert lk.load_problem("kite_flex/ap2_pumping").ocp.multistart == Multistart()
+    assert lk.load_problem("kite_surf/optimal_steering").ocp.multistart == Multistart()
 
 
 @pytest.mark.parametrize(
