@@ -1,7 +1,8 @@
 """Command-line pieces that fly a saved optimal-control solution.
 
-``laksa-ocp simulate <problem> --law <solution folder> [--feedback lqr] [--periods M]``
-replays the optimal law (open loop, or with periodic TV-LQR feedback) on the problem's
+``laksa-ocp simulate <problem> --law <solution folder> [--feedback lqr|mpc] [--periods M]``
+replays the optimal law (open loop, with periodic TV-LQR feedback, or tracked by the
+NMPC of :mod:`laksa_ocp.cli_mpc`) on the problem's
 model; ``--set`` and ``--wind`` then change the plant only (the controller keeps the
 nominal model the solution was computed with). ``laksa-ocp floquet <solution folder>``
 prints the Floquet multipliers of the optimal orbit, open and closed loop.
@@ -18,6 +19,7 @@ import numpy as np
 
 from . import checks
 from .cli_common import apply_sets, print_warnings, trajectory_summary, write_trajectory_run
+from .cli_mpc import add_mpc_arguments, peak_limits
 from .exceptions import LaksaError
 from .mechanics.wind import WIND_TYPES
 from .ocp.flight import FlightOptions, orbit_multipliers, tracking_run
@@ -28,14 +30,19 @@ from .ocp.tvlqr import LqrOptions, gains_for_folder
 from .output import StagedFolder, check_output_file, check_output_folder, write_json
 from .problems import load_problem
 
-FEEDBACKS = ("none", "lqr")
+FEEDBACKS = ("none", "lqr", "mpc")
 
 
 def add_law_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``simulate`` that fly a saved optimal law."""
     g = p.add_argument_group("flying a saved optimal law")
     g.add_argument("--law", metavar="FOLDER", help="solution folder written by `laksa-ocp optimize`")
-    g.add_argument("--feedback", choices=FEEDBACKS, default="none", help="none: open loop; lqr: TV-LQR")
+    g.add_argument(
+        "--feedback",
+        choices=FEEDBACKS,
+        default="none",
+        help="none: open loop; lqr: TV-LQR; mpc: tracking NMPC",
+    )
     g.add_argument(
         "--periods", type=_positive, default=None, help="periods to fly, > 0 (default 1; --end overrides)"
     )
@@ -46,6 +53,7 @@ def add_law_arguments(p: argparse.ArgumentParser) -> None:
         help="clip the applied decisions (feedback included) to the problem's declared bounds",
     )
     _add_weights(g)
+    add_mpc_arguments(g)
 
 
 def _positive(text: str) -> float:
@@ -165,6 +173,13 @@ def simulate_law(args: argparse.Namespace) -> int:
             if np.isfinite([lo, hi]).any()
         ]
         print(f"  decisions clipped to their declared bounds: {', '.join(named) or 'none declared'}")
+    limits = (
+        peak_limits(orbit, limits, args.peak_limit) if args.saturate or args.feedback == "mpc" else limits
+    )
+    if args.feedback == "mpc":
+        from .cli_mpc import fly_mpc
+
+        return fly_mpc(args, prob, orbit, limits, changes, end, out)
     law = OptimalControlLaw(orbit, gains, limits)
     opts = FlightOptions(rtol=prob.sim_options.rtol, atol=prob.sim_options.atol)
     t0 = time.perf_counter()

@@ -64,7 +64,7 @@ class MpcOptions:
     horizon
         ``N``: samples predicted ahead, >= 1.
     sample_time
-        ``ts`` [s]: the decisions are held over each sample. ``None``: 1/100 of the
+        ``ts`` [s]: the decisions are held over each sample. ``None``: 1/64 of the
         orbit's period.
     degree
         Radau collocation points per sample (2: third order, 3: fifth order).
@@ -90,12 +90,19 @@ class MpcOptions:
         SQP iterations at the first step (from the orbit as initial guess).
     iterations
         SQP iterations at the later steps (1: the real-time iteration).
+    disturbance_gain
+        ``alpha`` of the sample disturbance estimate (offset-free tracking): after each
+        sample the prediction error ``e = x_measured - Phi(x_previous, v_applied)`` of
+        the nominal model updates ``d <- (1 - alpha) d + alpha e``, and every predicted
+        sample adds ``d``. On a stiff state the error is the shift of its quasi-static
+        value, on a slow one the integral of an acceleration error over the sample:
+        both are what a constant ``d`` per sample reproduces. 0 switches it off.
     riccati_tol, riccati_periods
         Periodicity tolerance and most periods of the discrete Riccati sweep of the
         terminal cost.
     """
 
-    horizon: int = 20
+    horizon: int = 10
     sample_time: float | None = None
     degree: int = 2
     weights: LqrOptions = field(default_factory=LqrOptions)
@@ -107,6 +114,7 @@ class MpcOptions:
     compiled: bool = True
     warm_iterations: int = 5
     iterations: int = 1
+    disturbance_gain: float = 1.0
     riccati_tol: float = 1e-9
     riccati_periods: int = 200
 
@@ -121,7 +129,12 @@ class MpcOptions:
             raise ValueError(f"qp_solver must be one of {QP_SOLVERS}, got {self.qp_solver!r}")
         if self.slack_weight < 0 or self.slack_quadratic <= 0 or self.cost_scale <= 0:
             raise ValueError("need slack_weight >= 0, slack_quadratic > 0 and cost_scale > 0")
-        if self.warm_iterations < 1 or self.iterations < 1 or self.riccati_periods < 1 or self.riccati_tol <= 0:
+        if (
+            self.warm_iterations < 1
+            or self.iterations < 1
+            or self.riccati_periods < 1
+            or self.riccati_tol <= 0
+        ):
             raise ValueError("need warm_iterations >= 1, riccati_periods >= 1, riccati_tol > 0")
 
 
@@ -276,7 +289,7 @@ class TrackingMpc:
         self.bounds = tuple(bounds)
         self.constraints: ConstraintSet = constraint_set(orbit, bounds, limits)
         self.model: PredictionModel = prediction_model(orbit, self.constraints, o.degree, compiled=o.compiled)
-        ts = o.sample_time if o.sample_time is not None else orbit.period * orbit.time_scale / 100
+        ts = o.sample_time if o.sample_time is not None else orbit.period * orbit.time_scale / 64
         self.sample_time = float(ts)
         self.h = self.sample_time / orbit.time_scale
         self.N = N = o.horizon
@@ -298,7 +311,7 @@ class TrackingMpc:
         """Sparsity of the QP matrices and the maps from the stage blocks to their
         nonzeros. The QP's variables are scaled (states by the orbit's state scales,
         decisions by their largest optimal magnitude) so that they are O(1)."""
-        lay, N, nx, nv, nm = self.layout, self.layout.N, self.layout.nx, self.layout.nv, self.layout.nm
+        lay, N, nx, nm = self.layout, self.layout.N, self.layout.nx, self.layout.nm
         ix, iv, is_, igap, icon = lay.ix, lay.iv, lay.is_, lay.igap, lay.icon
         bc = np.broadcast_arrays
         blocks = [
@@ -325,7 +338,11 @@ class TrackingMpc:
         self._qx = f * 2 * h * np.diag(self.Q) * self.Sx**2  # scaled stage weights
         self._rv = f * 2 * h * np.diag(self.R) * self.Sv**2
         self._H_diag = np.concatenate(
-            [np.tile(self._qx, N), np.tile(self._rv, N), np.full((N - 1) * nm, f * self.options.slack_quadratic)]
+            [
+                np.tile(self._qx, N),
+                np.tile(self._rv, N),
+                np.full((N - 1) * nm, f * self.options.slack_quadratic),
+            ]
         )
         self._A_const = (-np.ones(N * nx), np.ones((N - 1) * nm))
 
@@ -333,7 +350,10 @@ class TrackingMpc:
     def reset(self) -> None:
         """Forget the plan: the next :meth:`step` starts from the orbit."""
         self._t: float | None = None
+        self._prepared = False
         self.X = self.V = self.K = self.S = None
+        self._last: tuple[float, np.ndarray, np.ndarray] | None = None
+        self.disturbance = np.zeros(self.layout.nx)
 
     def reference(self, tau0: float) -> tuple[np.ndarray, np.ndarray]:
         """Orbit states at the ``N + 1`` sample instants from ``tau0`` and decisions at
@@ -381,25 +401,55 @@ class TrackingMpc:
         S[N - 1] = 0.0
 
     # -- one step ------------------------------------------------------------------------
+    def prepare(self, tau: float, x: np.ndarray) -> str:
+        """Start the plan at ``tau`` from the measured flown state ``x``: the orbit as
+        initial guess, then :attr:`MpcOptions.warm_iterations` SQP iterations (the
+        controller's start-up, before the first sampling instant). A following
+        :meth:`step` at the same ``tau`` does one iteration from there.
+
+        Returns
+        -------
+        str
+            The status of the last iteration (``"solved"`` or why it failed).
+        """
+        x = self._checked(x)
+        self._initialise(tau, x)
+        status = "solved"
+        for _ in range(self.options.warm_iterations):
+            status, _, _ = self._iterate(tau, x)
+            if status != "solved":
+                break
+        self._t, self._prepared = float(tau), status == "solved"
+        return status
+
+    def _checked(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, float).ravel()
+        if x.size != self.layout.nx:
+            raise ValueError(f"x has {x.size} entries, the flown state has {self.layout.nx}")
+        return x
+
     def step(self, tau: float, x: np.ndarray) -> MpcStep:
         """The decisions to hold over ``[tau, tau + h]`` from the measured flown state
         ``x`` (dimensionless, ``[y; z_free]``).
 
-        The plan is shifted when ``tau`` is one sample after the previous call, and
-        restarted from the orbit (with :attr:`MpcOptions.warm_iterations` iterations)
-        otherwise.
+        The plan is shifted when ``tau`` is one sample after the previous call, taken
+        as it is after :meth:`prepare` at the same ``tau``, and restarted from the
+        orbit (with :attr:`MpcOptions.warm_iterations` iterations) otherwise.
         """
         w0, c0 = time.perf_counter(), time.process_time()
-        x = np.asarray(x, float).ravel()
-        if x.size != self.layout.nx:
-            raise ValueError(f"x has {x.size} entries, the flown state has {self.layout.nx}")
-        fresh = self._t is None or abs(tau - (self._t + self.h)) > 1e-9 * max(1.0, abs(tau))
-        if fresh:
+        x = self._checked(x)
+        same = self._t is not None and self._prepared and abs(tau - self._t) <= 1e-12 * max(1.0, abs(tau))
+        fresh = not same and (self._t is None or abs(tau - (self._t + self.h)) > 1e-9 * max(1.0, abs(tau)))
+        if same:
+            iterations = self.options.iterations
+        elif fresh:
             self._initialise(tau, x)
             iterations = self.options.warm_iterations
         else:
+            self._update_disturbance(x)
             self._shift(tau)
             iterations = self.options.iterations
+        self._prepared = False
         self._t = float(tau)
         status, iters, residual = "solved", -1, 0.0
         for _ in range(iterations):
@@ -415,6 +465,7 @@ class TrackingMpc:
             v, fallback = self._clip(self.V[:1])[0], "shifted_plan"
         if fallback is not None:
             self.X[0] = x
+        self._last = (float(tau), x.copy(), np.asarray(v, float).copy())
         slack = float(np.max(self.S)) if self.S.size else 0.0
         return MpcStep(
             tau=float(tau),
@@ -427,6 +478,17 @@ class TrackingMpc:
             max_slack=slack,
             residual=residual,
         )
+
+    def _update_disturbance(self, x: np.ndarray) -> None:
+        """Filter the nominal model's error over the last sample into :attr:`disturbance`."""
+        alpha = self.options.disturbance_gain
+        if alpha == 0.0 or self._last is None:
+            return
+        t0, x0, v0 = self._last
+        _, lin = self.model.solve_samples(np.array([t0]), self.h, x0[None, :], v0[None, :], iterations=8)
+        error = x - lin.end[0]
+        if np.all(np.isfinite(error)):
+            self.disturbance = (1 - alpha) * self.disturbance + alpha * error
 
     def _iterate(self, tau: float, x: np.ndarray) -> tuple[str, int, float]:
         """One Gauss-Newton SQP iteration at the current plan; updates it on success."""
@@ -457,7 +519,7 @@ class TrackingMpc:
         ubx[lay.iv] = (c.decision_upper - V) / Sv
         lbx[lay.is_], ubx[lay.is_] = 0.0, np.inf
         lba, uba = np.empty(lay.n_g), np.empty(lay.n_g)
-        lba[lay.igap] = uba[lay.igap] = -(lin.end - X[1:]) / Sx
+        lba[lay.igap] = uba[lay.igap] = -(lin.end + self.disturbance - X[1:]) / Sx
         lba[lay.icon], uba[lay.icon] = -g, np.inf
         try:
             sol = self.qp(
@@ -475,7 +537,9 @@ class TrackingMpc:
         DX, DV = dw[lay.ix] * Sx, dw[lay.iv] * Sv
         self.X = X + DX
         self.V = V + DV
-        self.K = K + lin.dK0 + np.einsum("kij,kj->ki", lin.dKx, DX[:-1]) + np.einsum("kij,kj->ki", lin.dKv, DV)
+        self.K = (
+            K + lin.dK0 + np.einsum("kij,kj->ki", lin.dKx, DX[:-1]) + np.einsum("kij,kj->ki", lin.dKv, DV)
+        )
         self.S = np.zeros((N, lay.nm))
         self.S[1:] = dw[lay.is_]
         return "solved", iters, lin.residual

@@ -26,7 +26,7 @@ from ..simulate import trajectory_from_states
 from ..system import System
 from .flight import FlightOptions, mean_objective, plant_model
 from .mpc import MpcStep, TrackingMpc
-from .mpc_model import orbit_output
+from .mpc_model import ConstraintSet, orbit_output
 from .reference import OptimalOrbit
 
 
@@ -173,9 +173,13 @@ class MpcReport:
         tr = self.trajectory
         w, c = self.solve_wall_s, self.solve_cpu_s
         worst = self.worst_violation
-        viol = "none" if worst is None or worst.worst == 0 else (
-            f"{worst.label}: {worst.worst:.3g} SI ({100 * worst.relative:.2f} % of its scale) at "
-            f"t = {worst.tau * tr.time_scale:.2f} s"
+        viol = (
+            "none"
+            if worst is None or worst.worst == 0
+            else (
+                f"{worst.label}: {worst.worst:.3g} SI ({100 * worst.relative:.2f} % of its scale) at "
+                f"t = {worst.tau * tr.time_scale:.2f} s"
+            )
         )
         failed = self.failed_steps
         ts = self.sample_time
@@ -191,8 +195,13 @@ class MpcReport:
                 f"max {1e3 * np.max(c):.2f} ms CPU ({1e3 * np.max(w):.2f} ms wall); "
                 f"{100 * np.mean(c) / ts:.1f} % / {100 * np.max(c) / ts:.1f} % of ts (CPU)",
                 f"  failed steps: {len(failed)}"
-                + (f" (first at tau = {failed[0].tau:.4g}: {failed[0].status}, {failed[0].fallback})" if failed else ""),
-                f"  real-time factor {self.real_time_factor:.1f} (wall), {self.real_time_factor_cpu:.1f} (CPU)",
+                + (
+                    f" (first at tau = {failed[0].tau:.4g}: {failed[0].status}, {failed[0].fallback})"
+                    if failed
+                    else ""
+                ),
+                f"  real-time factor {self.real_time_factor:.1f} (wall), "
+                f"{self.real_time_factor_cpu:.1f} (CPU)",
             ]
         )
 
@@ -289,6 +298,7 @@ def mpc_run(
     taus, X, steps = [0.0], [x.copy()], []
     status, message = "completed", f"flown to tau = {tau_end:g}"
     controller.reset()
+    controller.prepare(0.0, x[:n_flown])  # start-up, before the clock runs
     w0, c0 = time.perf_counter(), time.process_time()
     for k in range(n_steps):
         tau = k * h
@@ -300,7 +310,10 @@ def mpc_run(
             xs = np.asarray(F(x0=x, p=np.concatenate([[tau], p]))["xf"]).T
         except RuntimeError as exc:
             text = str(exc).strip().splitlines()
-            status, message = "integrator_failure", f"cvodes failed after tau = {tau:g}: {text[-1] if text else ''}"
+            status, message = (
+                "integrator_failure",
+                f"cvodes failed after tau = {tau:g}: {text[-1] if text else ''}",
+            )
             break
         if not np.all(np.isfinite(xs)):
             status, message = "non_finite", f"state became non-finite after tau = {tau:g}"
@@ -345,7 +358,9 @@ def _report(controller, traj, steps, wall, cpu, model, parameters, parameter_fac
         wall_s=wall,
         cpu_s=cpu,
         sample_time=controller.sample_time,
-        violations=flight_violations(controller, traj, bounds),
+        violations=flight_violations(
+            orbit, traj, controller.bounds if bounds is None else bounds, controller.constraints
+        ),
         perturbation={
             "wind": model.options.get("wind"),
             **dict(parameters or {}),
@@ -356,33 +371,38 @@ def _report(controller, traj, steps, wall, cpu, model, parameters, parameter_fac
 
 
 def flight_violations(
-    controller: TrackingMpc, traj: Trajectory, bounds: Sequence[Any] | None = None
+    orbit: OptimalOrbit,
+    traj: Trajectory,
+    bounds: Sequence[Any] = (),
+    constraints: ConstraintSet | None = None,
 ) -> list[ConstraintViolation]:
-    """Worst violation along ``traj`` of each bound (default: the bounds the controller
-    was given) and of the decision bounds it enforced (limits included).
+    """Worst violation along ``traj`` of each bound and of the decision bounds a
+    controller enforced (``constraints``, limits included; skipped when ``None`` or
+    when the trajectory does not carry the decisions).
 
     Bounds are checked at every output sample of the trajectory (SI signals); a bound
     on a signal the trajectory lacks is skipped.
     """
-    orbit, cons = controller.orbit, controller.constraints
     out: list[ConstraintViolation] = []
-    checked = list(controller.bounds if bounds is None else bounds)
-    for b in checked:
+    for b in bounds:
         if b.name not in traj:
             continue
         comp = getattr(b, "component", None)
         sig = np.asarray(traj[b.name], float)
         sig = sig if comp is None else sig[:, comp]
-        scale = _bound_scale(orbit, b)
-        out.append(_violation(traj, f"{b.name}{'' if comp is None else f'[{comp}]'}", sig, b.lower, b.upper, scale))
+        label = f"{b.name}{'' if comp is None else f'[{comp}]'}"
+        out.append(_violation(traj, label, sig, b.lower, b.upper, _bound_scale(orbit, b)))
+    if constraints is None:
+        return out
     names = [orbit.chains.decision_names[i] for i in orbit.free_decisions]
     for j, name in enumerate(names):
         if name not in traj:
             continue
         si = orbit.model.si_factor(orbit.chains.quantity(name), orbit.p)
-        lo, hi = cons.decision_lower[j] * si, cons.decision_upper[j] * si
+        lo, hi = constraints.decision_lower[j] * si, constraints.decision_upper[j] * si
         scale = max(abs(lo) if np.isfinite(lo) else 0.0, abs(hi) if np.isfinite(hi) else 0.0, 1e-12)
-        out.append(_violation(traj, f"{name} (enforced limits)", np.asarray(traj[name], float), lo, hi, scale))
+        sig = np.asarray(traj[name], float)
+        out.append(_violation(traj, f"{name} (enforced limits)", sig, lo, hi, scale))
     return out
 
 
@@ -395,7 +415,9 @@ def _bound_scale(orbit: OptimalOrbit, b: Any) -> float:
     return float(max(max(finite, default=0.0), peak, 1e-12))
 
 
-def _violation(traj: Trajectory, name: str, sig: np.ndarray, lo: float, hi: float, scale: float) -> ConstraintViolation:
+def _violation(
+    traj: Trajectory, name: str, sig: np.ndarray, lo: float, hi: float, scale: float
+) -> ConstraintViolation:
     over = np.maximum(np.maximum(lo - sig, sig - hi), 0.0)
     i = int(np.argmax(over)) if over.size else 0
     label = f"{name} in [{lo:.4g}, {hi:.4g}]"

@@ -253,7 +253,9 @@ class PredictionModel:
             out[k] = np.concatenate(cols)
         return out
 
-    def linearise(self, tau: np.ndarray, h: float, X: np.ndarray, K: np.ndarray, V: np.ndarray) -> Linearisation:
+    def linearise(
+        self, tau: np.ndarray, h: float, X: np.ndarray, K: np.ndarray, V: np.ndarray
+    ) -> Linearisation:
         """Linearise ``n`` samples at starts ``tau`` ``(n,)``, states ``X`` ``(n, nx)``,
         collocation values ``K`` ``(n, nK)`` and decisions ``V`` ``(n, nv)``."""
         n = len(tau)
@@ -278,8 +280,14 @@ class PredictionModel:
         )
 
     def solve_samples(
-        self, tau: np.ndarray, h: float, X: np.ndarray, V: np.ndarray, K: np.ndarray | None = None,
-        iterations: int = 20, tol: float = 1e-11,
+        self,
+        tau: np.ndarray,
+        h: float,
+        X: np.ndarray,
+        V: np.ndarray,
+        K: np.ndarray | None = None,
+        iterations: int = 20,
+        tol: float = 1e-11,
     ) -> tuple[np.ndarray, Linearisation]:
         """Newton-solve the collocation equations of ``n`` samples from ``X`` with
         ``V`` held; returns the collocation values and the linearisation there."""
@@ -374,7 +382,11 @@ def _margin_kernel(orbit: OptimalOrbit, cons: ConstraintSet) -> ca.Function:
         rows.append(side * (val - bound) / scale)
     g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
     return ca.Function(
-        "mpc_margins", [tau, x, v], [g, ca.jacobian(g, x), ca.jacobian(g, v)], ["tau", "x", "v"], ["g", "g_x", "g_v"]
+        "mpc_margins",
+        [tau, x, v],
+        [g, ca.jacobian(g, x), ca.jacobian(g, v)],
+        ["tau", "x", "v"],
+        ["g", "g_x", "g_v"],
     )
 
 

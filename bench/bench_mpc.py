@@ -1,0 +1,187 @@
+"""Tracking NMPC against clipped TV-LQR on an optimal orbit, nominal and perturbed.
+
+For one bundled optimal-control problem (default ``kite_surf/optimal_steering``) the
+OCP is solved (or read with ``--folder``) and flown for ``--periods`` periods:
+
+* NMPC on the nominal plant (no decision limits beyond the declared bounds);
+* under LAKSA's gusty sheared wind (``shear_gust``) with a 10 % larger lift slope
+  (``aero.Czalpha`` x 1.1) on the plant only, with every decision limited to ``F``
+  times its optimal peak for each ``F`` of ``--limits``: NMPC (the limits are
+  constraints) and TV-LQR whose decisions are clipped to them.
+
+The table gives periods completed, RMS relative deviation from the orbit, the mean of
+the OCP's objective term against the optimum, the worst constraint violation (relative
+to the bound's scale), the per-step solve time of the NMPC (process CPU, mean and max,
+and as a share of the sample time), failed QP steps and the real-time factor of the
+whole closed loop (plant and controller, CPU). ``--solvers`` first times the QP
+solvers of the CasADi wheel on a short nominal flight.
+
+Run: ``python bench/bench_mpc.py [--problem P] [--folder F] [--periods M]
+[--horizon N] [--ts S] [--limits 1.5,10] [--solvers]``. Times are CPU seconds of this
+process; on a shared machine wall times are longer.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import laksa_ocp as lk
+from laksa_ocp.ocp import load_solution
+from laksa_ocp.ocp.flight import FlightOptions, tracking_run
+from laksa_ocp.ocp.mpc import QP_SOLVERS, MpcOptions, TrackingMpc
+from laksa_ocp.ocp.mpc_flight import flight_violations, mpc_run
+from laksa_ocp.ocp.optimal_law import OptimalControlLaw
+from laksa_ocp.ocp.reference import OptimalOrbit
+from laksa_ocp.ocp.tvlqr import LqrOptions, periodic_lqr
+
+DISTURBANCE = {"wind": "shear_gust", "parameter_factors": {"aero.Czalpha": 1.1}}
+#: plant tolerances: the tracking figures change by far less than their last digit
+PLANT = FlightOptions(rtol=1e-7, atol=1e-9)
+
+
+def peak_limits(orbit: OptimalOrbit, factor: float) -> tuple[np.ndarray, np.ndarray]:
+    peak = np.max(np.abs(orbit.nodes.V), axis=0)
+    return -factor * peak, factor * peak
+
+
+def worst(violations) -> str:
+    if not violations:
+        return "-"
+    w = max(violations, key=lambda v: v.relative)
+    return "none" if w.worst == 0 else f"{w.label.split(' ')[0]} {100 * w.relative:.2g} %"[:24]
+
+
+COLUMNS = (
+    ("control", 7),
+    ("plant", 9),
+    ("limit", 10),
+    ("periods", 7),
+    ("RMS dev", 8),
+    ("obj vs OCP", 10),
+    ("worst violation", 24),
+    ("solve ms CPU mean/max (% of ts)", 32),
+    ("failed", 6),
+    ("RTF CPU", 7),
+)
+
+
+def row(*cells: str) -> str:
+    cells = cells + ("-",) * (len(COLUMNS) - len(cells))
+    return " ".join(f"{c:>{w}s}" for c, (_, w) in zip(cells, COLUMNS, strict=True))
+
+
+def header() -> str:
+    return row(*(name for name, _ in COLUMNS))
+
+
+def relative(obj: float, ocp: float) -> str:
+    return f"{100 * (obj / ocp - 1):+.1f} %" if np.isfinite(obj) and np.isfinite(ocp) else "-"
+
+
+def mpc_row(orbit, options, bounds, factor, periods, plant_kw) -> str:
+    limits = None if factor is None else peak_limits(orbit, factor)
+    ctrl = TrackingMpc(orbit, options, bounds, limits)
+    rep = mpc_run(ctrl, periods, options=PLANT, **plant_kw)
+    c = rep.solve_cpu_s
+    ts = rep.sample_time
+    solve = f"{1e3 * c.mean():.1f}/{1e3 * c.max():.1f} ({100 * c.mean() / ts:.1f}/{100 * c.max() / ts:.1f})"
+    return row(
+        "NMPC",
+        "perturbed" if plant_kw else "nominal",
+        "-" if factor is None else f"{factor:g}x",
+        f"{rep.periods:.2f}",
+        f"{rep.rms_error:.3f}",
+        relative(rep.mean_objective, rep.ocp_objective),
+        worst(rep.violations),
+        solve,
+        str(len(rep.failed_steps)),
+        f"{rep.real_time_factor_cpu:.1f}",
+    ).rstrip() + ("" if rep.trajectory.completed else f"   ({rep.trajectory.status})")
+
+
+def lqr_row(orbit, gains, bounds, factor, periods, plant_kw) -> str:
+    law = OptimalControlLaw(orbit, gains, None if factor is None else peak_limits(orbit, factor))
+    c0 = time.process_time()
+    rep = tracking_run(law, periods=periods, options=PLANT, **plant_kw)
+    cpu = time.process_time() - c0
+    tr = rep.flight.trajectory
+    return row(
+        "TV-LQR",
+        "perturbed" if plant_kw else "nominal",
+        "-" if factor is None else f"{factor:g}x clip",
+        f"{rep.periods:.2f}",
+        f"{rep.rms_error:.3f}",
+        relative(rep.mean_objective, rep.ocp_objective),
+        worst(flight_violations(orbit, tr, bounds)),
+        "-",
+        "-",
+        f"{(tr.t[-1] - tr.t[0]) / cpu:.1f}",
+    ).rstrip() + ("" if tr.completed else f"   ({tr.status})")
+
+
+def time_solvers(orbit, options, bounds, periods: float) -> None:
+    print(f"\nQP solvers, nominal plant, {periods:g} period(s):")
+    for name in QP_SOLVERS:
+        try:
+            opts = MpcOptions(**{**options.__dict__, "qp_solver": name})
+            ctrl = TrackingMpc(orbit, opts, bounds)
+            rep = mpc_run(ctrl, periods, options=PLANT)
+        except RuntimeError as exc:
+            print(f"  {name:8s} unavailable: {str(exc).strip().splitlines()[-1][:80]}")
+            continue
+        c = rep.solve_cpu_s
+        print(
+            f"  {name:8s} solve {1e3 * c.mean():7.2f} ms mean, {1e3 * c.max():7.2f} ms max (CPU); "
+            f"failed steps {len(rep.failed_steps)}; RMS deviation {rep.rms_error:.2e}"
+        )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--problem", default="kite_surf/optimal_steering")
+    ap.add_argument("--folder", default=None, help="solution folder (default: solve now)")
+    ap.add_argument("--intervals", type=int, default=None)
+    ap.add_argument("--periods", type=float, default=10)
+    ap.add_argument("--horizon", type=int, default=10)
+    ap.add_argument("--ts", type=float, default=None, help="sample time [s] (default: period / 64)")
+    ap.add_argument("--limits", default="1.5,10", help="decision limits, times the optimal peak")
+    ap.add_argument("--solvers", action="store_true", help="also time the QP solvers")
+    args = ap.parse_args()
+    prob = lk.load_problem(args.problem)
+    t0 = time.process_time()
+    if args.folder:
+        orbit = OptimalOrbit.from_saved(load_solution(args.folder), prob)
+        print(f"solution read from {args.folder}")
+    else:
+        sol = prob.solve(intervals=args.intervals)
+        print(f"OCP solve {time.process_time() - t0:.1f} s CPU: {sol.status}, objective {sol.objective:.6g}")
+        orbit = OptimalOrbit.from_solution(sol)
+    T = orbit.period * orbit.time_scale
+    ts = args.ts if args.ts is not None else T / 64
+    options = MpcOptions(horizon=args.horizon, sample_time=ts)
+    bounds = prob.ocp.spec.bounds
+    print(
+        f"{prob.name}: period {T:.3f} s, {len(orbit.starts)} intervals; NMPC N = {args.horizon}, "
+        f"ts = {ts:.4g} s ({args.horizon * ts:.3g} s ahead), {options.qp_solver}"
+    )
+    t0 = time.process_time()
+    TrackingMpc(orbit, options, bounds)  # compiles (or loads) the kernels
+    print(f"NMPC build (kernels compiled or read from the cache): {time.process_time() - t0:.1f} s CPU")
+    if args.solvers:
+        time_solvers(orbit, options, bounds, min(args.periods, 0.5))
+    gains = periodic_lqr(orbit, LqrOptions())
+    factors = [float(f) for f in args.limits.split(",") if f]
+    print(f"\n{args.periods:g} periods; perturbed plant: {DISTURBANCE}\n")
+    print(header())
+    print(mpc_row(orbit, options, bounds, None, args.periods, {}), flush=True)
+    print(lqr_row(orbit, gains, bounds, None, args.periods, {}), flush=True)
+    for f in factors:
+        print(mpc_row(orbit, options, bounds, f, args.periods, DISTURBANCE), flush=True)
+        print(lqr_row(orbit, gains, bounds, f, args.periods, DISTURBANCE), flush=True)
+
+
+if __name__ == "__main__":
+    main()
