@@ -19,7 +19,7 @@ import numpy as np
 
 from . import checks
 from .cli_common import apply_sets, print_warnings, trajectory_summary, write_trajectory_run
-from .cli_mpc import add_mpc_arguments, peak_limits
+from .cli_mpc import add_mpc_arguments, check_mpc_arguments, peak_limits
 from .exceptions import LaksaError
 from .mechanics.wind import WIND_TYPES
 from .ocp.flight import FlightOptions, orbit_multipliers, tracking_run
@@ -140,7 +140,7 @@ def _gains(orbit, args, folder: str):
 
 def simulate_law(args: argparse.Namespace) -> int:
     """``simulate --law``: fly the saved law, write trajectory, summary and plots."""
-
+    check_mpc_arguments(args)
     if args.out:
         check_output_folder(args.out)
     prob, orbit = _orbit(args.law, args.target)
@@ -173,9 +173,7 @@ def simulate_law(args: argparse.Namespace) -> int:
             if np.isfinite([lo, hi]).any()
         ]
         print(f"  decisions clipped to their declared bounds: {', '.join(named) or 'none declared'}")
-    limits = (
-        peak_limits(orbit, limits, args.peak_limit) if args.saturate or args.feedback == "mpc" else limits
-    )
+    limits = peak_limits(orbit, limits, args.peak_limit)
     if args.feedback == "mpc":
         from .cli_mpc import fly_mpc
 

@@ -63,6 +63,25 @@ def add_mpc_arguments(g: argparse._ArgumentGroup) -> None:
     )
 
 
+def check_mpc_arguments(args: argparse.Namespace) -> None:
+    """Refuse the NMPC options without ``--feedback mpc`` and ``--peak-limit`` where it
+    would change nothing; check the NMPC options (before any work)."""
+    if args.feedback == "mpc":
+        mpc_options(args)
+    else:
+        given = [
+            f"--{k.replace('_', '-')}" for k in ("horizon", "ts", "qp_solver") if getattr(args, k) is not None
+        ]
+        if given:
+            raise LaksaError(
+                f"{', '.join(given)}: options of --feedback mpc (feedback here: {args.feedback})"
+            )
+        if args.peak_limit is not None and not args.saturate:
+            raise LaksaError(
+                "--peak-limit limits the applied decisions: give it with --saturate or --feedback mpc"
+            )
+
+
 def peak_limits(orbit: Any, limits: tuple[np.ndarray, np.ndarray] | None, factor: float | None):
     """``limits`` intersected with ``+-factor`` times each decision's optimal peak
     (``factor`` ``None``: ``limits`` unchanged)."""
