@@ -2,7 +2,7 @@
 
 Formulation
 -----------
-Every sample time ``ts`` the controller solves, over ``N`` samples ahead of ``t``,
+Every sample time ``ts`` the controller solves, over ``N`` samples ahead of ``t``::
 
     min  sum_k  |x_k - x*(t_k)|^2_{hQ} + |v_k - v*(t_k)|^2_{hR} + rho' s_k + |s_k|^2_{W}
          + |x_N - x*(t_N)|^2_{P(t_N)}
@@ -27,7 +27,14 @@ the Gauss-Newton QP is solved once, with the measured state entering as the boun
 ``x_0``. The QP solver is a CasADi ``conic`` plugin; the default, HPIPM, exploits the
 stage structure (Riccati-based interior point), which the layout here follows
 (``[x_0 u_0 x_1 u_1 ... x_N]`` with ``u_k = [v_k; s_k]``, the rows ``[gap_k; margins_k]``
-stage by stage). ``bench/bench_mpc.py --solvers`` times the alternatives.
+stage by stage). ``bench/bench_mpc.py --solvers`` times the alternatives: on
+``kite_surf/optimal_steering`` (N = 10, ts = T/64, half a nominal period; CPU per step,
+mean/max, on a shared two-core machine) HPIPM took 13.4/20.5 ms, PIQP 11.6/18.6 ms,
+DAQP 63/84 ms, qpOASES 69/112 ms and OSQP 189/493 ms (6 of 32 steps failed). HPIPM and
+PIQP are tied there; HPIPM, the stage-structured solver the layout is built for, is the
+default and PIQP (``qp_solver="piqp"``) the alternative. FATROP, given the same stage
+structure, did not converge and is not offered. A full warm-started IPOPT solve per
+step was not measured: one real-time iteration already takes about 4 % of ts.
 
 Failures
 --------
@@ -52,7 +59,7 @@ from .reference import OptimalOrbit
 from .tvlqr import LqrOptions, lqr_weights
 
 #: QP solvers of the CasADi wheel that the controller knows how to set up
-QP_SOLVERS = ("hpipm", "fatrop", "osqp", "qpoases", "daqp", "piqp", "proxqp")
+QP_SOLVERS = ("hpipm", "piqp", "osqp", "qpoases", "daqp", "proxqp")
 
 
 @dataclass(frozen=True)
@@ -190,8 +197,6 @@ def qp_plugin_options(solver: str, layout: dict[str, Any]) -> dict[str, Any]:
         hp = {"iter_max": 100, "mode": "robust", "mu0": 1e2}
         hp.update({k: tol for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max")})
         return {**base, **layout, "hpipm": hp}
-    if solver == "fatrop":
-        return {**base, **layout, "structure_detection": "manual", "fatrop": {"print_level": 0}}
     if solver == "osqp":
         return {
             **base,
