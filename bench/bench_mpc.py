@@ -13,11 +13,12 @@ The table gives periods completed, RMS relative deviation from the orbit, the me
 the OCP's objective term against the optimum, the worst constraint violation (relative
 to the bound's scale), the per-step solve time of the NMPC (process CPU, mean and max,
 and as a share of the sample time), failed QP steps and the real-time factor of the
-whole closed loop (plant and controller, CPU). ``--solvers`` first times the QP
-solvers of the CasADi wheel on a short nominal flight.
+whole closed loop (plant and controller, CPU) and the largest decision applied, in
+units of its optimal peak. ``--solvers`` first times the QP solvers of the CasADi
+wheel on a short nominal flight; ``--no-nominal`` leaves out the nominal rows.
 
 Run: ``python bench/bench_mpc.py [--problem P] [--folder F] [--periods M]
-[--horizon N] [--ts S] [--limits 1.5,10] [--solvers]``. Times are CPU seconds of this
+[--horizon N] [--ts S] [--limits 1.5,10] [--solvers] [--no-nominal]``. Times are CPU seconds of this
 process; on a shared machine wall times are longer.
 """
 
@@ -47,6 +48,19 @@ def peak_limits(orbit: OptimalOrbit, factor: float) -> tuple[np.ndarray, np.ndar
     return -factor * peak, factor * peak
 
 
+def peak_used(orbit, traj) -> str:
+    """Largest applied decision along the flight, in units of its optimal peak."""
+    ratios = []
+    for j in orbit.free_decisions:
+        name = orbit.chains.decision_names[j]
+        if name not in traj:
+            continue
+        si = orbit.model.si_factor(orbit.chains.quantity(name), orbit.p)
+        peak = np.max(np.abs(orbit.nodes.V[:, j])) * abs(si)
+        ratios.append(np.max(np.abs(np.asarray(traj[name], float))) / peak)
+    return f"{max(ratios):.2f}x" if ratios else "-"
+
+
 def worst(violations) -> str:
     if not violations:
         return "-"
@@ -65,6 +79,7 @@ COLUMNS = (
     ("solve ms CPU mean/max (% of ts)", 32),
     ("failed", 6),
     ("RTF CPU", 7),
+    ("peak used", 9),
 )
 
 
@@ -99,6 +114,7 @@ def mpc_row(orbit, options, bounds, factor, periods, plant_kw) -> str:
         solve,
         str(len(rep.failed_steps)),
         f"{rep.real_time_factor_cpu:.1f}",
+        peak_used(orbit, rep.trajectory),
     ).rstrip() + ("" if rep.trajectory.completed else f"   ({rep.trajectory.status})")
 
 
@@ -119,6 +135,7 @@ def lqr_row(orbit, gains, bounds, factor, periods, plant_kw) -> str:
         "-",
         "-",
         f"{(tr.t[-1] - tr.t[0]) / cpu:.1f}",
+        peak_used(orbit, tr),
     ).rstrip() + ("" if tr.completed else f"   ({tr.status})")
 
 
@@ -149,6 +166,7 @@ def main() -> None:
     ap.add_argument("--ts", type=float, default=None, help="sample time [s] (default: period / 64)")
     ap.add_argument("--limits", default="1.5,10", help="decision limits, times the optimal peak")
     ap.add_argument("--solvers", action="store_true", help="also time the QP solvers")
+    ap.add_argument("--no-nominal", action="store_true", help="only the perturbed rows")
     args = ap.parse_args()
     prob = lk.load_problem(args.problem)
     t0 = time.process_time()
@@ -176,8 +194,9 @@ def main() -> None:
     factors = [float(f) for f in args.limits.split(",") if f]
     print(f"\n{args.periods:g} periods; perturbed plant: {DISTURBANCE}\n")
     print(header())
-    print(mpc_row(orbit, options, bounds, None, args.periods, {}), flush=True)
-    print(lqr_row(orbit, gains, bounds, None, args.periods, {}), flush=True)
+    if not args.no_nominal:
+        print(mpc_row(orbit, options, bounds, None, args.periods, {}), flush=True)
+        print(lqr_row(orbit, gains, bounds, None, args.periods, {}), flush=True)
     for f in factors:
         print(mpc_row(orbit, options, bounds, f, args.periods, DISTURBANCE), flush=True)
         print(lqr_row(orbit, gains, bounds, f, args.periods, DISTURBANCE), flush=True)
