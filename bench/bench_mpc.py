@@ -65,7 +65,7 @@ def worst(violations) -> str:
     if not violations:
         return "-"
     w = max(violations, key=lambda v: v.relative)
-    return "none" if w.worst == 0 else f"{w.label.split(' ')[0]} {100 * w.relative:.2g} %"[:24]
+    return "none" if w.worst == 0 else f"{100 * w.relative:.2g} % {w.label.split(' ')[0]}"[:28]
 
 
 COLUMNS = (
@@ -75,7 +75,7 @@ COLUMNS = (
     ("periods", 7),
     ("RMS dev", 8),
     ("obj vs OCP", 10),
-    ("worst violation", 24),
+    ("worst violation", 28),
     ("solve ms CPU mean/max (% of ts)", 32),
     ("failed", 6),
     ("RTF CPU", 7),
