@@ -87,7 +87,7 @@ def add_floquet_parser(sub) -> None:
     p = sub.add_parser("floquet", help="Floquet multipliers of a saved optimal orbit, open and closed loop")
     p.add_argument("folder", help="solution folder written by `laksa-ocp optimize`")
     p.add_argument("--problem", help="problem it solves (default: the one recorded in the folder)")
-    p.add_argument("--feedback", choices=FEEDBACKS, default="lqr", help="closed loop law (none: skip)")
+    p.add_argument("--feedback", choices=("none", "lqr"), default="lqr", help="closed loop law (none: skip)")
     p.add_argument(
         "--rtol", type=_tolerance, default=1e-8, help="CVODES relative tolerance of the monodromy, in (0, 1)"
     )

@@ -126,12 +126,11 @@ def fly_mpc(
 ) -> int:
     """Fly the saved law with the NMPC and write its results (``simulate_law``'s
     ``--feedback mpc`` branch)."""
-    from .cli import _finish, _plots, _print_warnings
-    from .cli_report import write_run_outputs
+    from .cli_common import print_warnings, trajectory_summary, write_trajectory_run
     from .ocp.flight import FlightOptions
     from .ocp.mpc import TrackingMpc
     from .ocp.mpc_flight import mpc_run
-    from .output import StagedFolder, write_json
+    from .output import StagedFolder
 
     options = mpc_options(args)
     bounds = prob.ocp.spec.bounds if prob.ocp is not None else ()
@@ -155,18 +154,11 @@ def fly_mpc(
         "sample_time_s": controller.sample_time,
         "qp_solver": options.qp_solver,
         "plant": rep.perturbation,
-        "status": traj.status,
-        "message": traj.message,
-        "warnings": traj.warnings,
-        "t_end_s": float(traj.t[-1]),
-        "tau_end": float(traj.tau[-1]),
+        **trajectory_summary(traj, rep.wall_s),
         "periods": rep.periods,
-        "samples": len(traj),
         "steps": len(rep.steps),
         "failed_steps": len(rep.failed_steps),
-        "wall_time_s": rep.wall_s,
         "cpu_time_s": rep.cpu_s,
-        "real_time_factor": rep.real_time_factor,
         "solve_cpu_ms": {"mean": 1e3 * float(np.mean(cpu)), "max": 1e3 * float(np.max(cpu))},
         "solve_wall_ms": {"mean": 1e3 * float(np.mean(wall)), "max": 1e3 * float(np.max(wall))},
         "rms_tracking_error": rep.rms_error,
@@ -177,20 +169,12 @@ def fly_mpc(
         "worst_violation": None
         if worst is None
         else {"bound": worst.label, "si": worst.worst, "relative": worst.relative, "tau": worst.tau},
-        "final_state": dict(zip(traj.state_names, traj.y[-1].tolist(), strict=True)),
     }
     print(rep.summary())
-    _print_warnings(traj.warnings)
+    print_warnings(traj.warnings)
     with StagedFolder(out) as staged:
-        traj.save(staged.path / "trajectory.npz")
-        write_json(staged.path / "summary.json", summary)
         _write_steps(staged.path / "mpc_steps.csv", rep, controller)
-        plots = [] if args.no_plots else _plots(prob.plots, traj, staged)
-        write_run_outputs(args, traj, summary, staged.path, prob.plots)
-        good = traj.completed and traj.plausible
-        return _finish(
-            staged, good, "Results (trajectory.npz: SI signals, named; summary.json; mpc_steps.csv)", plots
-        )
+        return write_trajectory_run(args, prob, traj, summary, staged)
 
 
 def _write_steps(path: Path, rep: Any, controller: Any) -> None:

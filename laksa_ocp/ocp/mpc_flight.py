@@ -19,7 +19,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..control_laws import ControlLaw, LawContext, LawExpressions
+from ..laws.base import ControlLaw, LawContext, LawExpressions
 from ..model import Model
 from ..results import Trajectory
 from ..simulate import trajectory_from_states
