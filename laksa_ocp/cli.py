@@ -1,4 +1,5 @@
-"""Command line: ``laksa-ocp {list,info,trim,stability,simulate,periodic,optimize,floquet,report,branch}``.
+"""Command line: ``laksa-ocp COMMAND`` (list, info, trim, stability, simulate, periodic, optimize,
+floquet, report, branch, identify).
 
 Examples::
 
@@ -37,6 +38,7 @@ from .cli_common import apply_sets as _apply_sets
 from .cli_common import finish as _finish
 from .cli_common import plots as _plots
 from .cli_common import print_warnings as _print_warnings
+from .cli_identify import add_csv_arguments, add_identify_parser, write_csv_if_asked
 from .cli_law import add_floquet_parser, add_law_arguments, simulate_law
 from .cli_report import add_report_arguments, add_report_parser, write_run_outputs
 from .exceptions import ConvergenceError, LaksaError, SimulationError
@@ -180,6 +182,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     options = replace(prob.sim_options, max_wall_time=args.time_limit)
     traj = prob.simulate(end=args.end, options=options, progress=_progress_printer("integration"))
     wall = time.perf_counter() - t0
+    write_csv_if_asked(args, traj)
     summary = {"problem": prob.name, **trajectory_summary(traj, wall)}
     print(f"  {traj.status}: {traj.message}")
     print(
@@ -317,6 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true")
     add_report_arguments(p)
     add_law_arguments(p)
+    add_csv_arguments(p)
     p.set_defaults(func=cmd_simulate)
     add_floquet_parser(sub)
     p = sub.add_parser("periodic", help="periodic orbit (Newton shooting) and its Floquet multipliers")
@@ -353,6 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_optimize)
     add_report_parser(sub)
     add_branch_parser(sub)
+    add_identify_parser(sub)
     return parser
 
 

@@ -238,6 +238,19 @@ class Problem:
         """
         return problem_branch(self, parameter, start, stop, options=options, guess=guess)
 
+    def identify(self, data, free: Sequence[str], signals: Sequence[str], **kwargs):
+        """Fit the free parameters (and the initial state) to measured flight data.
+
+        The problem's parameters are the start of the free ones and the values of the
+        others; ``data`` is a :class:`~laksa_ocp.flight_data.FlightData` or a CSV path.
+        Keywords as :func:`laksa_ocp.identification.identify` (``noise``, ``start``,
+        ``bounds``, ``options``...). Returns an
+        :class:`~laksa_ocp.identification.IdentificationResult` (check ``success``).
+        """
+        from .identification import identify
+
+        return identify(self.model, self.parameters, data, free, signals, label=self.name, **kwargs)
+
     def initial_state(self) -> np.ndarray:
         """Closed-loop initial state (LAKSA order and scaling)."""
         if self.initial["from"] == "laksa_state":
