@@ -116,8 +116,11 @@ def add_identify_parser(sub) -> None:
     p.add_argument("--start", action="append", default=[], metavar="NAME=VALUE", help="start value (SI)")
     p.add_argument("--bounds", action="append", default=[], metavar="NAME=LO:HI", help="bounds (SI)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="change a fixed parameter")
-    p.add_argument("--samples-per-interval", type=int, default=1, help="samples per collocation interval")
-    p.add_argument("--hessian", choices=("exact", "gauss-newton"), default="exact")
+    p.add_argument("--interval", type=float, default=0.1, help="collocation interval [s] (default 0.1)")
+    p.add_argument(
+        "--samples-per-interval", type=int, help="samples per collocation interval (overrides --interval)"
+    )
+    p.add_argument("--hessian", choices=("exact", "hybrid", "gauss-newton"), default="exact")
     p.add_argument("--compile", action="store_true", help="compile the derivative kernels to C (cached)")
     p.add_argument("--json", metavar="FILE", help="write the estimates, std, correlations and report as JSON")
     p.add_argument(
@@ -149,6 +152,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     signals = _names(args.signals, "--signals") if args.signals else default_signals(prob.model)
     try:
         options = IdentificationOptions(
+            interval=args.interval,
             samples_per_interval=args.samples_per_interval,
             hessian=args.hessian,
             compile=args.compile,

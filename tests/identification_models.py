@@ -72,3 +72,41 @@ def flight(duration: float = 8.0, rate: float = 20.0):
     t = np.arange(0.0, duration + 0.5 / rate, 1.0 / rate)
     traj = simulate(System(model, law), parameters().vector(), np.array([0.3, 0.0]), t, SimulationOptions())
     return model, FlightData.from_trajectory(traj, source="oscillator flight")
+
+
+def kite_flight(
+    problem: str,
+    *,
+    end: float,
+    start: float = 0.0,
+    noise: dict | None = None,
+    seed: int = 0,
+    rate: float = 50.0,
+    law=None,
+):
+    """A synthetic flight of a bundled problem with its bundled (true) parameters:
+    simulated from its initial state, sampled at ``rate`` Hz, the window
+    ``[start, end]`` seconds kept, noise added with ``seed``."""
+    import laksa_ocp as lk
+    from laksa_ocp.flight_data import FlightData
+
+    truth = lk.load_problem(problem)
+    if law is not None:
+        truth.law = law
+    T = truth.time_scale
+    traj = truth.simulate(end=end / T, step=1.0 / rate / T)
+    assert traj.completed, traj.message
+    data = FlightData.from_trajectory(traj).window(start, end)
+    return (data.with_noise(noise, seed=seed) if noise else data), truth.parameters
+
+
+def start_problem(problem: str, free: list[str], factors: list[float]):
+    """The bundled problem with its free parameters moved off by ``factors`` (the true
+    values are not kept anywhere in it)."""
+    import laksa_ocp as lk
+
+    prob = lk.load_problem(problem)
+    prob.parameters = prob.parameters.replace(
+        {k: prob.parameters[k] * f for k, f in zip(free, factors, strict=True)}, source="start values"
+    )
+    return prob

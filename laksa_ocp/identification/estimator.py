@@ -10,7 +10,6 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ..exceptions import ConvergenceError, ParameterError
 from ..flight_data import FlightData, read_flight_csv
@@ -122,21 +121,16 @@ def _state_guess(
     replay: Replay,
     theta: np.ndarray,
     y_start: np.ndarray,
-    k_start: int,
     Z_known: np.ndarray | None,
 ) -> tuple[np.ndarray, int]:
-    """Collocation columns: ``Z_known`` (a previous window's solution up to its last mesh
-    point), then a replay of the recorded controls from there, held at its last state
-    where the replay stops."""
-    p = tr.parameters(theta)
-    Ys, done = replay.run(p, y_start, tr.time[k_start:], tr.controls[k_start:])
-    ts = tr.time[k_start : k_start + Ys.shape[0]]
-    tc = tr.collocation_times()
-    n_known = 0 if Z_known is None else Z_known.shape[1] - 1
-    tq = np.clip(tc[n_known:], ts[0], ts[-1])
-    new = CubicSpline(ts, Ys)(tq).T if Ys.shape[0] > 1 else np.tile(Ys.T, (1, tq.size))
-    Z = new if Z_known is None else np.hstack([Z_known[:, :-1], new])
-    return Z, done
+    """Collocation columns: ``Z_known`` (a previous window's solution, up to one of
+    ``tr``'s mesh points), then a replay of the recorded controls from its last state,
+    held at the last state reached where the replay stops."""
+    i0 = 0 if Z_known is None else (Z_known.shape[1] - 1) // tr.degree
+    Zr, done = replay.run(tr.parameters(theta), y_start, tr.mesh[i0:], tr.time, tr.controls)
+    n_missing = tr.n_cols - (i0 * tr.degree + Zr.shape[1])
+    parts = ([] if Z_known is None else [Z_known[:, :-1]]) + [Zr, np.repeat(Zr[:, -1:], n_missing, axis=1)]
+    return np.hstack(parts), done
 
 
 def identify(
@@ -206,6 +200,8 @@ def identify(
     t_start = _time.process_time()
     if not isinstance(data, FlightData):
         data = read_flight_csv(data, signal_units(model))
+    free = list(free)
+    idx, theta0, lo, hi = _free_parameters(parameters, free, start, bounds, opts.relative_bound)
     try:
         meas = measurements(model, data, signals, noise)
     except (KeyError, ValueError) as exc:
@@ -217,8 +213,6 @@ def identify(
         U, origin = recorded_controls(model, data, fixed_controls)
     except KeyError as exc:
         raise ParameterError(str(exc).strip("\"'"), key="fixed_controls") from None
-    free = list(free)
-    idx, theta0, lo, hi = _free_parameters(parameters, free, start, bounds, opts.relative_bound)
     p_start = parameters.vector()
     p_start[idx] = theta0  # the free parameters' values in the set are never used
     scale = np.where(theta0 != 0, np.abs(theta0), 1.0)
@@ -237,9 +231,12 @@ def identify(
 
         kernel = compile_function
     prior_w = None if opts.prior is None else np.full(len(free), 1.0 / opts.prior)
-    replay = Replay(model, rtol=opts.rtol, atol=opts.atol)
+    # the guesses need no precision: looser tolerances than the final check
+    q = opts.samples_per_mesh_interval(data.time)
+    points = OutputErrorTranscription.radau_points(opts.degree)
+    guess_replay = Replay(model, points, q, rtol=opts.rtol, atol=opts.atol)
+    replay = Replay(model, points[-1:], q, rtol=opts.check_rtol, atol=opts.check_atol)
     kernels: dict[str, ca.Function] = {}
-    q = opts.samples_per_interval
     theta, Z, w = theta0.copy(), None, None
     stages: list[Stage] = []
     tr = None
@@ -264,13 +261,9 @@ def identify(
             kernels=kernels,
         )
         t0 = _time.process_time()
-        if Z is None:
-            Z, done = _state_guess(tr, replay, theta, y0, 0, None)
-        else:
-            k_from = int(tr.mesh[(Z.shape[1] - 1) // tr.degree])
-            Z, done = _state_guess(tr, replay, theta, Z[:, -1], k_from, Z)
+        Z, done = _state_guess(tr, guess_replay, theta, y0 if Z is None else Z[:, -1], Z)
         t1 = _time.process_time()
-        fns = tr.nlp_functions(exact_hessian=opts.hessian == "exact")
+        fns = tr.nlp_functions(opts.hessian)
         solver = ca.nlpsol(
             "identification",
             "ipopt",
@@ -303,7 +296,13 @@ def identify(
                 iterations=int(st["iter_count"]),
                 objective=float(sol["f"]),
                 replay_intervals=int(done),
-                cpu={"guess": t1 - t0, "build": t2 - t1, "solve": t3 - t2},
+                cpu={
+                    "guess": t1 - t0,
+                    "build": t2 - t1,
+                    "solve": t3 - t2,
+                    "hessian": float(st.get("t_proc_nlp_hess_l", 0.0)),
+                    "jacobian": float(st.get("t_proc_nlp_jac_g", 0.0)),
+                },
             )
         )
         if not np.all(np.isfinite(w)):
@@ -361,6 +360,7 @@ def _result(
         else (f"stopped at the window ending {tr.time[-1]:g} s: {stages[-1].status}")
     )
     wm = ca.MX.sym("w", tr.n_w)
+    t0 = _time.process_time()
     pred = np.asarray(ca.Function("pred", [wm], [tr.predictions(wm)])(w)).T  # (n, n_sig)
     p_est = tr.parameters(theta)
     Ys = tr.sample_states(w)
@@ -379,16 +379,18 @@ def _result(
         )
     unc = None
     note = ""
+    t1 = _time.process_time()
     if np.all(np.isfinite(w)):
         S = residual_sensitivity(tr, w)
         unc = uncertainty(
             S, tr.nf, theta, scale, threshold=opts.threshold, rank_tolerance=opts.rank_tolerance
         )
-        # the state columns' scale is 1 (dimensionless): xi-columns are scaled back below
     else:
         note = "the last iterate is not finite: no uncertainty computed"
     # re-integration check: each mesh interval flown by CVODES from the fitted state
+    t2 = _time.process_time()
     mismatch = _interval_mismatch(tr, replay, p_est, w)
+    timings = {"predictions": t1 - t0, "uncertainty": t2 - t1, "check": _time.process_time() - t2}
     weighted = [f.normalized_residuals() for f in fits]
     n_obs = tr.measured.n_observed
     chi2 = float(sum(np.nansum(r**2) for r in weighted))
@@ -424,6 +426,7 @@ def _result(
         interval_mismatch=mismatch,
         options=opts,
         cpu_time=_time.process_time() - t_start,
+        timings=timings,
     )
 
 
@@ -432,10 +435,9 @@ def _interval_mismatch(tr: OutputErrorTranscription, replay: Replay, p: np.ndarr
     the CVODES flight of the previous interval from its mesh state."""
     Ys = tr.sample_states(w)
     worst = 0.0
-    for i in range(tr.M):
-        a, b = int(tr.mesh[i]), int(tr.mesh[i + 1])
-        Y, done = replay.run(p, Ys[a], tr.time[a : b + 1], tr.controls[a : b + 1])
-        if done < b - a:
+    for a, b in zip(tr.mesh[:-1], tr.mesh[1:], strict=True):
+        end = replay.interval(p, Ys[a], tr.time[a : b + 1], tr.controls[a : b + 1])
+        if end is None:
             return math.inf
-        worst = max(worst, float(np.abs(Y[-1] - Ys[b]).max()))
+        worst = max(worst, float(np.abs(end[:, -1] - Ys[b]).max()))
     return worst

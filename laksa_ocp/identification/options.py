@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-HESSIANS = ("exact", "gauss-newton")
+HESSIANS = ("hybrid", "exact", "gauss-newton")
 
 
 @dataclass(frozen=True)
@@ -14,11 +14,16 @@ class IdentificationOptions:
 
     Attributes
     ----------
+    interval
+        Target length [s] of a collocation interval: the mesh is every ``q``-th sample
+        with ``q = max(1, round(interval / median sample step))``; the states between
+        mesh points follow the collocation polynomial. ``None``: every sample is a mesh
+        point. Longer intervals make the problem smaller; the model's motion must still
+        be resolved (the re-integration check, ``interval_mismatch``, reports it). On
+        the KiteSurf steering flight at 50 Hz, 0.1 s changes the estimates of noise-free
+        data by less than 0.01 standard deviation from collocating every sample.
     samples_per_interval
-        Samples per collocation interval: the mesh is every ``q``-th sample; the
-        states between mesh points follow the collocation polynomial. 1 collocates
-        every sample interval; larger values make the problem smaller (the model's
-        motion must still be resolved: the re-integration check reports it).
+        ``q`` given directly (overrides ``interval``).
     degree
         Radau collocation degree (order ``2 degree - 1`` at the mesh points).
     hessian
@@ -58,12 +63,17 @@ class IdentificationOptions:
         Singular values below this fraction of the largest count as zero
         (structurally unidentifiable).
     rtol, atol
-        CVODES tolerances of the replays (initial guesses, final re-integration check).
+        CVODES tolerances of the replays that start each window's new part.
+    check_rtol, check_atol
+        CVODES tolerances of the final re-integration check (the mismatch it reports
+        is meaningful well above them; transcription errors that matter are 1e-4 or
+        more of the dimensionless state).
     print_level
         IPOPT print level (0: silent).
     """
 
-    samples_per_interval: int = 1
+    interval: float | None = 0.1
+    samples_per_interval: int | None = None
     degree: int = 3
     hessian: str = "exact"
     prior: float | None = 1.0
@@ -76,16 +86,32 @@ class IdentificationOptions:
     compile: bool = False
     threshold: float = 0.25
     rank_tolerance: float = 1e-9
-    rtol: float = 1e-8
-    atol: float = 1e-10
+    rtol: float = 1e-6
+    atol: float = 1e-8
+    check_rtol: float = 1e-6
+    check_atol: float = 1e-8
     print_level: int = 0
+
+    def samples_per_mesh_interval(self, time) -> int:
+        """``q`` for sample times ``time`` (see ``interval``)."""
+        if self.samples_per_interval is not None:
+            return self.samples_per_interval
+        if self.interval is None:
+            return 1
+        import numpy as np
+
+        step = float(np.median(np.diff(np.asarray(time, float))))
+        return max(1, int(round(self.interval / step)))
 
     def __post_init__(self) -> None:
         def bad(name: str, allowed: str) -> None:
             raise ValueError(f"IdentificationOptions.{name} = {getattr(self, name)!r}; allowed: {allowed}")
 
-        if not (isinstance(self.samples_per_interval, int) and self.samples_per_interval >= 1):
-            bad("samples_per_interval", "an integer >= 1")
+        if self.interval is not None and not (math.isfinite(self.interval) and self.interval > 0):
+            bad("interval", "None or a number of seconds > 0")
+        q = self.samples_per_interval
+        if q is not None and not (isinstance(q, int) and not isinstance(q, bool) and q >= 1):
+            bad("samples_per_interval", "None or an integer >= 1")
         if not (isinstance(self.degree, int) and 1 <= self.degree <= 9):
             bad("degree", "an integer in [1, 9]")
         if self.hessian not in HESSIANS:
@@ -100,7 +126,7 @@ class IdentificationOptions:
             bad("initial_window", "None or a number of seconds > 0")
         if not (math.isfinite(self.window_growth) and self.window_growth > 1):
             bad("window_growth", "a number > 1")
-        for name in ("tol", "window_tol", "rtol", "atol"):
+        for name in ("tol", "window_tol", "rtol", "atol", "check_rtol", "check_atol"):
             if not (0 < getattr(self, name) < 1):
                 bad(name, "a number in (0, 1)")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):

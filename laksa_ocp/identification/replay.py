@@ -1,8 +1,9 @@
-"""The model flown with the recorded controls (CVODES), sample interval by sample interval.
+"""The model flown with the recorded controls (CVODES), one collocation interval per call.
 
 Used for the initial guess of the collocation states and to check an estimate by
-re-integration: the controls are interpolated linearly between samples as in the
-collocation problem.
+re-integration. Within an interval the controls are the recorded samples joined
+linearly, as in the collocation problem; the integrator reports the state at the
+collocation points of the interval.
 """
 
 from __future__ import annotations
@@ -18,17 +19,23 @@ from ..quantities import quantity
 
 @dataclass
 class Replay:
-    """Integrator of ``model`` over one sample interval with linear controls.
+    """CVODES over one mesh interval of up to ``segments`` sample intervals.
 
     Parameters
     ----------
     model
         The model.
+    points
+        Output points: fractions in ``(0, 1]`` of the interval (the Radau points).
+    segments
+        Maximum number of sample intervals in a mesh interval.
     rtol, atol
         CVODES tolerances.
     """
 
     model: Model
+    points: np.ndarray
+    segments: int = 1
     rtol: float = 1e-8
     atol: float = 1e-10
     _integrator: ca.Function | None = field(default=None, repr=False)
@@ -37,16 +44,21 @@ class Replay:
     def integrator(self) -> ca.Function:
         if self._integrator is None:
             m = self.model
-            nu, n_p = m.n_controls, m.n_parameters
+            nu, n_p, q = m.n_controls, m.n_parameters, self.segments
             y = ca.SX.sym("y", m.n_states)
             s = ca.SX.sym("s")  # fraction of the interval
-            par = ca.SX.sym("par", 2 * nu + 2 + n_p)
-            ua, ub = par[:nu], par[nu : 2 * nu]
-            ta, h, p = par[2 * nu], par[2 * nu + 1], par[2 * nu + 2 :]
+            Uk = ca.SX.sym("U", nu, q + 1)  # recorded controls at the breakpoints
+            sk = ca.SX.sym("sk", q + 1)  # breakpoints, 0 = sk[0] <= ... <= sk[q] = 1
+            ta, h, p = ca.SX.sym("ta"), ca.SX.sym("h"), ca.SX.sym("p", n_p)
+            u_si = Uk[:, 0]
+            for j in range(q):
+                frac = (s - sk[j]) / ca.fmax(sk[j + 1] - sk[j], 1e-12)
+                piece = Uk[:, j] + ca.fmin(ca.fmax(frac, 0), 1) * (Uk[:, j + 1] - Uk[:, j])
+                u_si = ca.if_else(s >= sk[j], piece, u_si)
             L, T, F = m.scales(p)
-            u_si = ua + s * (ub - ua)
             u = ca.vertcat(*[u_si[i] / quantity(c.quantity).scale(L, T, F) for i, c in enumerate(m.controls)])
             ode = h / T * m.ode((ta + s * h) / T, y, u, p)
+            par = ca.vertcat(ca.vec(Uk), sk, ta, h, p)
             opts = {
                 "abstol": self.atol,
                 "reltol": self.rtol,
@@ -54,34 +66,56 @@ class Replay:
                 "linear_solver": "csparse",
             }
             dae = {"x": y, "t": s, "p": par, "ode": ode}
-            self._integrator = ca.integrator("replay", "cvodes", dae, 0.0, 1.0, opts)
+            grid = [float(c) for c in self.points]
+            self._integrator = ca.integrator("replay", "cvodes", dae, 0.0, grid, opts)
         return self._integrator
 
+    def interval(
+        self, p: np.ndarray, y0: np.ndarray, time: np.ndarray, controls: np.ndarray
+    ) -> np.ndarray | None:
+        """States ``(nx, len(points))`` at the output points of the interval spanned by
+        the samples ``time`` (with their ``controls``), from ``y0`` at ``time[0]``;
+        ``None`` when the integrator fails."""
+        q = self.segments
+        n = time.size - 1
+        if not 1 <= n <= q:
+            raise ValueError(f"an interval of {n} sample intervals; this replay takes 1 to {q}")
+        sk = np.concatenate([(time - time[0]) / (time[-1] - time[0]), np.ones(q - n)])
+        Uk = np.vstack([controls, np.repeat(controls[-1:], q - n, axis=0)]).T
+        par = np.concatenate([Uk.T.ravel(), sk, [time[0], time[-1] - time[0]], p])
+        try:
+            out = np.asarray(self.integrator(x0=y0, p=par)["xf"])
+        except RuntimeError:
+            return None
+        return out if np.all(np.isfinite(out)) else None
+
     def run(
-        self, p: np.ndarray, y0: np.ndarray, time: np.ndarray, controls: np.ndarray, *, limit: float = 1e3
+        self,
+        p: np.ndarray,
+        y0: np.ndarray,
+        mesh: np.ndarray,
+        time: np.ndarray,
+        controls: np.ndarray,
+        *,
+        limit: float = 1e3,
     ) -> tuple[np.ndarray, int]:
-        """States at the sample times from ``y0`` at ``time[0]``.
+        """Fly the intervals between consecutive ``mesh`` sample indices from ``y0``.
 
         Returns
         -------
-        Y, n_done
-            ``(1 + n_done, nx)`` states (``y0`` first) and the number of sample
-            intervals integrated: fewer than ``len(time) - 1`` when the integrator
-            failed or a state left ``[-limit, limit]``.
+        Z, n_done
+            State columns (``y0``, then the output points of each interval flown) and
+            the number of intervals flown: fewer than ``len(mesh) - 1`` when the
+            integrator failed or a state left ``[-limit, limit]``.
         """
-        F = self.integrator
-        cols = [np.asarray(y0, float)]
-        y = cols[0]
+        cols = [np.asarray(y0, float)[:, None]]
+        y = cols[0][:, 0]
         n_done = 0
-        for k in range(time.size - 1):
-            par = np.concatenate([controls[k], controls[k + 1], [time[k], time[k + 1] - time[k]], p])
-            try:
-                xf = np.asarray(F(x0=y, p=par)["xf"])
-            except RuntimeError:
+        for a, b in zip(mesh[:-1], mesh[1:], strict=True):
+            out = self.interval(p, y, time[a : b + 1], controls[a : b + 1])
+            if out is None or np.abs(out).max() > limit:
                 break
-            if not np.all(np.isfinite(xf)) or np.abs(xf).max() > limit:
-                break
-            y = xf[:, -1]
-            cols.append(y)
+            cols.append(out)
+            y = out[:, -1]
             n_done += 1
-        return np.stack(cols), n_done
+        return np.hstack(cols), n_done

@@ -153,6 +153,8 @@ class IdentificationResult:
         mesh interval from the fitted mesh state (the transcription check).
     cpu_time
         CPU seconds of the whole identification (this process).
+    timings
+        CPU seconds of the steps after the solves (predictions, uncertainty, check).
     """
 
     label: str
@@ -182,6 +184,7 @@ class IdentificationResult:
     interval_mismatch: float
     options: IdentificationOptions = field(default_factory=IdentificationOptions)
     cpu_time: float = 0.0
+    timings: dict[str, float] = field(default_factory=dict)
 
     # -- numbers ---------------------------------------------------------------------
     @property
@@ -331,6 +334,7 @@ class IdentificationResult:
             "controls": self.control_origin,
             "stages": [s.__dict__ for s in self.stages],
             "cpu_time_s": self.cpu_time,
+            "cpu_after_solve_s": self.timings,
             "options": self.options.__dict__,
         }
         return _plain(out)

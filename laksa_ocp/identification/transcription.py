@@ -16,8 +16,8 @@ steps, and the simultaneous formulation keeps unstable motions (KiteSurf's later
 tied to the data at every sample instead of integrating them open loop.
 
 The derivatives IPOPT needs are assembled from small symbolic (SX) kernels, one per
-interval or sample, mapped over the grid: the constraint Jacobian, and either the exact
-Hessian of the Lagrangian or its Gauss-Newton part ``J_r' J_r``. Differentiating the
+interval or sample, mapped over the grid: the constraint Jacobian, and the Hessian of the
+Lagrangian (exact, or with the Gauss-Newton part ``J_r' J_r`` of the objective). Differentiating the
 mapped MX graph instead costs about ten times more.
 """
 
@@ -143,6 +143,11 @@ class OutputErrorTranscription:
         self.prior_weight = np.broadcast_to(np.asarray(self.prior_weight, float), (self.nf,)).copy()
         self.prior_center = np.broadcast_to(np.asarray(self.prior_center, float), (self.nf,)).copy()
         self.prior_rows = np.flatnonzero(self.prior_weight)
+
+    @staticmethod
+    def radau_points(degree: int) -> np.ndarray:
+        """The collocation points in ``(0, 1]`` (the last is 1)."""
+        return collocation_scheme(degree, "radau").points[1:]
 
     # -- layout ------------------------------------------------------------------------
     @property
@@ -386,10 +391,15 @@ class OutputErrorTranscription:
             flat = ca.vertcat(flat, ca.DM(self.prior_weight[k]))
         return _entries_matrix(flat, rows, cols, (self.n_r, self.n_w))
 
-    def hessian(self, w: ca.MX, lam_f: ca.MX, lam_g: ca.MX, *, exact: bool) -> ca.MX:
-        """Upper triangle of the Hessian of the Lagrangian ``lam_f f + lam_g' g``: exact,
-        or Gauss-Newton (``lam_f J_r' J_r``: the curvature of the measurement functions
-        and of the constraints left out)."""
+    def hessian(
+        self, w: ca.MX, lam_f: ca.MX, lam_g: ca.MX, *, objective_exact: bool, constraints_exact: bool
+    ) -> ca.MX:
+        """Upper triangle of the Hessian of the Lagrangian ``lam_f f + lam_g' g``.
+
+        The objective's part is exact or its Gauss-Newton part ``lam_f J_r' J_r`` (the
+        measurement functions' curvature times the residuals left out); the constraints'
+        part ``lam_g' g''`` is exact or left out."""
+        exact = objective_exact
         z, ins, r, _ = self._sample_expressions
         lf = ca.SX.sym("lam_f")
         if exact:
@@ -409,7 +419,7 @@ class OutputErrorTranscription:
             entries.append(lam_f * ca.DM(self.prior_weight[k] ** 2))
             rows.append(k)
             cols.append(k)
-        if exact:
+        if constraints_exact:
             z_i, ins_i, res = self._interval_expressions
             lr = ca.SX.sym("lam", res.numel())
             Hi = self._kernel_function(
@@ -430,8 +440,14 @@ class OutputErrorTranscription:
             flat, np.concatenate(rows), np.concatenate(cols), (self.n_w, self.n_w), triangle=True
         )
 
-    def nlp_functions(self, *, exact_hessian: bool = True) -> dict:
-        """The ``nlp`` dict and the ``jac_g``/``hess_lag`` options of :func:`casadi.nlpsol`."""
+    def nlp_functions(self, hessian: str = "exact") -> dict:
+        """The ``nlp`` dict and the ``jac_g``/``hess_lag`` options of :func:`casadi.nlpsol`.
+
+        ``hessian``: ``"exact"``; ``"gauss-newton"`` (objective's Gauss-Newton part, no
+        constraint curvature); ``"hybrid"`` (objective's Gauss-Newton part, exact
+        constraint curvature)."""
+        if hessian not in ("exact", "gauss-newton", "hybrid"):
+            raise ValueError(f"hessian must be 'exact', 'gauss-newton' or 'hybrid', got {hessian!r}")
         w = ca.MX.sym("w", self.n_w)
         pp = ca.MX.sym("p", 0)
         g = self.constraints(w)
@@ -440,7 +456,15 @@ class OutputErrorTranscription:
         hess = ca.Function(
             "hess_lag",
             [w, pp, lam_f, lam_g],
-            [self.hessian(w, lam_f, lam_g, exact=exact_hessian)],
+            [
+                self.hessian(
+                    w,
+                    lam_f,
+                    lam_g,
+                    objective_exact=hessian == "exact",
+                    constraints_exact=hessian != "gauss-newton",
+                )
+            ],
             ["x", "p", "lam_f", "lam_g"],
             ["triu_hess_gamma_x_x"],
         )

@@ -44,7 +44,8 @@ def test_identifiable_coefficients_are_recovered_within_two_sigma(clean):
     # the noise was made 1/1.2 (x) and 1/1.17 (force) of what was told: chi2/dof near
     # 0.7, within the sampling scatter (~8 %) of ~320 residuals
     assert 0.55 < res.chi2 / res.degrees_of_freedom < 0.9
-    assert res.interval_mismatch < 1e-5  # the collocation flight is the CVODES one
+    # the collocated flight is the CVODES one to far below the 0.01 m noise
+    assert res.interval_mismatch < 1e-3
     corr = res.correlation
     np.testing.assert_allclose(np.diag(corr), 1.0)
     assert np.all(np.abs(corr) <= 1 + 1e-12)
@@ -79,7 +80,15 @@ def test_missing_samples_and_coarser_collocation(clean):
     rng = np.random.default_rng(0)
     for k in ("x", "spring_force"):
         noisy.columns[k][rng.choice(len(noisy), 25, replace=False)] = np.nan
-    fine = identify(model, _start(FREE), noisy, FREE, ["x", "spring_force"], noise=NOISE_TOLD)
+    fine = identify(
+        model,
+        _start(FREE),
+        noisy,
+        FREE,
+        ["x", "spring_force"],
+        noise=NOISE_TOLD,
+        options=IdentificationOptions(samples_per_interval=1),
+    )
     coarse = identify(
         model,
         _start(FREE),
