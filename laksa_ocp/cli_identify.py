@@ -94,6 +94,8 @@ def _bounds(items: list[str]) -> dict[str, tuple[float, float]]:
 
 def add_identify_parser(sub) -> None:
     """The ``identify`` subcommand."""
+    from .identification.options import HESSIANS, IdentificationOptions
+
     p = sub.add_parser(
         "identify", help="fit free parameters to measured flight data (output-error least squares)"
     )
@@ -120,7 +122,7 @@ def add_identify_parser(sub) -> None:
     p.add_argument(
         "--samples-per-interval", type=int, help="samples per collocation interval (overrides --interval)"
     )
-    p.add_argument("--hessian", choices=("exact", "hybrid", "gauss-newton"), default="exact")
+    p.add_argument("--hessian", choices=HESSIANS, default=IdentificationOptions().hessian)
     p.add_argument("--compile", action="store_true", help="compile the derivative kernels to C (cached)")
     p.add_argument("--json", metavar="FILE", help="write the estimates, std, correlations and report as JSON")
     p.add_argument(

@@ -14,15 +14,18 @@ the initial state::
 
 Method. The problem is transcribed by Radau collocation on the sample grid
 (:mod:`.transcription`: simultaneous, so the unstable and stiff KiteSurf dynamics need
-neither open-loop integration nor small steps) and solved by IPOPT with the exact
-Hessian of the Lagrangian, on a growing horizon (a first window of data, then doubled,
-each new part started from a CVODES replay with the current estimate). Measured on the
-KiteSurf steering flight, the Gauss-Newton Hessian (``hessian="gauss-newton"``) failed
-from a 30 %-off start with an equilibrium initial state (no convergence in 300
-iterations on a 1 s window) where the exact Hessian converged in 11 iterations: far
-from the solution the multipliers of the dynamics are not small and the constraints'
-curvature matters. A weak prior on the parameters (100 % of the start value) keeps the
-solver off directions the data leave flat.
+neither open-loop integration nor small steps) and solved by IPOPT on a growing horizon
+(a first window of data, then doubled, each new part started from a CVODES replay with
+the current estimate). The first window is solved with the exact Hessian of the
+Lagrangian, the later ones with its Gauss-Newton part (``hessian="exact-first"``).
+Measured on the KiteSurf steering flight: the Gauss-Newton Hessian failed from a
+30 %-off start with an equilibrium initial state (no convergence in 300 iterations on a
+1 s window) where the exact Hessian converged in 11 iterations (far from the solution
+the multipliers of the dynamics are not small and the constraints' curvature matters);
+from the previous window's fit, Gauss-Newton gives the same estimates (to six digits on
+the 20 s, six-coefficient bench) for 22 % less CPU than the exact Hessian, whose
+constraint part dominates the cost. A weak prior on the parameters (100 % of the start
+value) keeps the solver off directions the data leave flat.
 
 Uncertainty (:mod:`.identifiability`): standard deviations from the Fisher information
 of the data (the discrete forward sensitivities of the collocation), the correlation

@@ -263,7 +263,10 @@ def identify(
         t0 = _time.process_time()
         Z, done = _state_guess(tr, guess_replay, theta, y0 if Z is None else Z[:, -1], Z)
         t1 = _time.process_time()
-        fns = tr.nlp_functions(opts.hessian)
+        hessian = opts.hessian
+        if hessian == "exact-first":
+            hessian = "exact" if n_win == 0 else "gauss-newton"
+        fns = tr.nlp_functions(hessian)
         solver = ca.nlpsol(
             "identification",
             "ipopt",
