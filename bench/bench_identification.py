@@ -9,7 +9,7 @@ lateral coefficients. Printed: the CPU time of the identification (this process,
 data generation excluded), the IPOPT solves, and each estimate against the value the
 data were made with.
 
-    python bench/bench_identification.py [--repeat N] [--degree D] [--interval S]
+    python bench/bench_identification.py [--repeat N] [--degree D] [--interval S] [--compile]
 """
 
 from __future__ import annotations
@@ -58,6 +58,12 @@ def main() -> None:
         "--growth", type=float, default=IdentificationOptions().window_growth, help="window growth"
     )
     ap.add_argument("--hessian", default=IdentificationOptions().hessian)
+    ap.add_argument(
+        "--compile",
+        action="store_true",
+        help="compile the derivative kernels to C (cached under $LAKSA_OCP_CACHE; the compiler's CPU "
+        "is a child process's: measure with /usr/bin/time on an empty cache)",
+    )
     args = ap.parse_args()
     data, true = flight()
     print(
@@ -70,6 +76,7 @@ def main() -> None:
         initial_window=args.window,
         window_growth=args.growth,
         hessian=args.hessian,
+        compile=args.compile,
     )
     cpu = []
     for _ in range(args.repeat):

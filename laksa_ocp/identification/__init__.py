@@ -17,15 +17,18 @@ Method. The problem is transcribed by Radau collocation on the sample grid
 neither open-loop integration nor small steps) and solved by IPOPT on a growing horizon
 (a first window of data, then doubled, each new part started from a CVODES replay with
 the current estimate). The first window is solved with the exact Hessian of the
-Lagrangian, the later ones with its Gauss-Newton part (``hessian="exact-first"``).
+Lagrangian (Gauss-Newton from the same start if that takes more than 40 iterations), the
+later ones with its Gauss-Newton part (``hessian="exact-first"``).
 Measured on the KiteSurf steering flight: the Gauss-Newton Hessian failed from a
 30 %-off start with an equilibrium initial state (no convergence in 300 iterations on a
 1 s window) where the exact Hessian converged in 11 iterations (far from the solution
 the multipliers of the dynamics are not small and the constraints' curvature matters);
 from the previous window's fit, Gauss-Newton gives the same estimates (to six digits on
 the 20 s, six-coefficient bench) for 22 % less CPU than the exact Hessian, whose
-constraint part dominates the cost. A weak prior on the parameters (100 % of the start
-value) keeps the solver off directions the data leave flat.
+constraint part dominates the cost. On LAKSA's KiteAcrobat example the exact Hessian
+took 231 iterations on the first 2 s window, Gauss-Newton 8 from the same start. A weak
+prior on the parameters (100 % of the start value) keeps the solver off directions the
+data leave flat.
 
 Uncertainty (:mod:`.identifiability`): standard deviations from the Fisher information
 of the data (the discrete forward sensitivities of the collocation), the correlation

@@ -96,6 +96,19 @@ def initial_state_guess(model: Model, p: np.ndarray, controls0: np.ndarray) -> t
     return y, how
 
 
+_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def _hessian_attempts(opts: IdentificationOptions, n_win: int) -> list[tuple[str, int]]:
+    """``(hessian, max_iter)`` of each solve tried on window ``n_win`` (the next one
+    only when the previous did not converge, from the same start)."""
+    if opts.hessian != "exact-first":
+        return [(opts.hessian, opts.max_iter)]
+    if n_win > 0:
+        return [("gauss-newton", opts.max_iter)]
+    return [("exact", min(opts.exact_max_iter, opts.max_iter)), ("gauss-newton", opts.max_iter)]
+
+
 def _windows(time: np.ndarray, q: int, options: IdentificationOptions) -> list[int]:
     """Last sample index of each growing-horizon window (a multiple of ``q``, the last
     one the whole record)."""
@@ -263,51 +276,55 @@ def identify(
         t0 = _time.process_time()
         Z, done = _state_guess(tr, guess_replay, theta, y0 if Z is None else Z[:, -1], Z)
         t1 = _time.process_time()
-        hessian = opts.hessian
-        if hessian == "exact-first":
-            hessian = "exact" if n_win == 0 else "gauss-newton"
-        fns = tr.nlp_functions(hessian)
-        solver = ca.nlpsol(
-            "identification",
-            "ipopt",
-            fns["nlp"],
-            {
-                "jac_g": fns["jac_g"],
-                "hess_lag": fns["hess_lag"],
-                "print_time": False,
-                "ipopt.print_level": opts.print_level,
-                "ipopt.tol": opts.tol if last else opts.window_tol,
-                "ipopt.max_iter": opts.max_iter,
-                "ipopt.sb": "yes",
-            },
-        )
         lbx = np.full(tr.n_w, -np.inf)
         ubx = np.full(tr.n_w, np.inf)
         lbx[: tr.nf], ubx[: tr.nf] = lo / scale, hi / scale
-        t2 = _time.process_time()
-        sol = solver(x0=tr.pack(theta, Z), lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
-        t3 = _time.process_time()
-        st = solver.stats()
-        w = np.asarray(sol["x"]).ravel()
-        theta, Z = tr.split(w)
-        stages.append(
-            Stage(
-                duration=float(tr.time[-1] - tr.time[0]),
-                samples=int(tr.time.size),
-                intervals=int(tr.M),
-                status=str(st["return_status"]),
-                iterations=int(st["iter_count"]),
-                objective=float(sol["f"]),
-                replay_intervals=int(done),
-                cpu={
-                    "guess": t1 - t0,
-                    "build": t2 - t1,
-                    "solve": t3 - t2,
-                    "hessian": float(st.get("t_proc_nlp_hess_l", 0.0)),
-                    "jacobian": float(st.get("t_proc_nlp_jac_g", 0.0)),
+        x0 = tr.pack(theta, Z)
+        for hessian, max_iter in _hessian_attempts(opts, n_win):
+            t1b = _time.process_time()
+            fns = tr.nlp_functions(hessian)
+            solver = ca.nlpsol(
+                "identification",
+                "ipopt",
+                fns["nlp"],
+                {
+                    "jac_g": fns["jac_g"],
+                    "hess_lag": fns["hess_lag"],
+                    "print_time": False,
+                    "ipopt.print_level": opts.print_level,
+                    "ipopt.tol": opts.tol if last else opts.window_tol,
+                    "ipopt.max_iter": max_iter,
+                    "ipopt.sb": "yes",
                 },
             )
-        )
+            t2 = _time.process_time()
+            sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+            t3 = _time.process_time()
+            st = solver.stats()
+            stages.append(
+                Stage(
+                    duration=float(tr.time[-1] - tr.time[0]),
+                    samples=int(tr.time.size),
+                    intervals=int(tr.M),
+                    status=str(st["return_status"]),
+                    iterations=int(st["iter_count"]),
+                    objective=float(sol["f"]),
+                    replay_intervals=int(done),
+                    cpu={
+                        "guess": t1 - t0,
+                        "build": t2 - t1b,
+                        "solve": t3 - t2,
+                        "hessian": float(st.get("t_proc_nlp_hess_l", 0.0)),
+                        "jacobian": float(st.get("t_proc_nlp_jac_g", 0.0)),
+                    },
+                    hessian=hessian,
+                )
+            )
+            t0 = t1 = t1b  # a second attempt has no guess of its own
+            if st["return_status"] in _CONVERGED:
+                break
+        w = np.asarray(sol["x"]).ravel()
+        theta, Z = tr.split(w)
         if not np.all(np.isfinite(w)):
             break
     assert tr is not None and w is not None

@@ -27,7 +27,8 @@ class IdentificationOptions:
     degree
         Radau collocation degree (order ``2 degree - 1`` at the mesh points).
     hessian
-        ``"exact-first"`` (default): exact on the first window of the growing horizon,
+        ``"exact-first"`` (default): exact on the first window of the growing horizon
+        (at most ``exact_max_iter`` iterations, then Gauss-Newton from the same start),
         Gauss-Newton on the later ones, which start from the previous window's fit (on
         the 20 s KiteSurf steering bench: the same estimates to six digits for 22 % less
         CPU than ``"exact"`` throughout).
@@ -37,6 +38,10 @@ class IdentificationOptions:
         notes of :mod:`laksa_ocp.identification`).
         ``"hybrid"``: the objective's Gauss-Newton part with the constraints' exact
         curvature (no cheaper than ``"exact"``: the constraints' part dominates).
+    exact_max_iter
+        Iterations of the exact Hessian on the first window with ``"exact-first"``
+        (KiteSurf's first windows converge in 10-20; the KiteAcrobat example's took 231
+        where Gauss-Newton from the same start took 8).
     prior
         Relative standard deviation of the a-priori information on each free parameter,
         centred on its start value (``None``: none). It regularises directions the data
@@ -82,6 +87,7 @@ class IdentificationOptions:
     samples_per_interval: int | None = None
     degree: int = 3
     hessian: str = "exact-first"
+    exact_max_iter: int = 40
     prior: float | None = 1.0
     relative_bound: float = 10.0
     initial_window: float | None = 2.0
@@ -135,6 +141,8 @@ class IdentificationOptions:
         for name in ("tol", "window_tol", "rtol", "atol", "check_rtol", "check_atol"):
             if not (0 < getattr(self, name) < 1):
                 bad(name, "a number in (0, 1)")
+        if not (isinstance(self.exact_max_iter, int) and self.exact_max_iter >= 1):
+            bad("exact_max_iter", "an integer >= 1")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             bad("max_iter", "an integer >= 1")
         if not (math.isfinite(self.threshold) and self.threshold > 0):

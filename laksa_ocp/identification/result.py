@@ -28,6 +28,7 @@ class Stage:
     objective: float
     replay_intervals: int
     cpu: dict[str, float]
+    hessian: str = "exact"
 
 
 @dataclass
