@@ -38,7 +38,7 @@ from .cli_common import apply_sets as _apply_sets
 from .cli_common import finish as _finish
 from .cli_common import plots as _plots
 from .cli_common import print_warnings as _print_warnings
-from .cli_identify import add_csv_arguments, add_identify_parser, write_csv_if_asked
+from .cli_identify import add_csv_arguments, add_identify_parser, check_csv_path, write_csv_if_asked
 from .cli_law import add_floquet_parser, add_law_arguments, simulate_law
 from .cli_report import add_report_arguments, add_report_parser, write_run_outputs
 from .exceptions import ConvergenceError, LaksaError, SimulationError
@@ -172,6 +172,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         return simulate_law(args)
     prob = load_problem(args.target)
     out = check_output_folder(args.out or Path("laksa_output") / prob.name.replace("/", "_"))
+    check_csv_path(args)
     prob = _apply_sets(prob, args.set)
     try:
         grid = prob.tau_grid(args.end)

@@ -34,6 +34,14 @@ def add_csv_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def check_csv_path(args: argparse.Namespace) -> None:
+    """Check the ``--csv`` path before any work (an unwritable place is bad input)."""
+    if getattr(args, "csv", None):
+        from .output import check_output_file
+
+        args.csv = check_output_file(args.csv)
+
+
 def write_csv_if_asked(args: argparse.Namespace, traj) -> None:
     """Write the trajectory as flight data when ``--csv`` was given."""
     if not getattr(args, "csv", None):
@@ -142,14 +150,17 @@ def default_signals(model) -> list[str]:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
+    from .cli import _apply_sets, _finish, _write_json_result
     from .identification import IdentificationOptions
+    from .output import StagedFolder, check_output_file, check_output_folder
     from .problems import load_problem
 
     prob = load_problem(args.target)
-    if args.set:
-        from .cli import _apply_sets
-
-        prob = _apply_sets(prob, args.set)
+    out = check_output_folder(
+        args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_identification")
+    )
+    json_path = check_output_file(args.json) if args.json else None
+    prob = _apply_sets(prob, args.set)
     free = _names(args.free, "--free")
     signals = _names(args.signals, "--signals") if args.signals else default_signals(prob.model)
     try:
@@ -174,10 +185,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
         options=options,
     )
     print(res.summary())
-    if args.json:
-        res.save_json(args.json)
-        print(f"wrote {args.json}")
-    out = Path(args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_identification"))
-    files = res.save(out)
-    print(f"Results written to {out.resolve()} ({', '.join(p.name for p in files.values())})")
-    return 0 if res.success else 3
+    if json_path is not None:
+        _write_json_result(json_path, res.to_dict(), res.success)
+    with StagedFolder(out) as staged:
+        res.save(staged.path)
+        return _finish(staged, res.success, "Results (identification.json, identified.toml, residuals.png)")
