@@ -96,9 +96,6 @@ def initial_state_guess(model: Model, p: np.ndarray, controls0: np.ndarray) -> t
     return y, how
 
 
-_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-
-
 def _hessian_attempts(opts: IdentificationOptions, n_win: int) -> list[tuple[str, int]]:
     """``(hessian, max_iter)`` of each solve tried on window ``n_win`` (the next one
     only when the previous did not converge, from the same start)."""
@@ -321,7 +318,7 @@ def identify(
                 )
             )
             t0 = t1 = t1b  # a second attempt has no guess of its own
-            if st["return_status"] in _CONVERGED:
+            if st["return_status"] in CONVERGED:
                 break
         w = np.asarray(sol["x"]).ravel()
         theta, Z = tr.split(w)
