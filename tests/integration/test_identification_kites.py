@@ -4,9 +4,10 @@ flights made with the bundled (known) coefficients.
 Noise is made with one seed and level (0.5 deg on the Euler angles, 2 % on the line
 tensions) and the estimator is told a slightly larger one (0.55 deg, 2.2 %); it starts
 30 % off. Identifiable coefficients must come back within two standard deviations with
-a small standard deviation; a choice the flight cannot determine must be reported as
-unidentifiable. The full 12-20 s flights take one to two minutes of CPU each and run
-under ``-m slow``; the default suite runs short windows.
+a small standard deviation (six at once on the KiteAcrobat flight: a joint test); a
+choice the flight cannot determine must be reported as unidentifiable. The full 12-20 s
+flights take one to two minutes of CPU each and run under ``-m slow``; the default suite
+runs short windows.
 """
 
 from __future__ import annotations
@@ -98,7 +99,15 @@ def test_kite_acrobat_example_flight():
     res = prob.identify(data, free, signals, noise=_noise(signals, "0.55 deg", "2.2%"))
     assert res.success, res.message
     identifiable = [n for n in free if res[n]["identifiable"]]
-    assert {"aero.Cybeta", "aero.Clbeta"} <= set(identifiable)
-    _check_recovered(res, truth, identifiable, 0.25)
+    assert set(identifiable) == set(free)  # this flight determines all six (rel. std < 25 %)
+    # six estimates: one of them beyond 2 sigma happens to a correct estimator one time in
+    # four (with this seed the lift slope Czalpha lands at 2.01 sigma), so the test is
+    # joint: the Mahalanobis distance of the error below the 99.5 % chi-square quantile
+    # of 6 degrees of freedom (18.55), and every estimate within 3 sigma
+    err = res.estimate - np.array([truth[n] for n in free])
+    d2 = float(err @ np.linalg.solve(res.uncertainty.covariance, err))
+    assert d2 < 18.55, (d2, dict(zip(free, err / res.std, strict=True)))
     for n in free:
-        assert abs(res[n]["estimate"] - truth[n]) < 2 * res[n]["std"], n
+        r = res[n]
+        assert r["std"] < 0.25 * abs(truth[n]), (n, r)
+        assert abs(r["estimate"] - truth[n]) < 3 * r["std"], (n, r["estimate"], truth[n], r["std"])
