@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .exceptions import ParameterError
-from .parameters import UNIT_ALTERNATIVES
+from .inputs.parameters import UNIT_ALTERNATIVES
 from .results import Trajectory
 
 TIME_HEADERS = ("time", "t")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from laksa_ocp.control_laws import OpenLoop, Signal
+from laksa_ocp.laws import OpenLoop, Signal
 from laksa_ocp.model import Model, Variable
 from laksa_ocp.parameters import ParameterSet, ParameterSpec
 from laksa_ocp.simulate import SimulationOptions, simulate

@@ -6,7 +6,7 @@ import json
 
 from laksa_ocp.cli import main
 from laksa_ocp.flight_data import read_flight_csv
-from laksa_ocp.parameters import load_parameters
+from laksa_ocp.inputs.parameters import load_parameters
 from laksa_ocp.problems import load_problem
 
 CONTROLS = "power_ratio,bar_angle,power_ratio_rate,bar_angle_rate"

@@ -15,7 +15,7 @@ from identification_models import TRUE, flight, oscillator, parameters
 
 from laksa_ocp.exceptions import ParameterError
 from laksa_ocp.identification import IdentificationOptions, identify, uncertainty
-from laksa_ocp.parameters import load_parameters
+from laksa_ocp.inputs.parameters import load_parameters
 
 FREE = ["plant.stiffness", "plant.damping", "plant.gain"]
 NOISE_MADE = {"x": 0.01, "spring_force": "3%"}
