@@ -169,6 +169,11 @@ def cmd_trim(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     if getattr(args, "law", None):
+        if getattr(args, "csv", None):
+            raise LaksaError(
+                "--csv: flight data of a flight with --law is not written (its trajectory goes to "
+                "the output folder); use --csv without --law"
+            )
         return simulate_law(args)
     prob = load_problem(args.target)
     out = check_output_folder(args.out or Path("laksa_output") / prob.name.replace("/", "_"))

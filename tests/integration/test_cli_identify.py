@@ -78,3 +78,13 @@ def test_identify_bad_input_is_a_clear_error(capsys, tmp_path):
     assert "f.csv" in err and "power_ratio" in err  # the unrecorded control is named
     assert main(["identify", "kite_surf", "--data", str(csv), "--free", "aero.nothing"]) == 2
     assert "aero.nothing" in capsys.readouterr().err
+
+
+def test_simulate_csv_with_a_law_is_refused_before_any_work(capsys, tmp_path):
+    """--csv is not written for a flown law: refused as bad input (exit 2), never dropped."""
+    code = main(
+        ["simulate", "kite_surf/steering", "--law", str(tmp_path / "none"), "--csv", str(tmp_path / "f.csv")]
+    )
+    assert code == 2
+    assert "--csv" in capsys.readouterr().err
+    assert not (tmp_path / "f.csv").exists()
