@@ -199,6 +199,42 @@ class Problem:
         refine = optional(integer, "refine", refine, 0, MAX_REFINE_PASSES)
         return solve_problem(self, intervals=intervals, degree=degree, print_level=print_level, refine=refine)
 
+    def power_curve(
+        self,
+        winds,
+        *,
+        parameter: str = "environment.wind_speed",
+        max_step: float | None = None,
+        retries: int = 2,
+        intervals: int | None = None,
+        refine: int | None = None,
+    ):
+        """Optimal cycles of the ``[ocp]`` problem at the wind speeds ``winds`` [m/s]: the
+        problem's cold start at its own wind speed, then continuation on one parametric
+        NLP (each point warm-started from its neighbour; a failed step retried with half
+        the step, a point still failing reported with its status).
+
+        Returns a :class:`~laksa_ocp.ocp.power_curve.PowerCurve` (``write(folder)``
+        writes its table, plot and solutions), see :mod:`laksa_ocp.ocp.power_curve`.
+        """
+        from .ocp.power_curve import power_curve
+
+        intervals = optional(integer, "intervals", intervals, 1, MAX_INTERVALS)
+        refine = optional(integer, "refine", refine, 0, MAX_REFINE_PASSES)
+        retries = integer("retries", retries, 0)
+        if max_step is not None:
+            max_step = positive_number("max_step", max_step)
+        winds = [positive_number("winds", w) for w in np.atleast_1d(np.asarray(winds, float))]
+        return power_curve(
+            self,
+            winds,
+            parameter=parameter,
+            max_step=max_step,
+            retries=retries,
+            intervals=intervals,
+            refine=refine,
+        )
+
     def periodic_orbit(
         self,
         *,

@@ -49,16 +49,28 @@ class Transcription:
     model: Model
     p: np.ndarray
     spec: OcpSpec
+    #: the model parameters are NLP parameters: :meth:`set_parameters` changes them and
+    #: the same NLP (and its solvers, kept in :attr:`solver_cache`) solves again
+    parametric: bool = False
     scheme: CollocationScheme = field(init=False)
     chains: ControlChains = field(init=False)
     #: per-point derivative kernels, built on first use; they do not depend on the grid,
     #: so :meth:`on_grid` shares them with the transcriptions it makes
     point_kernels: dict[str, ca.Function] = field(init=False, default_factory=dict, repr=False)
+    #: built IPOPT solvers and structured derivatives of a parametric transcription, by
+    #: their settings (see :func:`laksa_ocp.ocp.solve.build_solver`); ``None``: not kept
+    solver_cache: dict | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self) -> None:
         m, spec = self.model, self.spec
         self.p = np.asarray(self.p, float)
         self.length, self.time_scale, self.force = m.reference_scales(self.p)
+        #: the model parameters as the point functions see them (an SX symbol when
+        #: parametric, else the numbers) and their MX symbol in the NLP (or ``None``)
+        self.p_point = ca.SX.sym("p", self.p.size) if self.parametric else None
+        self.p_nlp = ca.MX.sym("p_model", self.p.size) if self.parametric else None
+        if self.parametric:
+            self.solver_cache = {}
         self.scheme = collocation_scheme(spec.collocation.degree, spec.collocation.scheme)
         self.chains = ControlChains.for_spec(m, self.p, spec)
         self.state_names = m.state_names + self.chains.state_names
@@ -77,9 +89,43 @@ class Transcription:
     def on_grid(self, collocation: Collocation) -> Transcription:
         """The same problem on another grid, sharing this transcription's per-point
         derivative kernels."""
-        other = Transcription(self.model, self.p, replace(self.spec, collocation=collocation))
+        other = Transcription(
+            self.model, self.p, replace(self.spec, collocation=collocation), parametric=self.parametric
+        )
         other.point_kernels = self.point_kernels
         return other
+
+    def set_parameters(self, p: np.ndarray) -> None:
+        """Solve next at the model parameters ``p`` (a parametric transcription only).
+
+        The NLP's scaling (reference length, time and force, the SI factors of bounds and
+        chain constants) stays that of the parameters it was built with, so a change that
+        moves the reference scales (e.g. the tether length of some models) needs a new
+        transcription; a wind speed, a tether property or an aero coefficient does not.
+        """
+        if not self.parametric:
+            raise ValueError("set_parameters needs a transcription built with parametric=True")
+        p = np.asarray(p, float).ravel()
+        if p.shape != self.p.shape:
+            raise ValueError(f"expected {self.p.size} model parameters, got {p.size}")
+        scales = np.asarray(self.model.reference_scales(p), float)
+        built = np.array([self.length, self.time_scale, self.force])
+        if not np.allclose(scales, built, rtol=1e-12, atol=0.0):
+            raise ValueError(
+                f"these parameters change the reference scales {tuple(built)} -> {tuple(scales)}; "
+                "the NLP is scaled by them: build a new transcription"
+            )
+        self.p = p
+
+    def model_parameter_symbols(self) -> list[ca.SX]:
+        """The extra input of the point and interval functions: ``[p]`` when parametric."""
+        return [self.p_point] if self.parametric else []
+
+    @property
+    def point_parameters(self) -> ca.SX | np.ndarray:
+        """What the point functions are built with: the symbol when parametric, else
+        the numbers (folded into the kernels)."""
+        return self.p_point if self.parametric else self.p
 
     # -- helpers -------------------------------------------------------------------
     def si(self, quantity_name: str) -> float:
@@ -129,23 +175,38 @@ class Transcription:
         h = T * ca.DM(self.fractions).T
         t0 = T * ca.DM(interval_starts(self.fractions)).T
         nodes_V = ca.horzcat(*Vs) if self.nv else ca.MX(0, N)
-        res, x_end, bnd = self.interval.map(N)(ca.horzcat(*Xs), nodes_V, h, t0)
-        quad = self.interval_quadrature.map(N)(ca.horzcat(*Xs), nodes_V, h, t0)
+        pm = [self.p_nlp] if self.parametric else []
+        res, x_end, bnd = self.interval.map(N)(ca.horzcat(*Xs), nodes_V, h, t0, *pm)
+        quad = self.interval_quadrature.map(N)(ca.horzcat(*Xs), nodes_V, h, t0, *pm)
         cons = assemble(self, Xs, XN, res, x_end, bnd)
         J, term_values = objective(self, quad, T)
         self.blocks = cons.blocks
         self._term_weights = term_weights(self)
         J_total, P = homotopy_cost(self, w, J)
-        self.n_P = 2 + self.n_w
+        if self.parametric:  # the model parameters follow the homotopy's
+            P = ca.vertcat(P, self.p_nlp)
+        self.n_P = P.numel()
         self.nlp = {"x": w, "f": J_total, "g": ca.vertcat(*cons.g), "p": P}
         self.lbg, self.ubg = np.concatenate(cons.lbg), np.concatenate(cons.ubg)
-        self.term_function = ca.Function("terms", [w], [ca.vertcat(*term_values)])
+        self._terms = ca.Function("terms", [w, *pm], [ca.vertcat(*term_values)])
         self.lbw, self.ubw = variable_bounds(self)
 
     def parameters(self, s: float = 1.0, rho: float = 0.0, reference: np.ndarray | None = None) -> np.ndarray:
         """NLP parameter vector of the homotopy ``s * J + (1 - s) * rho * |X - X_ref|^2``
-        (see :mod:`laksa_ocp.ocp.homotopy`)."""
-        return homotopy_parameters(self, s, rho, reference)
+        (see :mod:`laksa_ocp.ocp.homotopy`), followed by the model parameters when
+        parametric."""
+        hom = homotopy_parameters(self, s, rho, reference)
+        return np.concatenate([hom, self.p]) if self.parametric else hom
+
+    def term_function(self, w: np.ndarray) -> ca.DM:
+        """Every objective term's value in SI at the NLP vector ``w`` (and the current
+        model parameters)."""
+        return self._terms(w, self.p) if self.parametric else self._terms(w)
+
+    def model_parameters_of(self, P: ca.MX) -> list[ca.MX]:
+        """The model-parameter part of an NLP parameter symbol ``P`` (``[]`` unless
+        parametric), for functions that take the NLP's ``p``."""
+        return [P[self.n_P - self.p.size :]] if self.parametric else []
 
     def structured_hessian(self) -> ca.Function | None:
         """Exact Hessian of the Lagrangian, interval by interval (``None`` when a term's

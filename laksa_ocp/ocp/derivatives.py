@@ -45,14 +45,15 @@ def point_maps(tr: CollocationNlp) -> list[np.ndarray]:
 
 def point_pieces(tr: CollocationNlp):
     """Symbols of one collocation point and its residual, bounds and integrands as
-    functions of ``z = (x, v, x'[, T])``, with the interval data as parameters."""
+    functions of ``z = (x, v, x'[, T])``, with the interval data (and, in a parametric
+    transcription, ``tr.p_point``) as parameters."""
     nx, nv = tr.nx, tr.nv
     free_T = tr.T_index is not None
     x, v, xp = ca.SX.sym("x", nx), ca.SX.sym("v", nv), ca.SX.sym("xp", nx)
     T = ca.SX.sym("T") if free_T else ca.SX(tr.spec.horizon.fixed / tr.time_scale)
     frac, cum, tj = ca.SX.sym("frac"), ca.SX.sym("cum"), ca.SX.sym("tj")
     h = frac * T
-    E, f, b, q = tr.point(cum * T + h * tj, x, v, xp / h)
+    E, f, b, q = tr.point(cum * T + h * tj, x, v, xp / h, *tr.model_parameter_symbols())
     res = tr._row_scale * (E @ xp - h * f)
     z = ca.vertcat(x, v, xp, T) if free_T else ca.vertcat(x, v, xp)
     return z, [x, v, xp] + ([T] if free_T else []), (frac, cum, tj), res, b, q
@@ -91,11 +92,12 @@ def structured_hessian(tr: CollocationNlp) -> ca.Function | None:
     z, z_parts, (frac, cum, tj), res, b, q = point_pieces(tr)
     lr, lb, c = ca.SX.sym("lr", nx), ca.SX.sym("lb", nb), ca.SX.sym("c", tr.n_terms)
     ell = ca.dot(lr, res) + ca.dot(c, q) + (ca.dot(lb, b) if nb else 0)
+    pz = tr.model_parameter_symbols()
     if "hessian" not in tr.point_kernels:
         tr.point_kernels["hessian"] = kernel(
             tr,
             ca.Function(
-                "point_hessian", [z, frac, cum, tj, lr, lb, c], [ca.hessian(ell, z)[0]], {"cse": True}
+                "point_hessian", [z, frac, cum, tj, lr, lb, c, *pz], [ca.hessian(ell, z)[0]], {"cse": True}
             ),
         )
     Hz = tr.point_kernels["hessian"]
@@ -108,6 +110,7 @@ def structured_hessian(tr: CollocationNlp) -> ca.Function | None:
     lam_b = ca.MX.sym("lam_b", nb * d)
     coef = ca.MX.sym("coef", tr.n_terms)
     track = ca.MX.sym("track")  # lam_f * (1 - s) * rho
+    pk = [ca.MX.sym("p", tr.p.size)] if tr.parametric else []
     xi = ca.vertcat(ca.vec(X), V, T) if free_T else ca.vertcat(ca.vec(X), V)
     H = ca.MX(xi.numel(), xi.numel())
     S = tr.scheme
@@ -122,13 +125,14 @@ def structured_hessian(tr: CollocationNlp) -> ca.Function | None:
             lam_res[(j - 1) * nx : j * nx],
             lam_b[(j - 1) * nb : j * nb],
             frac_k * S.W[j - 1] * coef,
+            *pk,
         )
         H += Pd.T @ Hj @ Pd
     nX = nx * (d + 1)
     eye_X = ca.DM(ca.Sparsity.diag(nX, xi.numel()), 1.0)
     H += 2 * track * (eye_X.T @ eye_X)
     H = ca.triu(H)
-    ins = [X, V] + ([T] if free_T else []) + [frac_k, cum_k, lam_res, lam_b, coef, track]
+    ins = [X, V] + ([T] if free_T else []) + [frac_k, cum_k, lam_res, lam_b, coef, track] + pk
     Hk = ca.Function("interval_hessian", ins, [H])
     sp_local = H.sparsity()
     r_loc, c_loc = (np.asarray(a) for a in sp_local.get_triplet())
@@ -163,7 +167,10 @@ def structured_hessian(tr: CollocationNlp) -> ca.Function | None:
     fr = ca.DM(tr.fractions).T
     cu = ca.DM(interval_starts(tr.fractions)).T
     args = (
-        [sol["X"], sol["V"]] + ([ca.repmat(w[tr.T_index], 1, N)] if free_T else []) + [fr, cu, LR, LB, C, TR]
+        [sol["X"], sol["V"]]
+        + ([ca.repmat(w[tr.T_index], 1, N)] if free_T else [])
+        + [fr, cu, LR, LB, C, TR]
+        + tr.model_parameters_of(p)
     )
     blocks = mapped(tr, Hk)(*args)
     H_global = ca.MX(sp_global, ca.mtimes(A, blocks.nz[:]))
@@ -193,7 +200,7 @@ def structured_jacobian(tr: CollocationNlp) -> ca.Function:
             tr,
             ca.Function(
                 "point_jacobian",
-                [z, frac, cum, tj],
+                [z, frac, cum, tj, *tr.model_parameter_symbols()],
                 [ca.jacobian(res_z, z), ca.jacobian(b_z, z) if tr.n_bounded else ca.SX(0, z.numel())],
                 {"cse": True},
             ),
@@ -203,15 +210,16 @@ def structured_jacobian(tr: CollocationNlp) -> ca.Function:
     V = ca.MX.sym("V", nv)
     T = ca.MX.sym("T") if free_T else None
     frac_k, cum_k = ca.MX.sym("frac"), ca.MX.sym("cum")
+    pk = [ca.MX.sym("p", tr.p.size)] if tr.parametric else []
     xi = ca.vertcat(ca.vec(X), V, T) if free_T else ca.vertcat(ca.vec(X), V)
     rows_r, rows_b = [], []
     for j, P in zip(range(1, d + 1), point_maps(tr), strict=True):
         Pd = ca.DM(ca.sparsify(ca.DM(P)))
-        Jr, Jb = Jz(Pd @ xi, frac_k, cum_k, tr.scheme.points[j])
+        Jr, Jb = Jz(Pd @ xi, frac_k, cum_k, tr.scheme.points[j], *pk)
         rows_r.append(Jr @ Pd)
         rows_b.append(Jb @ Pd)
     Jloc = ca.vertcat(*rows_r, *rows_b)
-    ins = [X, V] + ([T] if free_T else []) + [frac_k, cum_k]
+    ins = [X, V] + ([T] if free_T else []) + [frac_k, cum_k] + pk
     Jk = ca.Function("interval_jacobian", ins, [Jloc])
     r_loc, c_loc = (np.asarray(a) for a in Jloc.sparsity().get_triplet())
     blk = {b.name: b for b in tr.blocks}
@@ -231,6 +239,7 @@ def structured_jacobian(tr: CollocationNlp) -> ca.Function:
     rows_nl, cols_nl = np.concatenate(rows), np.concatenate(cols)
     # constant part: the Jacobian of the linear constraints (evaluated once)
     w = tr.nlp["x"]
+    pm = [tr.p_nlp] if tr.parametric else []
     nonlinear_rows = np.zeros(tr.lbg.size, bool)
     nonlinear_rows[np.unique(rows_nl)] = True
     for name in ("collocation", "output_bounds"):
@@ -238,7 +247,8 @@ def structured_jacobian(tr: CollocationNlp) -> ca.Function:
             b = blk[name]
             nonlinear_rows[b.start : b.start + b.size] = True
     lin_idx = np.nonzero(~nonlinear_rows)[0]
-    Jlin = ca.Function("jlin", [w], [ca.jacobian(tr.nlp["g"][lin_idx.tolist()], w)])(np.zeros(tr.n_w))
+    jlin = ca.Function("jlin", [w, *pm], [ca.jacobian(tr.nlp["g"][lin_idx.tolist()], w)])
+    Jlin = jlin(np.zeros(tr.n_w), *([tr.p] if tr.parametric else []))
     Jlin = ca.DM(Jlin)
     lr, lc = (np.asarray(a) for a in Jlin.sparsity().get_triplet())
     lv = np.asarray(Jlin.nonzeros())
@@ -258,7 +268,7 @@ def structured_jacobian(tr: CollocationNlp) -> ca.Function:
     fr = ca.DM(tr.fractions).T
     cu = ca.DM(interval_starts(tr.fractions)).T
     args = [sol["X"], sol["V"]] + ([ca.repmat(wm[tr.T_index], 1, N)] if free_T else []) + [fr, cu]
-    blocks = mapped(tr, Jk)(*args)
+    blocks = mapped(tr, Jk)(*args, *tr.model_parameters_of(p))
     J = ca.MX(sp, ca.mtimes(A, blocks.nz[:]) + ca.DM(c0))
-    g = ca.Function("g", [w], [tr.nlp["g"]])(wm)
+    g = ca.Function("g", [w, *pm], [tr.nlp["g"]])(wm, *tr.model_parameters_of(p))
     return ca.Function("jac_g", [wm, p], [g, J], ["x", "p"], ["g", "jac_g_x"])

@@ -9,7 +9,9 @@ length ``h`` the residual is
 with ``(E, f)`` the model's implicit form (or ``E = I`` and the explicit ODE), so no mass
 matrix is inverted. The same point function gives the bounded outputs and the objective
 integrands; the interval function maps it over the ``d`` points. The model parameters
-``p`` enter the NLP here only (and through the reference scales of the SI conversions).
+``p`` enter the NLP here only (and through the reference scales of the SI conversions):
+as numbers, or, in a parametric transcription, as one more input of the point and
+interval functions (an NLP parameter).
 """
 
 from __future__ import annotations
@@ -49,16 +51,18 @@ def build_point_functions(tr: CollocationNlp) -> None:
     xdot = ca.SX.sym("xdot", tr.nx)  # derivative of the collocation polynomial
     y, z = x[: tr.ny], x[tr.ny :]
     u = tr.chains.controls(z, v)
+    p = tr.point_parameters
+    extra = tr.model_parameter_symbols()
     if tr.spec.dynamics == "explicit":  # the model's ODE: E = I
-        E, f = ca.SX.eye(tr.ny), m.ode(tau, y, u, tr.p)
+        E, f = ca.SX.eye(tr.ny), m.ode(tau, y, u, p)
     else:
-        E, f = m.implicit(tau, y, u, tr.p)
+        E, f = m.implicit(tau, y, u, p)
     E_aug = ca.diagcat(E, ca.SX.eye(tr.nz)) if tr.nz else E
     f_aug = ca.vertcat(f, tr.chains.derivatives(z, v))
     if m.output_function_implicit is not None:
-        outs = m.output_function_implicit(tau, y, u, tr.p, xdot[: tr.ny])
+        outs = m.output_function_implicit(tau, y, u, p, xdot[: tr.ny])
     else:
-        outs = m.output_function(tau, y, u, tr.p)
+        outs = m.output_function(tau, y, u, p)
     outs = outs if isinstance(outs, (list, tuple)) else [outs]
     outd = dict(zip(m.output_names, outs, strict=True))
     tr.output_bounds = output_bounds(tr.spec.bounds, m)
@@ -84,9 +88,9 @@ def build_point_functions(tr: CollocationNlp) -> None:
     integrands = [t.integrand(ctx) if t.integrand is not None else ca.SX(0) for t in tr.terms]
     tr.point = ca.Function(
         "point",
-        [tau, x, v, xdot],
+        [tau, x, v, xdot, *extra],
         [E_aug, f_aug, ca.vertcat(*bounded), ca.vertcat(*integrands)],
-        ["tau", "x", "v", "xdot"],
+        ["tau", "x", "v", "xdot"] + ["p"] * len(extra),
         ["E", "f", "bounded", "integrands"],
     )
     tr.n_bounded = len(bounded)
@@ -100,22 +104,22 @@ def build_point_functions(tr: CollocationNlp) -> None:
     res, bnd, quad = [], [], 0
     for j in range(1, tr.d + 1):
         xp = Xk @ ca.DM(S.C[:, j])
-        Ej, fj, bj, qj = tr.point(t0 + h * S.points[j], Xk[:, j], Vk, xp / h)
+        Ej, fj, bj, qj = tr.point(t0 + h * S.points[j], Xk[:, j], Vk, xp / h, *extra)
         res.append(tr._row_scale * (Ej @ xp - h * fj))
         bnd.append(bj)
         quad = quad + S.W[j - 1] * qj
     x_end = Xk @ ca.DM(S.D)
     tr.interval = ca.Function(
         "interval",
-        [Xk, Vk, h, t0],
+        [Xk, Vk, h, t0, *extra],
         [ca.vertcat(*res), x_end, ca.vertcat(*bnd)],
-        ["X", "V", "h", "t0"],
+        ["X", "V", "h", "t0"] + ["p"] * len(extra),
         ["residual", "x_end", "bounded"],
     )
     # the objective has its own kernel: its gradient then runs through the
     # integrands alone, not through the residuals (an SX function keeps only what it
     # needs), and the constraints do not evaluate the integrands
-    tr.interval_quadrature = ca.Function("interval_quadrature", [Xk, Vk, h, t0], [quad])
+    tr.interval_quadrature = ca.Function("interval_quadrature", [Xk, Vk, h, t0, *extra], [quad])
 
 
 # -- NLP -----------------------------------------------------------------------

@@ -181,6 +181,7 @@ def solve_problem(
     refine: int | None = None,
     perturbation: float = 0.0,
     seed: int | None = None,
+    parametric: bool = False,
 ) -> OcpSolution:
     """Build the problem's optimal-control NLP, cold-start it and solve (then refine
     the grid if the problem asks for it, see :mod:`laksa_ocp.ocp.refine`).
@@ -203,6 +204,10 @@ def solve_problem(
         Solve once from the cold start perturbed by this relative amount with this seed
         (:func:`~laksa_ocp.ocp.multistart.perturbed_sampler`), instead of the
         ``[ocp.multistart]`` starts.
+    parametric
+        Build the NLP with the model parameters as NLP parameters (the solution's
+        ``transcription`` then re-solves at other parameters without a rebuild, see
+        :mod:`laksa_ocp.ocp.power_curve`).
 
     Returns
     -------
@@ -222,12 +227,16 @@ def solve_problem(
         setup = replace(setup, spec=spec)
     ms = setup.multistart
     if seed is not None or ms.total == 1:
-        sol = _solve_from_start(problem, setup, perturbation, seed)
+        sol = _solve_from_start(problem, setup, perturbation, seed, parametric)
     else:
         plan = ms.plan()
         sols = [
             _solve_from_start(
-                problem, replace(setup, horizon_guess_tau=setup.horizon_guess_tau * f), ms.perturbation, k
+                problem,
+                replace(setup, horizon_guess_tau=setup.horizon_guess_tau * f),
+                ms.perturbation,
+                k,
+                parametric,
             )
             for f, k in plan
         ]
@@ -250,7 +259,7 @@ def solve_problem(
 
 
 def _solve_from_start(
-    problem: OcpProblem, setup: OcpSetup, perturbation: float, seed: int | None
+    problem: OcpProblem, setup: OcpSetup, perturbation: float, seed: int | None, parametric: bool = False
 ) -> OcpSolution:
     """One solve on the declared grid from the cold start perturbed with ``seed``
     (``None``: as declared)."""
@@ -258,12 +267,13 @@ def _solve_from_start(
     sample, x_start = sampled_guess(problem, setup)
     sample = perturbed_sampler(sample, x_start, perturbation, seed)
     tr = Transcription(problem.model, problem.p, spec)
+    tr = Transcription(problem.model, problem.p, spec, parametric=parametric)
     if setup.phase_from_guess and spec.phase_fix is not None:
         name = spec.phase_fix[0]
         i = tr.state_names.index(name)
         value = float(x_start[i] * tr.si(tr.state_quantity(name)))
         spec = replace(spec, phase_fix=(name, value))
-        tr = Transcription(problem.model, problem.p, spec)
+        tr = Transcription(problem.model, problem.p, spec, parametric=parametric)
     guess = guess_from_samples(tr, setup.horizon_guess_tau, sample)
     coarse = spec.homotopy.coarse_intervals
     if coarse and coarse < tr.N and tr.N % coarse == 0 and spec.collocation.grid is None:

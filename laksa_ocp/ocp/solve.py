@@ -269,11 +269,17 @@ GRID_WARM_START = {**WARM_START, "mu_init": 1e-9}
 
 
 def structured_derivatives(tr: Transcription) -> dict[str, ca.Function]:
-    """The ``jac_g`` (and, when available, ``hess_lag``) options of IPOPT for ``tr``."""
+    """The ``jac_g`` (and, when available, ``hess_lag``) options of IPOPT for ``tr``
+    (built once per parametric transcription, see ``tr.solver_cache``)."""
+    cache = getattr(tr, "solver_cache", None)
+    if cache is not None and "derivatives" in cache:
+        return cache["derivatives"]
     out = {"jac_g": tr.structured_jacobian()}
     hess = tr.structured_hessian()
     if hess is not None:
         out["hess_lag"] = hess
+    if cache is not None:
+        cache["derivatives"] = out
     return out
 
 
@@ -284,9 +290,15 @@ def build_solver(
     and its build time in seconds.
 
     ``derivatives``: the ``hess_lag``/``jac_g`` functions of an earlier build to reuse
-    (a second solver with other IPOPT settings on the same NLP).
+    (a second solver with other IPOPT settings on the same NLP). A parametric
+    transcription keeps its solvers by settings (``tr.solver_cache``): a second request
+    returns the first build and a build time of zero.
     """
     o = solver or tr.spec.solver
+    cache = getattr(tr, "solver_cache", None)
+    key = ("solver", repr(o))
+    if cache is not None and key in cache:
+        return cache[key], 0.0
     opts = {
         "ipopt.linear_solver": o.linear_solver,
         "ipopt.max_iter": o.max_iter,
@@ -308,6 +320,8 @@ def build_solver(
     opts["iteration_callback"] = monitor
     solver_fn = ca.nlpsol("ocp", "ipopt", nlp, opts)
     solver_fn.monitor = monitor  # kept alive with the solver; see laksa_ocp.ocp.monitor
+    if cache is not None:
+        cache[key] = solver_fn
     return solver_fn, time.perf_counter() - t0
 
 

@@ -1,0 +1,111 @@
+"""The ``power-curve`` command: optimal cycles over a range of wind speeds.
+
+``laksa-ocp power-curve PROBLEM --wind 4:16:1 [--out DIR]`` solves the problem's
+``[ocp]`` from its cold start at its own wind speed, continues the solution through the
+requested wind speeds on one parametric NLP (:mod:`laksa_ocp.ocp.power_curve`) and
+writes ``power_curve.csv``, ``power_curve.json``, ``power_curve.png`` and each point's
+solution (``points/wind_XXX.XX``, flown with ``laksa-ocp simulate PROBLEM --law ...
+--set environment.wind_speed=...``). Exit code 3 when a point failed (it is in the
+table with its status; the folder goes to ``DIR.failed``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from . import checks
+from .cli_common import apply_sets, finish
+from .exceptions import LaksaError
+from .ocp.monitor import progress_lines
+from .ocp.power_curve import WIND, power_curve, wind_values
+from .output import StagedFolder, check_output_folder
+from .problems import load_problem
+
+#: seconds between IPOPT progress lines
+PROGRESS_EVERY = 10.0
+
+
+def _winds(text: str) -> list[float]:
+    try:
+        return wind_values(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_power_curve_parser(sub) -> None:
+    """The ``power-curve`` subcommand."""
+    p = sub.add_parser("power-curve", help="optimal cycles over a range of wind speeds (continuation)")
+    p.add_argument(
+        "target", help="bundled problem with an [ocp] section (e.g. kite_flex/pumping_cycle) or TOML"
+    )
+    p.add_argument("--wind", required=True, type=_winds, metavar="START:STOP:STEP", help="wind speeds [m/s]")
+    p.add_argument("--param", default=WIND, help=f"the continued parameter (default {WIND})")
+    p.add_argument("--out", help="output folder (default laksa_output/<problem>_power_curve)")
+    p.add_argument("--intervals", type=int, help="collocation intervals (overrides the problem)")
+    p.add_argument(
+        "--refine",
+        type=int,
+        help="mesh refinement passes of the first solve (overrides [ocp.refinement] passes)",
+    )
+    p.add_argument(
+        "--max-step", type=float, help="largest continuation step (default: the grid's spacing, <= 1)"
+    )
+    p.add_argument("--retries", type=int, default=2, help="step halvings before a point is reported failed")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)"
+    )
+    p.add_argument("--no-plots", action="store_true")
+    p.set_defaults(func=cmd_power_curve)
+
+
+def cmd_power_curve(args: argparse.Namespace) -> int:
+    prob = apply_sets(load_problem(args.target), args.set)
+    if prob.ocp is None:
+        raise LaksaError(f"problem '{prob.name}' has no [ocp] section ({prob.file})")
+    if args.max_step is not None and not args.max_step > 0:
+        raise LaksaError(f"--max-step: expected a positive step, got {args.max_step:g}")
+    checks.integer("--retries", args.retries, 0, 10)
+    intervals = checks.optional(checks.integer, "--intervals", args.intervals, 1, checks.MAX_INTERVALS)
+    refine = checks.optional(checks.integer, "--refine", args.refine, 0, checks.MAX_REFINE_PASSES)
+    out = check_output_folder(
+        args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_power_curve")
+    )
+    winds = args.wind
+    print(
+        f"Power curve of {prob.name} (model {prob.model.name}): "
+        f"{args.param} {', '.join(f'{w:g}' for w in winds)}"
+    )
+    try:
+        with progress_lines(PROGRESS_EVERY):
+            curve = power_curve(
+                prob,
+                winds,
+                parameter=args.param,
+                max_step=args.max_step,
+                retries=args.retries,
+                intervals=intervals,
+                refine=refine,
+                print_level=0,
+            )
+    except (KeyError, ValueError) as exc:
+        raise LaksaError(str(exc).strip("\"'")) from None
+    s = curve.start
+    print(
+        f"  start at {s.wind:g}: {s.status}, {s.iterations} iterations, {s.cpu_s:.2f} s CPU "
+        f"(NLP and solver build {s.build_s:.2f} s)"
+    )
+    print(
+        f"  {'wind':>6} {'power [W]':>11} {'period [s]':>10} {'T max [N]':>10} "
+        f"{'iter':>5} {'CPU [s]':>8}  status"
+    )
+    for pt in curve.points:
+        print(
+            f"  {pt.wind:6.2f} {pt.mean_power:11.5g} {pt.period:10.4g} {pt.max_tension:10.5g} "
+            f"{pt.iterations:5d} {pt.cpu_s:8.2f}  {pt.status}"
+        )
+    good = len(curve.converged) == len(curve.points)
+    with StagedFolder(out) as staged:
+        files = curve.write(staged.path, plots=not args.no_plots, final=out)
+        plots = [f.name for f in files if f.suffix == ".png"]
+        return finish(staged, good, "Power curve (power_curve.csv, power_curve.json, points/)", plots)
