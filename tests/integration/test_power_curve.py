@@ -146,3 +146,10 @@ def test_cli_power_curve_writes_its_table(tmp_path):
         assert (folder / "nodes.npz").is_file()
         fly = json.loads((folder / "point.json").read_text())
         assert fly["parameters"] == {WIND: float(r["wind [m/s]"])}
+    # a point flies: its open-loop law on the plant at its wind speed completes a period
+    folder = out / "points" / "wind_011.00"
+    flown = tmp_path / "flown"
+    args = ["simulate", PROBLEM, "--law", str(folder), "--set", f"{WIND}=11", "--out", str(flown)]
+    assert main([*args, "--no-plots", "--no-report"]) == 0
+    summary = json.loads((flown / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["plant"][WIND] == 11.0
