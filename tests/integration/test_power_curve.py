@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import laksa_ocp as lk
+from laksa_ocp.checks import ArgumentError
 from laksa_ocp.cli import main
 from laksa_ocp.ocp.collocation import Transcription, guess_from_samples
 from laksa_ocp.ocp.power_curve import WIND, power_curve, wind_values
@@ -153,3 +154,13 @@ def test_cli_power_curve_writes_its_table(tmp_path):
     assert main([*args, "--no-plots", "--no-report"]) == 0
     summary = json.loads((flown / "summary.json").read_text())
     assert summary["status"] == "completed" and summary["plant"][WIND] == 11.0
+
+
+def test_problem_power_curve_checks_its_arguments():
+    prob = lk.load_problem(PROBLEM)
+    with pytest.raises(ArgumentError, match="winds"):
+        prob.power_curve([8.0, -1.0])
+    with pytest.raises(ArgumentError, match="retries"):
+        prob.power_curve([8.0], retries=-1)
+    with pytest.raises(KeyError, match="unknown parameter"):
+        prob.power_curve([8.0], parameter="environment.no_such_thing")
