@@ -1,5 +1,6 @@
 """Command line: ``laksa-ocp COMMAND`` (list, info, trim, stability, simulate, periodic, optimize,
-floquet, report, branch, identify, power-curve).
+floquet, report, branch, identify, power-curve,
+montecarlo).
 
 Examples::
 
@@ -8,6 +9,7 @@ Examples::
     laksa-ocp optimize kite_surf/optimal_steering --out results/steering
     laksa-ocp simulate kite_surf/optimal_steering --law results/steering --feedback lqr --periods 10
     laksa-ocp floquet results/steering
+    laksa-ocp montecarlo results/steering --runs 200 --set-dist aero.Czalpha=normal:-3.0,0.2 --workers 2
     laksa-ocp report results/pull_up --animate
     laksa-ocp branch kite_surf --param environment.wind_speed=3:15 --csv wind.csv
     laksa-ocp power-curve kite_flex/pumping_cycle --wind 6:10:1 --out results/power_curve
@@ -41,6 +43,7 @@ from .cli_common import plots as _plots
 from .cli_common import print_warnings as _print_warnings
 from .cli_identify import add_csv_arguments, add_identify_parser, check_csv_path, write_csv_if_asked
 from .cli_law import add_floquet_parser, add_law_arguments, simulate_law
+from .cli_montecarlo import add_montecarlo_parser
 from .cli_power_curve import add_power_curve_parser
 from .cli_report import add_report_arguments, add_report_parser, write_run_outputs
 from .exceptions import ConvergenceError, LaksaError, SimulationError
@@ -367,6 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_branch_parser(sub)
     add_identify_parser(sub)
     add_power_curve_parser(sub)
+    add_montecarlo_parser(sub)
     return parser
 
 

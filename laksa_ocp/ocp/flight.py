@@ -148,6 +148,9 @@ class Flyer:
             "nonlinear_solver_iteration": o.iteration,
         }
         F = ca.integrator("flight_segment", "cvodes", dae, 0.0, grid, flight_opts)
+        #: the segment integrator ``(x0, p) -> xf`` at the output samples, ``p`` of
+        #: :meth:`segment_parameters`
+        self.integrator = F
         self._F = BufferedCall(F, ["x0", "p"], ["xf"])
         self._opts = opts
         self._jac: ca.Function | None = None
