@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from . import checks
+from .checks import ArgumentError
 from .cli_common import EXIT_OK
 from .mechanics.wind import WIND_TYPES
 from .ocp.flight import FlightOptions
@@ -51,6 +52,11 @@ def add_montecarlo_parser(sub) -> None:
     )
     p.add_argument("--wind", choices=WIND_TYPES, help="plant wind model (default: the problem's)")
     p.add_argument(
+        "--gust-phase",
+        action="store_true",
+        help="draw each run's gust phase in [0, 2 pi) (needs the shear_gust wind)",
+    )
+    p.add_argument(
         "--output", help="output averaged over each run (default: the law's mean_output objective)"
     )
     p.add_argument(
@@ -77,7 +83,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     prob, law = load_law(args.folder, args.feedback)
     specs = {s.name: s for s in prob.parameters.specs}
     dists = tuple(parse_distribution(text, specs) for text in args.set_dist)
-    spec = MonteCarloSpec(dists, args.runs, args.seed)
+    spec = MonteCarloSpec(dists, args.runs, args.seed, args.gust_phase)
     stem = (
         Path(args.out) if args.out else Path("laksa_output") / (prob.name.replace("/", "_") + "_montecarlo")
     )
@@ -86,6 +92,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         check_output_file(stem.with_suffix(suffix))
     opts = FlightOptions(rtol=prob.sim_options.rtol, atol=prob.sim_options.atol)
     kernel = FlightKernel.build(law, periods=args.periods, wind=args.wind, options=opts, output=args.output)
+    if args.gust_phase and not kernel.gusty:
+        raise ArgumentError("--gust-phase", "needs the shear_gust wind: add --wind shear_gust")
     where = (
         f"{args.workers} workers (LocalCluster)"
         if args.workers
@@ -97,6 +105,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     )
     for d in dists:
         print(f"  {d.name} ~ {d.text()}")
+    if spec.gust_phase:
+        print("  gust phase ~ uniform:0,2pi rad")
     stem.parent.mkdir(parents=True, exist_ok=True)
     res = run_montecarlo(kernel, spec, workers=args.workers, scheduler=args.scheduler, progress=progress_line)
     print()

@@ -8,6 +8,7 @@ that use the worker's copy: nothing is rebuilt or sent again per task.
 
 from __future__ import annotations
 
+import importlib
 import logging
 import pickle
 import time
@@ -93,9 +94,9 @@ def map_chunks(
     tuple
         The results of the chunks in item order, the number of workers, and timings:
         the payload's pickled size (``pickle_bytes``) and unpickling time
-        (``unpickle_s``, measured here), the time to start or reach the cluster
-        (``cluster_start_s``) and to run the tasks (``tasks_s``, payload sending
-        included).
+        (``unpickle_s``, measured here), the time to start or reach the cluster and
+        import ``fn``'s module on every worker (``cluster_start_s``), and to run the
+        tasks (``tasks_s``, sending the payload included).
     """
     blob = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
     t0 = time.perf_counter()
@@ -110,6 +111,9 @@ def map_chunks(
         if n_workers == 0:
             client.wait_for_workers(1, timeout=60)
             n_workers = len(client.scheduler_info()["workers"])
+        # the task's module imported on every worker before the clock of the tasks
+        # starts (part of a cluster's start, paid once per worker)
+        client.run(importlib.import_module, fn.__module__)
         t1 = time.perf_counter()
         info["cluster_start_s"] = t1 - t0
         shared = client.scatter(payload, broadcast=True, hash=False)

@@ -203,6 +203,8 @@ class FlightKernel:
         Columns of the scalar ``tension*`` outputs of force quantity.
     altitude_column
         Column of the output ``altitude`` (``None``: no ground check).
+    gusty
+        Whether the plant's wind is ``shear_gust`` (a gust phase can be drawn).
     """
 
     integrator: ca.Function
@@ -222,6 +224,7 @@ class FlightKernel:
     tension_columns: list[int]
     tension_quantity: str = "force"
     altitude_column: int | None = None
+    gusty: bool = False
 
     @classmethod
     def build(
@@ -262,9 +265,8 @@ class FlightKernel:
             name = term.options["output"]
             if "projection" in term.options:
                 projection = np.asarray(term.options["projection"], float)
-            elif "component" in term.options:
-                size = columns[name][1]
-                projection = np.eye(size)[int(term.options["component"])]
+            elif "component" in term.options and name in columns:
+                projection = np.eye(columns[name][1])[int(term.options["component"])]
         if name not in columns:
             raise ArgumentError("output", f"'{name}' is not an output of {plant.name}")
         col, size, qty = columns[name]
@@ -291,21 +293,40 @@ class FlightKernel:
             output_projection=projection,
             tension_columns=tensions,
             altitude_column=columns["altitude"][0] if "altitude" in columns else None,
+            gusty=plant.options.get("wind") == "shear_gust" and flyer.segments is not None,
         )
 
-    def fly(self, p: np.ndarray) -> RunResult:
+    def gust_shift(self, p: np.ndarray, phase: float) -> float:
+        """The time shift (tau) of the plant that gives the ``shear_gust`` wind the
+        phase ``phase`` [rad] relative to the law: ``phase / Omega_w`` (0 without gust)."""
+        if phase == 0.0:
+            return 0.0
+        if not self.gusty:
+            raise ArgumentError("gust phase", "needs the plant's wind to be shear_gust (--wind shear_gust)")
+        omega = float(p[self.parameter_names.index("environment.gust_frequency")]) * float(self.scales(p)[1])
+        return phase / omega if omega > 0 else 0.0
+
+    def fly(self, p: np.ndarray, gust_phase: float = 0.0) -> RunResult:
         """One flight on the plant parameters ``p`` (SI mean output, worst tension,
-        crash and its reason)."""
+        crash and its reason), with the gust (``shear_gust`` wind) at ``gust_phase``
+        [rad] when the law starts.
+
+        The phase is a shift ``d`` of the plant's time: the plant flies ``[a + d, c +
+        d]`` while each segment's law polynomials are shifted by ``d`` too (the law
+        depends on time only through ``tau - q[0]``), so the law is flown unchanged and
+        only the gust ``sin(Omega_w tau)`` starts at ``Omega_w d``."""
         p = np.asarray(p, float)
         L, T, F = (float(v) for v in self.scales(p))
         out_si = quantity(self.output_quantity).scale(L, T, F)
         force_si = quantity(self.tension_quantity).scale(L, T, F)
+        d = self.gust_shift(p, gust_phase)
+        pieces = [(a + d, c + d, np.concatenate([[q[0] + d], q[1:]])) for a, c, q in self.pieces]
         x = self.x0
-        a0, _, q0 = self.pieces[0]
+        a0, _, q0 = pieces[0]
         first = np.asarray(self.signals_one(a0, x, np.concatenate([p, q0]))).ravel()
         taus, rows = [a0], [first]
         crashed, reason = False, ""
-        for a, c, q in self.pieces:
+        for a, c, q in pieces:
             kp = np.concatenate([p, q])
             try:
                 xs = np.asarray(self.integrator(x0=x, p=np.concatenate([[a, c - a], kp]))["xf"]).T
@@ -313,11 +334,11 @@ class FlightKernel:
                 text = str(exc).strip().splitlines()
                 crashed, reason = (
                     True,
-                    f"integrator failure after t = {a * T:.4g} s: {text[-1] if text else ''}",
+                    f"integrator failure after t = {(a - d) * T:.4g} s: {text[-1] if text else ''}",
                 )
                 break
             if not np.all(np.isfinite(xs)):
-                crashed, reason = True, f"state became non-finite after t = {a * T:.4g} s"
+                crashed, reason = True, f"state became non-finite after t = {(a - d) * T:.4g} s"
                 break
             tt = a + (c - a) * np.arange(1, self.samples + 1) / self.samples
             table = np.asarray(self.signals(tt.reshape(1, -1), xs.T, kp)).T
@@ -329,12 +350,12 @@ class FlightKernel:
             if len(low):  # kept up to the first sample on or below the ground
                 taus.extend(tt[: low[0] + 1])
                 rows.extend(table[: low[0] + 1])
-                crashed, reason = True, f"altitude below zero at t = {tt[low[0]] * T:.4g} s"
+                crashed, reason = True, f"altitude below zero at t = {(tt[low[0]] - d) * T:.4g} s"
                 break
             taus.extend(tt)
             rows.extend(table)
             x = xs[-1]
-        tau, tab = np.asarray(taus), np.vstack(rows)
+        tau, tab = np.asarray(taus) - d, np.vstack(rows)
         tension = tab[:, self.tension_columns] * force_si if self.tension_columns else np.zeros((len(tau), 0))
         worst = float(np.max(tension)) if tension.size and np.all(np.isfinite(tension)) else float("nan")
         sig = (
@@ -378,6 +399,8 @@ class RunResult:
         Whether the flight crashed and why.
     t_end_s
         Time reached [s].
+    gust_phase
+        Phase of the gust at the start [rad].
     """
 
     run: int
@@ -387,6 +410,7 @@ class RunResult:
     crashed: bool
     reason: str
     t_end_s: float
+    gust_phase: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -401,11 +425,15 @@ class MonteCarloSpec:
         Number of flights, >= 1.
     seed
         Base seed: run ``i`` draws from ``default_rng([seed, i])``.
+    gust_phase
+        Also draw each run's gust phase uniformly in ``[0, 2 pi)`` (after its
+        parameters; the plant's wind must be ``shear_gust``).
     """
 
     distributions: tuple[Distribution, ...] = ()
     runs: int = 200
     seed: int = 0
+    gust_phase: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.runs, bool) or not isinstance(self.runs, int) or self.runs < 1:
@@ -413,20 +441,22 @@ class MonteCarloSpec:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ArgumentError("seed", f"expected an integer >= 0, got {self.seed!r}")
 
-    def draw(self, run: int) -> dict[str, float]:
-        """The parameters of run ``run`` (independent of the order runs are flown)."""
+    def draw(self, run: int) -> tuple[dict[str, float], float]:
+        """The parameters and the gust phase [rad] of run ``run`` (independent of the
+        order runs are flown)."""
         rng = np.random.default_rng([self.seed, run])
-        return {d.name: d.draw(rng) for d in self.distributions}
+        values = {d.name: d.draw(rng) for d in self.distributions}
+        return values, float(rng.uniform(0.0, 2 * np.pi)) if self.gust_phase else 0.0
 
 
 def fly_run(kernel: FlightKernel, spec: MonteCarloSpec, run: int) -> RunResult:
     """Fly run ``run`` of ``spec`` with ``kernel``."""
-    drawn = spec.draw(run)
+    drawn, phase = spec.draw(run)
     p = kernel.p_nominal.copy()
     for k, v in drawn.items():
         p[kernel.parameter_names.index(k)] = v
-    res = kernel.fly(p)
-    res.run, res.parameters = run, drawn
+    res = kernel.fly(p, phase)
+    res.run, res.parameters, res.gust_phase = run, drawn, phase
     return res
 
 
@@ -476,6 +506,7 @@ class MonteCarloResult:
             "unit": self.output_unit,
             "runs": len(self.runs),
             "seed": self.spec.seed,
+            "gust_phase_drawn": self.spec.gust_phase,
             "distributions": {d.name: d.text() for d in self.spec.distributions},
             "crashes": len(crashes),
             "crash_rate": len(crashes) / len(self.runs),
@@ -511,16 +542,26 @@ class MonteCarloResult:
         path = Path(path)
         stem = path.with_suffix("") if path.suffix in (".csv", ".json") else path
         csv_path, json_path = stem.with_suffix(".csv"), stem.with_suffix(".json")
+        csv_path.parent.mkdir(parents=True, exist_ok=True)
         names = [d.name for d in self.spec.distributions]
         with open(csv_path, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(
-                ["run", *names, f"mean_{self.output}", "worst_tension_N", "crashed", "reason", "t_end_s"]
+                [
+                    "run",
+                    *names,
+                    f"mean_{self.output}",
+                    "worst_tension_N",
+                    "crashed",
+                    "reason",
+                    "t_end_s",
+                    "gust_phase_rad",
+                ]
             )
             for r in self.runs:
                 w.writerow(
                     [r.run, *(repr(r.parameters[n]) for n in names), repr(r.mean_output),
-                     repr(r.worst_tension), int(r.crashed), r.reason, repr(r.t_end_s)]
+                     repr(r.worst_tension), int(r.crashed), r.reason, repr(r.t_end_s), repr(r.gust_phase)]
                 )  # fmt: skip
         write_json(json_path, {"summary": self.summary(), "runs": [asdict(r) for r in self.runs]})
         return [csv_path, json_path]

@@ -66,6 +66,30 @@ def test_kernel_flies_the_law_as_simulate_does(loaded):
     assert res.t_end_s == pytest.approx(2 * law.orbit.period * law.orbit.time_scale, rel=1e-12)
 
 
+def test_the_gust_phase_shifts_the_gust_not_the_law(loaded):
+    """A gust phase is a shift of the plant's time with the law shifted alike: without
+    gust (amplitude 0, no shear) any phase flies the same orbit (to the integrator's
+    tolerance: 1e-6); with a 10 % gust, phase pi changes the run, a full gust period
+    (2 pi) does not."""
+    _, law = loaded
+    kernel = FlightKernel.build(law, periods=1, wind="shear_gust", options=FLIGHT)
+    assert kernel.gusty
+    p = kernel.p_nominal.copy()
+    names = kernel.parameter_names
+    p[names.index("environment.shear_exponent")] = 0.0
+    p[names.index("environment.gust_frequency")] = 0.5
+    calm = [kernel.fly(p, phase) for phase in (0.0, 2.0)]
+    assert not calm[0].crashed and not calm[1].crashed
+    assert calm[1].mean_output == pytest.approx(calm[0].mean_output, rel=1e-6)
+    assert calm[1].worst_tension == pytest.approx(calm[0].worst_tension, rel=1e-6)
+    p[names.index("environment.gust_amplitude")] = 0.1
+    gust = [kernel.fly(p, phase) for phase in (0.0, np.pi, 2 * np.pi)]
+    assert abs(gust[1].mean_output / gust[0].mean_output - 1) > 1e-3
+    assert gust[2].mean_output == pytest.approx(gust[0].mean_output, rel=1e-6)
+    with pytest.raises(ValueError, match="shear_gust"):
+        FlightKernel.build(law, periods=1, options=FLIGHT).fly(p, 1.0)
+
+
 def test_crashed_runs_are_counted_with_their_reason(loaded, specs):
     """Winds from 2 to 12 m/s: below about 6 m/s the loop cannot be held and the kite
     falls. Crashed runs stay in the table with their reason; the crash rate counts them,

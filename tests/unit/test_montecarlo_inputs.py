@@ -58,14 +58,20 @@ def test_each_run_draws_the_same_values_whatever_the_order(specs):
         runs=50,
         seed=11,
     )
-    forward = [spec.draw(i) for i in range(50)]
-    assert [spec.draw(i) for i in reversed(range(50))] == forward[::-1]
+    forward = [spec.draw(i)[0] for i in range(50)]
+    assert [spec.draw(i)[0] for i in reversed(range(50))] == forward[::-1]
+    assert all(spec.draw(i)[1] == 0.0 for i in range(50))  # no gust phase asked for
     wind = np.array([d["environment.wind_speed"] for d in forward])
     cd = np.array([d["aero.drag_coefficient"] for d in forward])
     # a normal of mean 1, deviation 3 truncated to the range [0, inf): no draw below 0
     assert wind.min() >= 0 and np.unique(wind).size == 50
     assert cd.min() >= 0.03 and cd.max() <= 0.08
-    assert MonteCarloSpec(spec.distributions, 50, seed=12).draw(0) != forward[0]
+    assert MonteCarloSpec(spec.distributions, 50, seed=12).draw(0)[0] != forward[0]
+    # the gust phase is drawn after the parameters: they stay the same
+    gusty = MonteCarloSpec(spec.distributions, 50, seed=11, gust_phase=True)
+    phases = np.array([gusty.draw(i)[1] for i in range(50)])
+    assert [gusty.draw(i)[0] for i in range(50)] == forward
+    assert phases.min() >= 0 and phases.max() < 2 * np.pi and np.unique(phases).size == 50
 
 
 @pytest.mark.parametrize(("runs", "seed"), [(0, 0), (True, 0), (2, -1), (2.5, 0)])
