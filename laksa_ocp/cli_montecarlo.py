@@ -91,7 +91,12 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     for suffix in (".csv", ".json"):
         check_output_file(stem.with_suffix(suffix))
     opts = FlightOptions(rtol=prob.sim_options.rtol, atol=prob.sim_options.atol)
-    kernel = FlightKernel.build(law, periods=args.periods, wind=args.wind, options=opts, output=args.output)
+    try:
+        kernel = FlightKernel.build(
+            law, periods=args.periods, wind=args.wind, options=opts, output=args.output
+        )
+    except ArgumentError as exc:
+        raise exc.renamed("--output") from None
     if args.gust_phase and not kernel.gusty:
         raise ArgumentError("--gust-phase", "needs the shear_gust wind: add --wind shear_gust")
     where = (
