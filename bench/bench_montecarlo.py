@@ -17,7 +17,10 @@ Printed (wall-clock seconds: the figure a parallel run changes):
 * what reaches the workers: the pickled flight kernel's size and unpickling time,
   against rebuilding it from the folder (reading the law, the gains and building the
   CasADi functions), which a worker would otherwise pay;
-* whether both paths gave the same table (they must: same draws, same functions).
+* whether both paths gave the same table (they must: same draws, same functions);
+* the CPU time the tasks took on each worker (a second parallel run, each task timing
+  itself): their sum against the serial CPU shows what the parallel path adds, and
+  serial CPU / the busiest worker's CPU is the speed-up two free cores would give.
 
 Also the CPU time (user + sys) of this process for the serial flights. The machine's
 load matters: on shared cores the speed-up falls below what two free cores give.
@@ -31,6 +34,15 @@ import pickle
 import tempfile
 import time
 from pathlib import Path
+
+
+def timed_runs(kernel, spec, runs):
+    """One task: its runs, with the task's CPU time and the worker's process id."""
+    from laksa_ocp.ocp.montecarlo import fly_runs
+
+    c0 = time.process_time()
+    out = fly_runs(kernel, spec, runs)
+    return time.process_time() - c0, os.getpid(), out
 
 
 def main() -> None:
@@ -50,6 +62,7 @@ def main() -> None:
         parse_distribution,
         run_montecarlo,
     )
+    from laksa_ocp.parallel import map_chunks
 
     folder = args.folder
     if folder is None:
@@ -93,6 +106,17 @@ def main() -> None:
     print(
         f"  kernel to the workers: {len(blob) / 1e3:.0f} kB pickled, unpickled in {1e3 * unpickle_s:.1f} ms "
         f"(rebuilding it from the folder: {1e3 * rebuild_s:.0f} ms)"
+    )
+    # the same study again, each task timing its own CPU: the work each worker did
+    parts, _, _ = map_chunks(timed_runs, kernel, list(range(args.runs)), spec, workers=args.workers)
+    per_worker: dict[int, float] = {}
+    for cpu_s, pid, _ in parts:
+        per_worker[pid] = per_worker.get(pid, 0.0) + cpu_s
+    busiest = max(per_worker.values())
+    print(
+        f"  CPU in the tasks: {', '.join(f'{v:.2f}' for v in per_worker.values())} s per worker "
+        f"(sum {sum(per_worker.values()):.2f} s against {cpu:.2f} s serial); on free cores the "
+        f"speed-up would be about {cpu / busiest:.2f} x (serial CPU / busiest worker's CPU)"
     )
     same = [vars(r) for r in serial.runs] == [vars(r) for r in par.runs]
     print(f"  same table serial and parallel: {'yes' if same else 'NO'}; {serial.summary_text()}")
