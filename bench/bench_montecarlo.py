@@ -22,7 +22,8 @@ Printed (wall-clock seconds: the figure a parallel run changes):
   itself): their sum against the serial CPU shows what the parallel path adds, and
   serial CPU / the busiest worker's CPU is the speed-up two free cores would give.
 
-Also the CPU time (user + sys) of this process for the serial flights. The machine's
+Also the CPU time (user + sys) of this process for the serial flights; the per-task CPU
+times are those of the thread that runs the task (``time.thread_time``). The machine's
 load matters: on shared cores the speed-up falls below what two free cores give.
 """
 
@@ -37,12 +38,13 @@ from pathlib import Path
 
 
 def timed_runs(kernel, spec, runs):
-    """One task: its runs, with the task's CPU time and the worker's process id."""
+    """One task: its runs, with the CPU time of the task's thread (not the worker's
+    communication threads) and the worker's process id."""
     from laksa_ocp.ocp.montecarlo import fly_runs
 
-    c0 = time.process_time()
+    c0 = time.thread_time()
     out = fly_runs(kernel, spec, runs)
-    return time.process_time() - c0, os.getpid(), out
+    return time.thread_time() - c0, os.getpid(), out
 
 
 def main() -> None:
@@ -91,9 +93,9 @@ def main() -> None:
         f"{prob.name}: {args.runs} runs of {args.periods} period(s), TV-LQR feedback; "
         f"{os.cpu_count()} cores on this machine, load average {os.getloadavg()[0]:.2f}"
     )
-    c0 = time.process_time()
+    c0, t0 = time.process_time(), time.thread_time()
     serial = run_montecarlo(kernel, spec)
-    cpu = time.process_time() - c0
+    cpu, cpu_thread = time.process_time() - c0, time.thread_time() - t0
     print(
         f"  serial     {serial.wall_s:8.2f} s wall ({cpu:.2f} s CPU, {1e3 * cpu / args.runs:.1f} ms per run)"
     )
@@ -115,8 +117,9 @@ def main() -> None:
     busiest = max(per_worker.values())
     print(
         f"  CPU in the tasks: {', '.join(f'{v:.2f}' for v in per_worker.values())} s per worker "
-        f"(sum {sum(per_worker.values()):.2f} s against {cpu:.2f} s serial); on free cores the "
-        f"speed-up would be about {cpu / busiest:.2f} x (serial CPU / busiest worker's CPU)"
+        f"(sum {sum(per_worker.values()):.2f} s against {cpu_thread:.2f} s serial, main thread); "
+        f"on free cores the speed-up would be about {cpu_thread / busiest:.2f} x "
+        "(serial CPU / busiest worker's CPU)"
     )
     same = [vars(r) for r in serial.runs] == [vars(r) for r in par.runs]
     print(f"  same table serial and parallel: {'yes' if same else 'NO'}; {serial.summary_text()}")
