@@ -115,6 +115,17 @@ def test_crashed_runs_are_counted_with_their_reason(loaded, specs):
     assert s["worst_tension_N"] == max(r.worst_tension for r in res.runs)
 
 
+def test_an_integrator_failure_is_a_crash_with_cvodes_reason(loaded):
+    """CVODES limited to 5 steps per segment fails on the first one: the run is a crash
+    that says why, not an exception that loses the study."""
+    _, law = loaded
+    kernel = FlightKernel.build(law, periods=1, options=FlightOptions(rtol=1e-8, atol=1e-10, max_steps=5))
+    res = run_montecarlo(kernel, MonteCarloSpec(runs=2))
+    assert [r.crashed for r in res.runs] == [True, True]
+    assert res.runs[0].reason.startswith("integrator failure after t = 0 s")
+    assert res.summary()["crash_rate"] == 1.0 and math.isnan(res.summary()["mean"])
+
+
 @pytest.mark.skipif(not dask_available(), reason='needs Dask: pip install -e ".[distributed]"')
 def test_serial_and_two_worker_runs_give_the_same_numbers(law_folder, tmp_path, capsys):
     """``--workers 2`` (a LocalCluster) and the serial path fly each run from the
