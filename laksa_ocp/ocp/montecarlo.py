@@ -496,10 +496,13 @@ class MonteCarloResult:
     payload: dict[str, float] = field(default_factory=dict)
 
     def summary(self) -> dict[str, Any]:
-        """Mean and percentiles of the mean output over the runs that did not crash,
-        crash rate over all runs, worst tension over all runs (up to a crash)."""
+        """Mean and percentiles of the mean output and the worst tension over the runs
+        that did not crash (``worst_tension_N``), crash rate over all runs, and the
+        worst tension over all runs up to their crash (``worst_tension_all_runs_N``:
+        a kite hitting the ground loads its lines far beyond flight)."""
         ok = np.array([r.mean_output for r in self.runs if not r.crashed and math.isfinite(r.mean_output)])
-        worst = [r.worst_tension for r in self.runs if math.isfinite(r.worst_tension)]
+        worst = [r.worst_tension for r in self.runs if not r.crashed and math.isfinite(r.worst_tension)]
+        worst_all = [r.worst_tension for r in self.runs if math.isfinite(r.worst_tension)]
         crashes = [r for r in self.runs if r.crashed]
         out: dict[str, Any] = {
             "output": self.output,
@@ -513,6 +516,7 @@ class MonteCarloResult:
             "crash_reasons": {r.run: r.reason for r in crashes},
             "mean": float(np.mean(ok)) if ok.size else float("nan"),
             "worst_tension_N": max(worst) if worst else float("nan"),
+            "worst_tension_all_runs_N": max(worst_all) if worst_all else float("nan"),
             "wall_time_s": self.wall_s,
             "workers": self.workers,
             **({"payload": self.payload} if self.payload else {}),
@@ -529,7 +533,8 @@ class MonteCarloResult:
                 f"{s['runs']} runs, {s['crashes']} crashed (crash rate {100 * s['crash_rate']:.1f} %)",
                 f"  mean {self.output}: {s['mean']:.6g} {u}; percentiles 5/50/95: "
                 f"{s['p5']:.6g} / {s['p50']:.6g} / {s['p95']:.6g} {u}",
-                f"  worst tension {s['worst_tension_N']:.6g} N; {self.wall_s:.2f} s wall"
+                f"  worst tension {s['worst_tension_N']:.6g} N (crashed runs included "
+                f"{s['worst_tension_all_runs_N']:.6g} N); {self.wall_s:.2f} s wall"
                 + (f" on {self.workers} workers" if self.workers else " (serial)"),
             ]
         )
