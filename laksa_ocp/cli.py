@@ -1,6 +1,5 @@
 """Command line: ``laksa-ocp COMMAND`` (list, info, trim, stability, simulate, periodic, optimize,
-floquet, report, branch, identify, power-curve,
-montecarlo).
+floquet, report, branch, identify, power-curve, montecarlo).
 
 Examples::
 
