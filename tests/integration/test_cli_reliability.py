@@ -232,7 +232,12 @@ def test_ctrl_c_on_the_command_line(tmp_path):
     assert first.startswith("Optimal control of"), first
     time.sleep(3.0)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    try:
+        out, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        proc.kill()  # never leave the child running into the next tests
+        out, err = proc.communicate()
+        pytest.fail(f"optimize did not stop within 120 s of SIGINT: {err[-2000:]}")
     assert proc.returncode == 130, (out, err)
     assert err.strip().splitlines() == ["interrupted: nothing was written"], err
     assert (good / "summary.json").read_text() == "good"
