@@ -268,8 +268,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         sol.write_files(staged.path)
         plots = [] if args.no_plots else _plots(prob.plots, sol.trajectory, staged)
         summary = json.loads((staged.path / "summary.json").read_text())
-        write_run_outputs(args, sol.trajectory, summary, staged.path, prob.plots)
-        return _finish(staged, sol.good, "Solution (trajectory.npz, nodes.npz, summary.json)", plots)
+        files = write_run_outputs(args, sol.trajectory, summary, staged.path, prob.plots)
+        return _finish(staged, sol.good, "Solution (trajectory.npz, nodes.npz, summary.json)", plots, files)
 
 
 #: seconds between IPOPT progress lines when ``--verbose`` is off

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Sequence
 from typing import Any
 
 from . import checks
@@ -70,14 +71,23 @@ def write_trajectory_run(
     traj.save(staged.path / "trajectory.npz")
     write_json(staged.path / "summary.json", summary)
     drawn = [] if args.no_plots else plots(prob.plots, traj, staged)
-    write_run_outputs(args, traj, summary, staged.path, prob.plots)
+    files = write_run_outputs(args, traj, summary, staged.path, prob.plots)
     what = "Results (trajectory.npz: SI signals, named; summary.json)"
-    return finish(staged, traj.completed and traj.plausible, what, drawn)
+    return finish(staged, traj.completed and traj.plausible, what, drawn, files)
 
 
-def finish(staged: StagedFolder, good: bool, what: str, plots: list[str] = ()) -> int:
-    """Commit a staged result folder and say where it went; the exit code."""
+def finish(
+    staged: StagedFolder,
+    good: bool,
+    what: str,
+    plots: Sequence[str] = (),
+    files: Sequence[tuple[str, str]] = (),
+) -> int:
+    """Commit a staged result folder and say where it went (with the plots and the other
+    ``(label, name)`` files in it, at their final place); the exit code."""
     dest = staged.commit(good)
+    for label, name in files:
+        print(f"  {label} {dest / name}")
     for name in plots:
         print(f"  plot {dest / name}")
     if good:

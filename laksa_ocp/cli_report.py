@@ -48,24 +48,29 @@ def write_run_outputs(
     summary: Mapping[str, Any],
     out: Path,
     panels: Sequence = (),
-) -> None:
+) -> list[tuple[str, str]]:
     """Write ``report.html`` (unless ``--no-report``) and, with ``--animate``, the
-    animation of ``traj`` into ``out``, printing each file written."""
+    animation of ``traj`` into ``out``; ``(label, file name in out)`` of each file written
+    (printed by the caller once the folder has its final place)."""
     from .scene import scene_model
 
     if scene_model(traj) is None:
         if not getattr(args, "no_report", False) or getattr(args, "animate", False):
             print("  no 3-D drawing for this trajectory: report and animation skipped")
-        return
+        return []
+    written = []
     if not getattr(args, "no_report", False):
         from .report import write_report
 
-        print(f"  report {write_report(out / 'report.html', traj, summary, panels=panels)}")
+        path = write_report(out / "report.html", traj, summary, panels=panels)
+        written.append(("report", str(Path(path).relative_to(out))))
     if getattr(args, "animate", False):
-        _animate(traj, out, args.frames)
+        written.append(("animation", str(_animate(traj, out, args.frames).relative_to(out))))
+    return written
 
 
-def _animate(traj, out: Path, frames: int) -> None:
+def _animate(traj, out: Path, frames: int) -> Path:
+    """Write the animation of ``traj`` into ``out``; its path."""
     from .animation import default_format, write_animation
 
     if frames < 2:
@@ -73,7 +78,7 @@ def _animate(traj, out: Path, frames: int) -> None:
     fmt = default_format()
     if fmt == "gif":
         print("  (ffmpeg not found: the animation is a GIF)")
-    print(f"  animation {write_animation(traj, out / 'animation', max_frames=frames, fmt=fmt)}")
+    return Path(write_animation(traj, out / "animation", max_frames=frames, fmt=fmt))
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -88,7 +93,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     path = report_folder(folder, target)
     print(f"wrote {path}")
     if args.animate:
-        _animate(Trajectory.load(folder / "trajectory.npz"), path.parent, args.frames)
+        print(f"wrote {_animate(Trajectory.load(folder / 'trajectory.npz'), path.parent, args.frames)}")
     return 0
 
 

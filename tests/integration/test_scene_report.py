@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -246,6 +247,19 @@ def test_cli_report_no_report_and_animate(tmp_path, capsys):
     assert report_folder(out, tmp_path / "other.html").exists()
     assert main(["report", str(tmp_path / "missing")]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+def test_cli_prints_the_report_at_its_final_place(tmp_path, capsys):
+    """simulate writes into a staged folder; the paths it prints are the committed ones."""
+    out = tmp_path / "acro"
+    args = ["simulate", "kite_acrobat/example", "--out", str(out), "--end", "1", "--no-plots"]
+    assert main([*args, "--animate", "--frames", "3"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    heads = ("  report ", "  animation ")
+    shown = {ln.split()[0]: Path(ln.split()[1]) for ln in lines if ln.startswith(heads)}
+    assert set(shown) == {"report", "animation"}, lines
+    assert shown["report"] == out / "report.html" and shown["report"].exists()
+    assert shown["animation"].parent == out and shown["animation"].exists()
 
 
 def test_report_of_a_large_system_keeps_its_panels(runs, tmp_path):
