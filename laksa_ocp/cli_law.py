@@ -24,11 +24,9 @@ from .exceptions import LaksaError
 from .mechanics.wind import WIND_TYPES
 from .ocp.flight import FlightOptions, orbit_multipliers, tracking_run
 from .ocp.optimal_law import OptimalControlLaw, decision_limits
-from .ocp.reference import OptimalOrbit
-from .ocp.solve import load_solution
+from .ocp.reference import saved_orbit
 from .ocp.tvlqr import LqrOptions, gains_for_folder
 from .output import StagedFolder, check_output_file, check_output_folder, write_json
-from .problems import load_problem
 
 FEEDBACKS = ("none", "lqr", "mpc")
 
@@ -97,21 +95,8 @@ def add_floquet_parser(sub) -> None:
 
 
 def _orbit(folder: str, problem_name: str | None):
-
-    saved = load_solution(folder)
-    name = problem_name or saved.problem
-    if not name:
-        raise LaksaError(f"{folder}: no problem recorded; give it with --problem")
-    prob = load_problem(name)
-    if saved.problem and prob.name != saved.problem and Path(name).suffix != ".toml":
-        raise LaksaError(
-            f"{folder}: the law was computed for problem '{saved.problem}', not '{prob.name}'; "
-            "fly it on its own problem (change the plant with --set or --wind)"
-        )
-    try:
-        return prob, OptimalOrbit.from_saved(saved, prob)
-    except ValueError as exc:
-        raise LaksaError(f"{folder}: {exc}") from None
+    """The problem and the orbit saved in ``folder``, at the solution's parameters."""
+    return saved_orbit(folder, problem_name)
 
 
 def _gains(orbit, args, folder: str):

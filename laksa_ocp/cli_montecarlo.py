@@ -112,7 +112,6 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         print(f"  {d.name} ~ {d.text()}")
     if spec.gust_phase:
         print("  gust phase ~ uniform:0,2pi rad")
-    stem.parent.mkdir(parents=True, exist_ok=True)
     res = run_montecarlo(kernel, spec, workers=args.workers, scheduler=args.scheduler, progress=progress_line)
     print()
     print(res.summary_text())

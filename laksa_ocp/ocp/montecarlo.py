@@ -21,7 +21,9 @@ tension.
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -34,6 +36,7 @@ import numpy as np
 
 from ..checks import ArgumentError
 from ..model import Model
+from ..output import check_output_file, json_text, replacing
 from ..parameters import ParameterSpec
 from ..quantities import quantity
 from ..system import System
@@ -541,35 +544,49 @@ class MonteCarloResult:
 
     def write(self, path: str | Path) -> list[Path]:
         """Write the runs as CSV (``<stem>.csv``) and runs plus summary as JSON
-        (``<stem>.json``) next to ``path``; the files written."""
-        from ..output import write_json
+        (``<stem>.json``) next to ``path``; the files written.
 
+        Both texts are made before either file is touched; each file is written to a
+        temporary file beside it (:func:`laksa_ocp.output.replacing`) and the two are
+        renamed into place only once both are written: a failure or an interrupt leaves
+        the previous files (or none), never a partial one."""
         path = Path(path)
         stem = path.with_suffix("") if path.suffix in (".csv", ".json") else path
         csv_path, json_path = stem.with_suffix(".csv"), stem.with_suffix(".json")
+        for target in (csv_path, json_path):
+            check_output_file(target)
+        texts = {
+            csv_path: self._csv_text(),
+            json_path: json_text({"summary": self.summary(), "runs": [asdict(r) for r in self.runs]}),
+        }
         csv_path.parent.mkdir(parents=True, exist_ok=True)
-        names = [d.name for d in self.spec.distributions]
-        with open(csv_path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(
-                [
-                    "run",
-                    *names,
-                    f"mean_{self.output}",
-                    "worst_tension_N",
-                    "crashed",
-                    "reason",
-                    "t_end_s",
-                    "gust_phase_rad",
-                ]
-            )
-            for r in self.runs:
-                w.writerow(
-                    [r.run, *(repr(r.parameters[n]) for n in names), repr(r.mean_output),
-                     repr(r.worst_tension), int(r.crashed), r.reason, repr(r.t_end_s), repr(r.gust_phase)]
-                )  # fmt: skip
-        write_json(json_path, {"summary": self.summary(), "runs": [asdict(r) for r in self.runs]})
+        with contextlib.ExitStack() as stack:  # both renamed only once both are written
+            for target, text in texts.items():
+                stack.enter_context(replacing(target, "wb")).write(text.encode())
         return [csv_path, json_path]
+
+    def _csv_text(self) -> str:
+        names = [d.name for d in self.spec.distributions]
+        buffer = io.StringIO(newline="")
+        w = csv.writer(buffer)
+        w.writerow(
+            [
+                "run",
+                *names,
+                f"mean_{self.output}",
+                "worst_tension_N",
+                "crashed",
+                "reason",
+                "t_end_s",
+                "gust_phase_rad",
+            ]
+        )
+        for r in self.runs:
+            w.writerow(
+                [r.run, *(repr(r.parameters[n]) for n in names), repr(r.mean_output),
+                 repr(r.worst_tension), int(r.crashed), r.reason, repr(r.t_end_s), repr(r.gust_phase)]
+            )  # fmt: skip
+        return buffer.getvalue()
 
 
 def run_montecarlo(
@@ -644,22 +661,11 @@ def load_law(folder: str | Path, feedback: str = "lqr", problem: str | None = No
     tuple
         ``(problem, law)``.
     """
-    from ..exceptions import LaksaError
-    from ..problems import load_problem
-    from .reference import OptimalOrbit
-    from .solve import load_solution
+    from .reference import saved_orbit
     from .tvlqr import gains_for_folder
 
     if feedback not in ("none", "lqr"):
         raise ArgumentError("feedback", f"expected 'none' or 'lqr', got {feedback!r}")
-    saved = load_solution(folder)
-    name = problem or saved.problem
-    if not name:
-        raise LaksaError(f"{folder}: no problem recorded; give it with --problem")
-    prob = load_problem(name)
-    try:
-        orbit = OptimalOrbit.from_saved(saved, prob)
-    except ValueError as exc:
-        raise LaksaError(f"{folder}: {exc}") from None
+    prob, orbit = saved_orbit(folder, problem)
     gains = gains_for_folder(folder, orbit)[0] if feedback == "lqr" else None
     return prob, OptimalControlLaw(orbit, gains)

@@ -12,12 +12,17 @@ solution was computed with, the control chains, the grid, ``x*(tau)`` and ``v*(t
 
 from __future__ import annotations
 
+import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
+from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from ..exceptions import ResultFileError
 from ..model import Model
 from .chains import ControlChains
 from .collocation import Guess
@@ -199,9 +204,18 @@ class OptimalOrbit:
         )
 
     @classmethod
-    def from_saved(cls, saved: SavedSolution, problem: SavedProblem) -> OptimalOrbit:
+    def from_saved(
+        cls,
+        saved: SavedSolution,
+        problem: SavedProblem,
+        parameters: Mapping[str, float] | None = None,
+    ) -> OptimalOrbit:
         """From a :class:`~laksa_ocp.ocp.solve.SavedSolution` and the
-        :class:`~laksa_ocp.problems.Problem` it solves (model, parameters, ``[ocp]``)."""
+        :class:`~laksa_ocp.problems.Problem` it solves (model, parameters, ``[ocp]``).
+
+        ``parameters`` (SI, by name) replace the problem's values: the parameters the
+        solution was computed at when they differ from the problem file's, e.g. a
+        power-curve point's wind speed (:func:`saved_parameters` reads them)."""
         g = saved.grid
         missing = [k for k in ("fractions", "degree", "scheme", "extra_derivatives") if k not in g]
         if missing:
@@ -217,9 +231,15 @@ class OptimalOrbit:
             )
         spec = problem.ocp.spec if problem.ocp is not None else None
         free = tuple(spec.free_controls) if spec is not None else tuple(ch[0] for ch in chains.chains)
+        p = np.array(problem.p, float)
+        names = list(problem.model.parameter_names)
+        for name, value in (parameters or {}).items():
+            if name not in names:
+                raise ValueError(f"saved parameter '{name}' is not a parameter of {problem.name}")
+            p[names.index(name)] = float(value)
         return cls(
             model=problem.model,
-            p=np.asarray(problem.p, float),
+            p=p,
             chains=chains,
             free_controls=free,
             scheme=collocation_scheme(int(g["degree"]), str(g["scheme"])),
@@ -356,3 +376,80 @@ class OptimalOrbit:
         u = self.chains.controls(z, v)
         xdot = ca.vertcat(self.model.ode(tau, y, u, self.p), self.chains.derivatives(z, v))
         return ca.Function("augmented_ode", [tau, x, v], [xdot], ["tau", "x", "v"], ["xdot"])
+
+
+POINT_FILE = "point.json"
+
+
+def saved_parameters(folder: str | Path) -> dict[str, float]:
+    """The parameters (SI, by name) a saved solution was computed at where they differ
+    from its problem file's: a power-curve point's ``point.json`` records them (see
+    :meth:`~laksa_ocp.ocp.power_curve.PowerCurve.write`); ``{}`` for a folder without one.
+
+    Raises
+    ------
+    ResultFileError
+        If ``point.json`` is unreadable or its ``parameters`` are not numbers by name.
+    """
+    path = Path(folder) / POINT_FILE
+    if not path.is_file():
+        return {}
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ResultFileError(f"{path}: not valid JSON: {exc}") from None
+    values = info.get("parameters", {}) if isinstance(info, dict) else None
+    if not isinstance(values, dict) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in values.values()
+    ):
+        raise ResultFileError(f"{path}: 'parameters' must map parameter names to numbers")
+    return {str(k): float(v) for k, v in values.items()}
+
+
+def saved_orbit(folder: str | Path, problem: str | None = None) -> tuple[Any, OptimalOrbit]:
+    """The problem and the optimal orbit of a solution folder (written by ``laksa-ocp
+    optimize --out`` or a power curve), both at the parameters the solution was
+    computed at (:func:`saved_parameters` over the problem file's).
+
+    Parameters
+    ----------
+    folder
+        The solution folder.
+    problem
+        The problem it solves, a bundled name or a TOML file (default: the one recorded
+        in the folder); a bundled problem other than the recorded one is refused.
+
+    Returns
+    -------
+    tuple
+        ``(problem, orbit)``: a :class:`~laksa_ocp.problems.Problem` and its
+        :class:`OptimalOrbit`.
+
+    Raises
+    ------
+    LaksaError
+        No problem recorded or given, another bundled problem, a saved solution that
+        does not fit the problem, or saved parameters outside their ranges.
+    """
+    from ..exceptions import LaksaError
+    from ..problems import load_problem
+    from .solve import load_solution
+
+    saved = load_solution(folder)
+    name = problem or saved.problem
+    if not name:
+        raise LaksaError(f"{folder}: no problem recorded; give it with --problem")
+    prob = load_problem(name)
+    if saved.problem and prob.name != saved.problem and Path(name).suffix != ".toml":
+        raise LaksaError(
+            f"{folder}: the law was computed for problem '{saved.problem}', not '{prob.name}'; "
+            "fly it on its own problem (change the plant with --set or --wind)"
+        )
+    point = saved_parameters(folder)
+    if point:
+        where = Path(folder) / POINT_FILE
+        prob.parameters = prob.parameters.replace(point, source=f"{prob.parameters.source} at {where}")
+    try:
+        return prob, OptimalOrbit.from_saved(saved, prob, point)
+    except ValueError as exc:
+        raise LaksaError(f"{folder}: {exc}") from None

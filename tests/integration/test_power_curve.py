@@ -16,7 +16,9 @@ from laksa_ocp.cli import main
 from laksa_ocp.ocp.collocation import Transcription, guess_from_samples
 from laksa_ocp.ocp.power_curve import WIND, power_curve, wind_values
 from laksa_ocp.ocp.problem_setup import sampled_guess, solve_problem
-from laksa_ocp.ocp.solve import build_solver, solve, structured_derivatives
+from laksa_ocp.ocp.reference import OptimalOrbit, saved_orbit
+from laksa_ocp.ocp.solve import build_solver, load_solution, solve, structured_derivatives
+from laksa_ocp.ocp.tvlqr import load_gains
 
 PROBLEM = "point_mass/traction_loop"
 
@@ -147,13 +149,28 @@ def test_cli_power_curve_writes_its_table(tmp_path):
         assert (folder / "nodes.npz").is_file()
         fly = json.loads((folder / "point.json").read_text())
         assert fly["parameters"] == {WIND: float(r["wind [m/s]"])}
-    # a point flies: its open-loop law on the plant at its wind speed completes a period
+    # a point flies by its recorded command: its open-loop law completes a period
     folder = out / "points" / "wind_011.00"
     flown = tmp_path / "flown"
     args = ["simulate", PROBLEM, "--law", str(folder), "--set", f"{WIND}=11", "--out", str(flown)]
     assert main([*args, "--no-plots", "--no-report"]) == 0
     summary = json.loads((flown / "summary.json").read_text())
-    assert summary["status"] == "completed" and summary["plant"][WIND] == 11.0
+    # (the law's nominal model is at the point's 11 m/s: the --set changes nothing)
+    assert summary["status"] == "completed" and WIND not in summary["plant"]
+    # with TV-LQR: the controller's nominal model is the point's (11 m/s, not the problem
+    # file's 10 m/s), so the plant at the point's wind needs no --set, and the gains
+    # saved beside the law are those of the orbit at 11 m/s
+    lqr = tmp_path / "lqr"
+    args = ["simulate", PROBLEM, "--law", str(folder), "--feedback", "lqr", "--out", str(lqr)]
+    assert main([*args, "--no-plots", "--no-report"]) == 0
+    summary = json.loads((lqr / "summary.json").read_text())
+    assert summary["status"] == "completed" and WIND not in summary["plant"]
+    prob, orbit = saved_orbit(folder)
+    assert prob.parameters[WIND] == 11.0 and orbit.p[_wind_index(prob)] == 11.0
+    assert load_gains(folder, orbit) is not None
+    at_file_wind = OptimalOrbit.from_saved(load_solution(folder), lk.load_problem(PROBLEM))
+    assert at_file_wind.p[_wind_index(prob)] == 10.0
+    assert load_gains(folder, at_file_wind) is None  # the gains were not built at 10 m/s
 
 
 def test_problem_power_curve_checks_its_arguments():
