@@ -431,20 +431,9 @@ class Branch:
 
     def save_plots(self, panels: Sequence[BranchPanel], folder: str | Path) -> list[Path]:
         """Write each panel to ``<folder>/<panel.name>.png``."""
-        import matplotlib.pyplot as plt
+        from .plotting import save_panel_figures
 
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        files = []
-        for panel in panels:
-            fig, ax = plt.subplots(figsize=(6.4, 3.8))
-            self.plot(panel, ax)
-            fig.tight_layout()
-            path = folder / f"{panel.name}.png"
-            fig.savefig(path, dpi=120)
-            plt.close(fig)
-            files.append(path)
-        return files
+        return save_panel_figures(panels, folder, self.plot, height=3.8)
 
     def default_panels(self) -> list[BranchPanel]:
         """Altitude, angle of attack (when the model has them) and the real parts of

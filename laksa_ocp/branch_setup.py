@@ -95,14 +95,18 @@ def problem_branch(
     options: BranchOptions | None = None,
     guess: np.ndarray | None = None,
 ) -> Branch:
-    """The branch of a problem's equilibria (see the module docstring).
+    """Branch of equilibria in ``parameter`` from ``start`` to ``stop`` (SI) through
+    the problem's own equilibrium, with eigenvalues, folds and Hopf points (see the
+    module docstring); also :meth:`Problem.branch <laksa_ocp.problems.Problem.branch>`.
 
     Parameters
     ----------
     problem
-        A :class:`~laksa_ocp.problems.Problem`.
+        A :class:`~laksa_ocp.problems.Problem` (``self`` of ``Problem.branch``).
     parameter, start, stop
-        Continuation parameter and range (SI); default the problem's ``[branch]``.
+        Continuation parameter and range (SI): a parameter
+        (``"environment.wind_speed"``), a control (``"power_ratio"``) or
+        ``"homotopy"``; default the problem's ``[branch]``.
     options
         Continuation settings; default the section's.
     guess

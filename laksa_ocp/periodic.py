@@ -551,128 +551,173 @@ def find_periodic_orbit(
         For ``free_period`` with a time-dependent right-hand side, or bad arguments.
     """
     o = options or PeriodicOptions()
-    p = np.asarray(p, float)
     x = np.asarray(x_guess, float).ravel().copy()
-    autonomous = is_autonomous(system)
-    if free_period and not autonomous:
-        raise ValueError(
-            "free_period needs an autonomous system (the law depends on time: its period is fixed)"
-        )
-    flow = FlowMap(system, o)
+    run = _Shooting.start(system, x, np.asarray(p, float), free_period, tau0, o)
     T = float(period)
-    t_start = _time.perf_counter()
-    timings: dict[str, Any] = {"monodromy": []}
-
-    def sens(xv: np.ndarray, Tv: float) -> tuple[np.ndarray, np.ndarray]:
-        t = _time.perf_counter()
-        out = flow.with_jacobian(xv, p, Tv, tau0)
-        timings["monodromy"].append(_time.perf_counter() - t)
-        return out
-
-    f_ref = system.evaluate_rhs(tau0, x, p) if free_period else None
-    x_ref = x.copy()
-    status, message = "max_iterations", ""
-    M: np.ndarray | None = None
     try:
-        xf, M = sens(x, T)
+        xf, M = run.sensitivities(x, T)
     except SimulationError as exc:
-        return PeriodicOrbit(
-            x0=x,
-            period=T,
-            tau0=tau0,
-            error=math.inf,
-            initial_error=math.inf,
-            iterations=0,
-            status="integrator_failure",
-            message=str(exc),
-            floquet=None,
-            trajectory=None,
-            monodromy=None,
-            history=[math.inf],
-            time_scale=system.model.reference_scales(p)[1],
-            state_names=system.state_names,
-            timings=timings,
-        )
-    err = _error(xf, x)
-    history = [err]
+        return run.result(x, T, [math.inf], 0, ("integrator_failure", str(exc)), None, with_trajectory)
+    history = [_error(xf, x)]
     it = 0
     while True:
-        if err <= o.tol:
-            status, message = "converged", f"periodicity error {err:.2e} <= tol {o.tol:g}"
+        err = history[-1]
+        stop = _stop_reason(err, it, o)
+        if stop is not None:
             break
-        if it >= o.max_iter:
-            status, message = (
-                "max_iterations",
-                f"periodicity error {err:.2e} > tol {o.tol:g} after {it} steps",
+        step = run.newton_step(x, T, xf, M)
+        if step is None:
+            stop = "singular", f"singular Newton matrix at step {it} (error {err:.2e})"
+            break
+        accepted = run.line_search(x, T, step, err)
+        if accepted is None:
+            stop = "stalled", f"no step fraction >= {o.min_step:g} reduced the error {err:.2e}"
+            break
+        x, T = accepted
+        it += 1
+        try:
+            xf, M = run.sensitivities(x, T)
+        except SimulationError as exc:
+            stop, M = ("integrator_failure", str(exc)), None
+            history.append(math.inf)
+            break
+        history.append(_error(xf, x))
+    assert stop is not None
+    return run.result(x, T, history, it, stop, M, with_trajectory, trajectory_step)
+
+
+def _stop_reason(err: float, it: int, o: PeriodicOptions) -> tuple[str, str] | None:
+    """``(status, message)`` when Newton stops at error ``err`` after ``it`` steps."""
+    if err <= o.tol:
+        return "converged", f"periodicity error {err:.2e} <= tol {o.tol:g}"
+    if it >= o.max_iter:
+        return "max_iterations", f"periodicity error {err:.2e} > tol {o.tol:g} after {it} steps"
+    return None
+
+
+@dataclass
+class _Shooting:
+    """What the steps of one Newton shooting run of :func:`find_periodic_orbit` share:
+    the flow map, the phase condition of a free period and the timings."""
+
+    system: System
+    p: np.ndarray
+    tau0: float
+    options: PeriodicOptions
+    free_period: bool
+    autonomous: bool
+    flow: FlowMap
+    x_ref: np.ndarray
+    f_ref: np.ndarray | None
+    t_start: float
+    timings: dict[str, Any]
+
+    @classmethod
+    def start(
+        cls, system: System, x: np.ndarray, p: np.ndarray, free_period: bool, tau0: float, o: PeriodicOptions
+    ) -> _Shooting:
+        autonomous = is_autonomous(system)
+        if free_period and not autonomous:
+            raise ValueError(
+                "free_period needs an autonomous system (the law depends on time: its period is fixed)"
             )
-            break
+        return cls(
+            system=system,
+            p=p,
+            tau0=tau0,
+            options=o,
+            free_period=free_period,
+            autonomous=autonomous,
+            flow=FlowMap(system, o),
+            x_ref=x.copy(),
+            f_ref=system.evaluate_rhs(tau0, x, p) if free_period else None,
+            t_start=_time.perf_counter(),
+            timings={"monodromy": []},
+        )
+
+    def sensitivities(self, x: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
+        """``x(tau0 + T)`` and the monodromy, timed."""
+        t = _time.perf_counter()
+        out = self.flow.with_jacobian(x, self.p, T, self.tau0)
+        self.timings["monodromy"].append(_time.perf_counter() - t)
+        return out
+
+    def newton_step(self, x: np.ndarray, T: float, xf: np.ndarray, M: np.ndarray) -> np.ndarray | None:
+        """The Newton correction of ``x`` (and of ``T`` when free, last entry); ``None``
+        when the Newton matrix is singular."""
         n = x.size
         A = M - np.eye(n)
         r = xf - x
-        if free_period:
-            fT = system.evaluate_rhs(tau0 + T, xf, p)
-            A = np.block([[A, fT[:, None]], [f_ref[None, :], np.zeros((1, 1))]])
-            r = np.append(r, f_ref @ (x - x_ref))
+        if self.free_period:
+            assert self.f_ref is not None
+            fT = self.system.evaluate_rhs(self.tau0 + T, xf, self.p)
+            A = np.block([[A, fT[:, None]], [self.f_ref[None, :], np.zeros((1, 1))]])
+            r = np.append(r, self.f_ref @ (x - self.x_ref))
         try:
-            if autonomous and not free_period:
+            if self.autonomous and not self.free_period:
                 # M - I is singular along the flow (trivial multiplier): minimum-norm step
                 step = np.linalg.lstsq(A, -r, rcond=None)[0]
             else:
                 step = np.linalg.solve(A, -r)
         except np.linalg.LinAlgError:
-            status, message = "singular", f"singular Newton matrix at step {it} (error {err:.2e})"
-            break
-        if not np.all(np.isfinite(step)):
-            status, message = "singular", f"singular Newton matrix at step {it} (error {err:.2e})"
-            break
-        a, accepted = 1.0, None
-        while a >= o.min_step:
+            return None
+        return step if np.all(np.isfinite(step)) else None
+
+    def line_search(
+        self, x: np.ndarray, T: float, step: np.ndarray, err: float
+    ) -> tuple[np.ndarray, float] | None:
+        """The first of the step fractions 1, 1/2, ... (down to ``min_step``) that
+        reduces the periodicity error ``err``: ``(x, T)`` there, or ``None``."""
+        n = x.size
+        a = 1.0
+        while a >= self.options.min_step:
             xn = x + a * step[:n]
-            Tn = T + a * step[n] if free_period else T
+            Tn = T + a * step[n] if self.free_period else T
             try:
-                en = _error(flow(xn, p, Tn, tau0), xn)
+                en = _error(self.flow(xn, self.p, Tn, self.tau0), xn)
             except SimulationError:
                 en = math.inf
             if en < err:
-                accepted = (xn, Tn)
-                break
+                return xn, Tn
             a *= 0.5
-        if accepted is None:
-            status, message = "stalled", f"no step fraction >= {o.min_step:g} reduced the error {err:.2e}"
-            break
-        x, T = accepted
-        it += 1
-        try:
-            xf, M = sens(x, T)
-        except SimulationError as exc:
-            status, message, M = "integrator_failure", str(exc), None
-            err = math.inf
-            history.append(err)
-            break
-        err = _error(xf, x)
-        history.append(err)
-    floq = None if M is None else floquet_from_monodromy(M, T, autonomous=autonomous)
-    traj = None
-    if with_trajectory and status != "integrator_failure":
-        traj = flow.trajectory(x, p, T, tau0, trajectory_step)
-    timings["total"] = _time.perf_counter() - t_start
-    return PeriodicOrbit(
-        x0=x,
-        period=T,
-        tau0=tau0,
-        error=err,
-        initial_error=history[0],
-        iterations=it,
-        status=status,
-        message=message,
-        floquet=floq,
-        trajectory=traj,
-        monodromy=M,
-        history=history,
-        time_scale=system.model.reference_scales(p)[1],
-        state_names=system.state_names,
-        timings=timings,
-    )
+        return None
+
+    def result(
+        self,
+        x: np.ndarray,
+        T: float,
+        history: list[float],
+        iterations: int,
+        stop: tuple[str, str],
+        M: np.ndarray | None,
+        with_trajectory: bool,
+        trajectory_step: float | None = None,
+    ) -> PeriodicOrbit:
+        """The orbit at the last iterate: multipliers from ``M``, the trajectory if asked
+        for and the integration did not fail."""
+        status, message = stop
+        floq = None if M is None else floquet_from_monodromy(M, T, autonomous=self.autonomous)
+        traj = None
+        if with_trajectory and status != "integrator_failure":
+            traj = self.flow.trajectory(x, self.p, T, self.tau0, trajectory_step)
+        self.timings["total"] = _time.perf_counter() - self.t_start
+        return PeriodicOrbit(
+            x0=x,
+            period=T,
+            tau0=self.tau0,
+            error=history[-1],
+            initial_error=history[0],
+            iterations=iterations,
+            status=status,
+            message=message,
+            floquet=floq,
+            trajectory=traj,
+            monodromy=M,
+            history=history,
+            time_scale=self.system.model.reference_scales(self.p)[1],
+            state_names=self.system.state_names,
+            timings=self.timings,
+        )
 
 
 # --- problem files ---------------------------------------------------------------------

@@ -11,9 +11,10 @@ the wind window, elevation against azimuth seen from the ground station
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -175,12 +176,20 @@ def plot_panel(traj: Trajectory, panel: Panel, ax=None):
 
 def save_panels(traj: Trajectory, panels: Sequence[Panel], folder: str | Path) -> list[Path]:
     """Write each panel to ``<folder>/<panel.name>.png``; returns the paths."""
+    return save_panel_figures(panels, folder, lambda panel, ax: plot_panel(traj, panel, ax))
+
+
+def save_panel_figures(
+    panels: Sequence[Any], folder: str | Path, draw: Callable[[Any, Any], Any], height: float = 3.6
+) -> list[Path]:
+    """One PNG a panel, ``<folder>/<panel.name>.png`` (6.4 in wide, ``height`` in high),
+    drawn by ``draw(panel, axes)``; returns the paths."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for panel in panels:
-        fig, ax = plt.subplots(figsize=(6.4, 3.6))
-        plot_panel(traj, panel, ax)
+        fig, ax = plt.subplots(figsize=(6.4, height))
+        draw(panel, ax)
         fig.tight_layout()
         path = folder / f"{panel.name}.png"
         fig.savefig(path, dpi=120)

@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 
-from .branch_results import Branch
 from .branch_setup import BranchSettings, problem_branch
 from .checks import (
     MAX_DEGREE,
@@ -26,7 +25,6 @@ from .checks import (
     optional,
     positive_number,
 )
-from .continuation import BranchOptions
 from .exceptions import ProblemError
 from .inputs.problem import read_problem, resolve_problem
 from .laws.base import ControlLaw
@@ -256,23 +254,8 @@ class Problem:
             self, guess=guess, period=period, free_period=free_period, with_trajectory=with_trajectory
         )
 
-    def branch(
-        self,
-        parameter: str | None = None,
-        start: float | None = None,
-        stop: float | None = None,
-        *,
-        options: BranchOptions | None = None,
-        guess: np.ndarray | None = None,
-    ) -> Branch:
-        """Branch of equilibria in ``parameter`` from ``start`` to ``stop`` (SI) through
-        the problem's own equilibrium, with eigenvalues, folds and Hopf points.
-
-        ``parameter`` is a parameter (``"environment.wind_speed"``), a control
-        (``"power_ratio"``) or ``"homotopy"``; the defaults come from the ``[branch]``
-        section (see :func:`laksa_ocp.branch_setup.problem_branch`).
-        """
-        return problem_branch(self, parameter, start, stop, options=options, guess=guess)
+    #: Branch of equilibria through the problem's own (:func:`~laksa_ocp.branch_setup.problem_branch`).
+    branch = problem_branch
 
     def identify(self, data, free: Sequence[str], signals: Sequence[str], **kwargs):
         """Fit the free parameters (and the initial state) to measured flight data.

@@ -50,6 +50,7 @@ from .rigid_kite import (
     environment_groups,
     environment_specs,
     flight_limit_specs,
+    kite_aerodynamics,
     kite_groups,
     newton_euler_error,
     rigid_kite_outputs,
@@ -220,16 +221,8 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
 
     # --- aerodynamics ----------------------------------------------------------------
     vw_E = wind_field(options.wind, t, p, d)(r_G)
-    aero = aero_mod.aerodynamics(
-        _aero_table(p),
-        v_G - RBE @ vw_E,
-        omega,
-        mu=d["mu"],
-        span=d["b"],
-        chord=d["c"],
-        reference_speed=d["vt"],
-        full=options.aero_full,
-        atan2_alpha=options.atan2_alpha,
+    aero = kite_aerodynamics(
+        _aero_table(p), v_G - RBE @ vw_E, omega, d, full=options.aero_full, atan2_alpha=options.atan2_alpha
     )
 
     # --- equations of motion (line tensions are workless constraint forces) -----------

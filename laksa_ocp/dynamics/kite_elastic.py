@@ -32,12 +32,12 @@ from ..mechanics import aero as aero_mod
 from ..mechanics.drawing import wing_outline_output
 from ..mechanics.rotations import rot_x, rot_y, rot_z
 from ..mechanics.tether import SLACK_RULES, spring_damper_tension
-from ..mechanics.wind import WIND_TYPES, wind_velocity
+from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
 from ..model_builder import ModelBuilder, build_options, gravity_scales
 from ..options import check, option
 from .kite_elastic_config import Configuration, TetherLink, Topology, initial_guess
-from .rigid_kite import environment_groups, inertia_tensor
+from .rigid_kite import environment_groups, inertia_tensor, kite_aerodynamics, wind_field
 
 CITATION = (
     "G. Sanchez-Arriaga, I. Serrano-Iglesias, J. Leuthold, M. Diehl, Modeling and natural mode "
@@ -308,14 +308,11 @@ def _kite_equations(p: dict, d: dict, K: list, u: ca.SX, wind_at, options) -> tu
         R, v, w = kk["R"], kk["v"], kk["w"]
         v_air = v - R @ wind_at(kk["r"])
         ctrl = {"delta_a": u[3 * k], "delta_r": u[3 * k + 1], "delta_e": u[3 * k + 2]}
-        aero = aero_mod.aerodynamics(
+        aero = kite_aerodynamics(
             _aero_table(p, k + 1, options),
             v_air,
             w,
-            mu=kd["mu"],
-            span=kd["b"],
-            chord=kd["c"],
-            reference_speed=kd["vt"],
+            kd,
             deflections=ctrl,
             full=False,
             atan2_alpha=options.atan2_alpha,
@@ -436,18 +433,7 @@ def kite_elastic(
     d = dimensionless_groups(p, topo)
     ez = ca.vertcat(0, 0, 1)
 
-    def wind_at(r: ca.SX) -> ca.SX:
-        return wind_velocity(
-            options.wind,
-            b.t,
-            -r[2],
-            speed=d["vw"],
-            shear_exponent=d["alpha_w"],
-            reference_height=d["h0"],
-            gust_amplitude=d["eps_w"],
-            gust_frequency=d["Omega_w"],
-            min_altitude=options.min_altitude,
-        )
+    wind_at = wind_field(options.wind, b.t, p, d, options.min_altitude)
 
     # --- kinematics, tether forces, kite equations -------------------------------------
     K = _kites(y, NK)

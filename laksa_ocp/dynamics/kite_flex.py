@@ -51,6 +51,7 @@ from .rigid_kite import (
     environment_specs,
     flight_limit_specs,
     inertia_specs,
+    kite_aerodynamics,
     kite_groups,
     stability_derivative_specs,
     wind_field,
@@ -541,14 +542,12 @@ def _kite_aerodynamics(
 ):
     v_air = k.R_KE @ (k.v_K - wind_K)
     if options.aero == "laksa":
-        return aero_mod.aerodynamics(
+        return kite_aerodynamics(
             _aero_table(p, d, options),
             v_air,
             k.omega_K,
+            d,
             mu=at_density(d["mu"], k.r_K),
-            span=d["b"],
-            chord=d["c"],
-            reference_speed=d["vt"],
             deflections=defl,
             full=options.aero_full,
             atan2_alpha=options.atan2_alpha,

@@ -34,6 +34,7 @@ from .rigid_kite import (
     environment_groups,
     environment_specs,
     flight_limit_specs,
+    kite_aerodynamics,
     kite_groups,
     newton_euler_error,
     rigid_kite_outputs,
@@ -252,14 +253,11 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
 
     # --- aerodynamics ----------------------------------------------------------------
     vw_E = wind_field(options.wind, t, p, d)(r_G)
-    aero = aero_mod.aerodynamics(
+    aero = kite_aerodynamics(
         _aero_table(p, options),
         v_G - RBE @ vw_E,
         omega,
-        mu=d["mu"],
-        span=d["b"],
-        chord=d["c"],
-        reference_speed=d["vt"],
+        d,
         deflections={"delta_r": ca.fabs(T_p) - ca.fabs(T_m)},
         full=options.aero_full,
         atan2_alpha=options.atan2_alpha,

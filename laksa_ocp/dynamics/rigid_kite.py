@@ -13,6 +13,7 @@ from collections.abc import Callable, Mapping
 
 import casadi as ca
 
+from ..mechanics import aero as aero_mod
 from ..mechanics.drawing import wing_outline_output
 from ..mechanics.rotations import euler_321
 from ..mechanics.wind import wind_velocity
@@ -145,6 +146,34 @@ def wind_field(
         )
 
     return at
+
+
+def kite_aerodynamics(
+    table: aero_mod.AeroTable,
+    v_air: ca.SX,
+    omega: ca.SX,
+    groups: Mapping[str, ca.SX],
+    *,
+    mu: ca.SX | None = None,
+    deflections: Mapping[str, ca.SX] | None = None,
+    full: bool = False,
+    atan2_alpha: bool = False,
+) -> aero_mod.AeroResult:
+    """LAKSA's stability-derivative aerodynamics (:func:`laksa_ocp.mechanics.aero.aerodynamics`)
+    of a kite with the groups ``mu``, ``b``, ``c``, ``vt`` of its model (``mu``: another
+    mass-density group, e.g. at the local air density)."""
+    return aero_mod.aerodynamics(
+        table,
+        v_air,
+        omega,
+        mu=groups["mu"] if mu is None else mu,
+        span=groups["b"],
+        chord=groups["c"],
+        reference_speed=groups["vt"],
+        deflections=deflections,
+        full=full,
+        atan2_alpha=atan2_alpha,
+    )
 
 
 def rigid_kite_outputs(

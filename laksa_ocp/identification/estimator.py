@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import time as _time
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -325,55 +326,45 @@ def identify(
         if not np.all(np.isfinite(w)):
             break
     assert tr is not None and w is not None
-    return _result(
-        model,
-        parameters,
-        data,
-        free,
-        idx,
-        theta0,
-        lo,
-        hi,
-        scale,
-        tr,
-        w,
-        replay,
-        stages,
-        origin,
-        y0,
-        y0_how,
-        opts,
-        t_start,
-        label,
+    request = _Request(
+        model, parameters, data, free, idx, theta0, lo, hi, scale, origin, y0, y0_how, opts, label
     )
+    return _result(request, tr, w, replay, stages, t_start)
+
+
+@dataclass(frozen=True)
+class _Request:
+    """What :func:`identify` was asked and worked out before the first solve."""
+
+    model: Model
+    parameters: ParameterSet
+    data: FlightData
+    free: list[str]
+    idx: np.ndarray
+    theta0: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    scale: np.ndarray
+    origin: dict[str, str]
+    y0: np.ndarray
+    y0_how: str
+    opts: IdentificationOptions
+    label: str
 
 
 def _result(
-    model,
-    parameters,
-    data,
-    free,
-    idx,
-    theta0,
-    lo,
-    hi,
-    scale,
-    tr,
-    w,
-    replay,
-    stages,
-    origin,
-    y0,
-    y0_how,
-    opts,
-    t_start,
-    label,
+    request: _Request,
+    tr: OutputErrorTranscription,
+    w: np.ndarray,
+    replay: Replay,
+    stages: list[Stage],
+    t_start: float,
 ) -> IdentificationResult:
     theta, Z = tr.split(w)
-    success = stages[-1].status in CONVERGED and tr.time[-1] >= data.time[-1]
+    success = stages[-1].status in CONVERGED and tr.time[-1] >= request.data.time[-1]
     message = (
         stages[-1].status
-        if tr.time[-1] >= data.time[-1]
+        if tr.time[-1] >= request.data.time[-1]
         else (f"stopped at the window ending {tr.time[-1]:g} s: {stages[-1].status}")
     )
     wm = ca.MX.sym("w", tr.n_w)
@@ -400,7 +391,12 @@ def _result(
     if np.all(np.isfinite(w)):
         S = residual_sensitivity(tr, w)
         unc = uncertainty(
-            S, tr.nf, theta, scale, threshold=opts.threshold, rank_tolerance=opts.rank_tolerance
+            S,
+            tr.nf,
+            theta,
+            request.scale,
+            threshold=request.opts.threshold,
+            rank_tolerance=request.opts.rank_tolerance,
         )
     else:
         note = "the last iterate is not finite: no uncertainty computed"
@@ -413,35 +409,35 @@ def _result(
     chi2 = float(sum(np.nansum(r**2) for r in weighted))
     dof = max(n_obs - tr.nf - tr.nx, 1)
     return IdentificationResult(
-        label=label,
-        model=model.name,
-        names=free,
-        units=[parameters.specs[i].unit for i in idx],
+        label=request.label,
+        model=request.model.name,
+        names=request.free,
+        units=[request.parameters.specs[i].unit for i in request.idx],
         estimate=theta,
-        start=theta0,
-        lower=lo,
-        upper=hi,
+        start=request.theta0,
+        lower=request.lo,
+        upper=request.hi,
         uncertainty=unc,
         fits=fits,
         time=tr.time.copy(),
         states=Ys,
-        state_names=model.state_names,
+        state_names=request.model.state_names,
         initial_state=Ys[0].copy(),
-        initial_state_guess=(y0, y0_how),
-        control_origin=origin,
-        parameters=parameters.replace(
-            dict(zip(free, theta.tolist(), strict=True)),
-            source=f"identified from {data.source or 'flight data'}",
+        initial_state_guess=(request.y0, request.y0_how),
+        control_origin=request.origin,
+        parameters=request.parameters.replace(
+            dict(zip(request.free, theta.tolist(), strict=True)),
+            source=f"identified from {request.data.source or 'flight data'}",
         ),
-        base_source=parameters.source or "",
-        data_source=data.source,
+        base_source=request.parameters.source or "",
+        data_source=request.data.source,
         success=success,
         message=message + (f"; {note}" if note else ""),
         stages=stages,
         chi2=chi2,
         degrees_of_freedom=dof,
         interval_mismatch=mismatch,
-        options=opts,
+        options=request.opts,
         cpu_time=_time.process_time() - t_start,
         timings=timings,
     )
