@@ -44,6 +44,7 @@ from ..mechanics.tether import two_line_tensions
 from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
 from ..model_builder import ModelBuilder, build_options, gravity_scales
+from ..options import check, option
 from ..parameters import ParameterSpec
 from .rigid_kite import (
     drawing_outputs,
@@ -107,14 +108,13 @@ class KiteAcrobatOptions:
         compute it for other parameters.
     """
 
-    wind: str = "uniform"
+    wind: str = option("uniform", choices=WIND_TYPES)
     aero_full: bool = False
     atan2_alpha: bool = False
     nominal_median_length: float = DEFAULT_NOMINAL_MEDIAN_LENGTH
 
     def __post_init__(self) -> None:
-        if self.wind not in WIND_TYPES:
-            raise ValueError(f"wind must be one of {WIND_TYPES}, got {self.wind!r}")
+        check(self)
         if not (math.isfinite(self.nominal_median_length) and self.nominal_median_length > 0):
             raise ValueError(f"nominal_median_length must be > 0 m, got {self.nominal_median_length!r}")
 

@@ -17,7 +17,13 @@ import numpy as np
 
 from ..exceptions import ParameterError
 from ..parameters import ParameterSet, ParameterSpec
-from .rigid_kite import environment_specs, flight_limit_specs, rigid_kite_specs, stability_derivative_specs
+from .rigid_kite import (
+    control_derivative_specs,
+    environment_specs,
+    flight_limit_specs,
+    rigid_kite_specs,
+    stability_derivative_specs,
+)
 
 _P = ParameterSpec
 INF = math.inf
@@ -32,10 +38,7 @@ ENVIRONMENT_PARAMETERS: tuple[ParameterSpec, ...] = environment_specs()
 KITE_KEYS: tuple[ParameterSpec, ...] = (
     *rigid_kite_specs("", "kite mass m (kite 1 sets the mass scale)"),
     *stability_derivative_specs(""),
-    _P("Cydelta_r", "-", "dCY/ddelta_r (LAKSA applies it to delta_e, see laksa_cy_slot)"),
-    _P("Cmdelta_e", "-", "dCm/ddelta_e"),
-    _P("Cldelta_a", "-", "dCl/ddelta_a"),
-    _P("Cldelta_r", "-", "dCl/ddelta_r"),
+    *control_derivative_specs("", " (LAKSA applies it to delta_e, see laksa_cy_slot)"),
     _P("Cndelta_r", "-", "dCn/ddelta_r"),
     *flight_limit_specs(""),
 )

@@ -45,6 +45,7 @@ from ..mechanics.rotations import euler_321, rot_x, rot_y, rot_z
 from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
 from ..model_builder import ModelBuilder, build_options, gravity_scales
+from ..options import check, option
 from ..parameters import ParameterSpec
 from .rigid_kite import (
     environment_groups,
@@ -213,49 +214,34 @@ class KiteFlexOptions:
 
     n_rods: int = 3
     rotors: int = 0
-    wind: str = "uniform"
+    wind: str = option("uniform", choices=WIND_TYPES)
     aero_full: bool = False
     atan2_alpha: bool = False
     laksa_cy_slot: bool = True
     drag_regularization: float = 1e-12
     min_altitude: float | None = None
-    solve: str = "schur"
-    linear_solve: str = "cholesky"
-    aero: str = "laksa"
-    aero_angles: str = "laksa"
+    solve: str = option("schur", choices=("schur", "direct"))
+    linear_solve: str = option("cholesky", choices=("cholesky", "casadi"))
+    aero: str = option("laksa", choices=("laksa", "polynomial"))
+    aero_angles: str = option("laksa", choices=aero_poly.ANGLE_DEFINITIONS)
     aero_degree: int = 2
-    atmosphere: str = "constant"
+    atmosphere: str = option("constant", choices=ATMOSPHERES)
     deflection_rates: bool = False
     drag_points: int = 1
-    attitude: str = "earth"
+    attitude: str = option("earth", choices=ATTITUDE_FRAMES)
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_rods, int) or self.n_rods < 1:
             raise ValueError(f"n_rods must be an integer >= 1, got {self.n_rods!r}")
         if not isinstance(self.rotors, int) or self.rotors < 0:
             raise ValueError(f"rotors must be an integer >= 0, got {self.rotors!r}")
-        if self.wind not in WIND_TYPES:
-            raise ValueError(f"wind must be one of {WIND_TYPES}, got {self.wind!r}")
-        if self.solve not in ("schur", "direct"):
-            raise ValueError("solve must be 'schur' or 'direct'")
-        if self.linear_solve not in ("cholesky", "casadi"):
-            raise ValueError("linear_solve must be 'cholesky' or 'casadi'")
-        if self.aero not in ("laksa", "polynomial"):
-            raise ValueError(f"aero must be 'laksa' or 'polynomial', got {self.aero!r}")
-        if self.aero_angles not in aero_poly.ANGLE_DEFINITIONS:
-            raise ValueError(
-                f"aero_angles must be one of {aero_poly.ANGLE_DEFINITIONS}, got {self.aero_angles!r}"
-            )
+        check(self)  # the choices
         if self.aero == "laksa" and self.aero_angles != "laksa":
             raise ValueError("aero_angles applies to aero = 'polynomial' only (LAKSA's model uses atan/asin)")
         if not isinstance(self.aero_degree, int) or not 0 <= self.aero_degree <= 6:
             raise ValueError(f"aero_degree must be an integer in [0, 6], got {self.aero_degree!r}")
         if not isinstance(self.drag_points, int) or self.drag_points < 1:
             raise ValueError(f"drag_points must be an integer >= 1, got {self.drag_points!r}")
-        if self.attitude not in ATTITUDE_FRAMES:
-            raise ValueError(f"attitude must be one of {ATTITUDE_FRAMES}, got {self.attitude!r}")
-        if self.atmosphere not in ATMOSPHERES:
-            raise ValueError(f"atmosphere must be one of {ATMOSPHERES}, got {self.atmosphere!r}")
 
 
 def dimensionless_groups(p: dict[str, ca.SX], n_rotors: int) -> dict[str, ca.SX]:

@@ -28,8 +28,10 @@ from ..mechanics.tether import SLACK_RULES, spring_damper_tension, two_line_tens
 from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
 from ..model_builder import ModelBuilder, build_options, gravity_scales
+from ..options import check, option
 from ..parameters import ParameterSpec
 from .rigid_kite import (
+    control_derivative_specs,
     drawing_outputs,
     environment_groups,
     environment_specs,
@@ -54,10 +56,7 @@ _P = ParameterSpec
 PARAMETERS: tuple[ParameterSpec, ...] = (
     *rigid_kite_specs("kite.", "kite mass m_k"),
     *stability_derivative_specs("aero."),
-    _P("aero.Cydelta_r", "-", "dCY/ddelta_r"),
-    _P("aero.Cmdelta_e", "-", "dCm/ddelta_e"),
-    _P("aero.Cldelta_a", "-", "dCl/ddelta_a"),
-    _P("aero.Cldelta_r", "-", "dCl/ddelta_r"),
+    *control_derivative_specs("aero."),
     _P("aero.Cndelta_t", "-", "dCn per unit (m_k g) of trailing-line tension difference"),
     *flight_limit_specs("aero."),
     *environment_specs(),
@@ -103,20 +102,15 @@ class KiteSurfOptions:
         has no effect); ``False`` puts it in the ``delta_r`` slot.
     """
 
-    wind: str = "uniform"
+    wind: str = option("uniform", choices=WIND_TYPES)
     aero_full: bool = False
-    damping_scale: str = "laksa"
-    slack_rule: str = "laksa"
+    damping_scale: str = option("laksa", choices=("laksa", "paper"))
+    slack_rule: str = option("laksa", choices=SLACK_RULES)
     atan2_alpha: bool = False
     laksa_cy_slot: bool = True
 
     def __post_init__(self) -> None:
-        if self.wind not in WIND_TYPES:
-            raise ValueError(f"wind must be one of {WIND_TYPES}, got {self.wind!r}")
-        if self.damping_scale not in ("laksa", "paper"):
-            raise ValueError("damping_scale must be 'laksa' or 'paper'")
-        if self.slack_rule not in SLACK_RULES:
-            raise ValueError(f"slack_rule must be one of {SLACK_RULES}")
+        check(self)
 
 
 def dimensionless_groups(p: dict[str, ca.SX], options: KiteSurfOptions) -> dict[str, ca.SX]:

@@ -73,6 +73,17 @@ def stability_derivative_specs(prefix: str = "aero.") -> tuple[ParameterSpec, ..
     )
 
 
+def control_derivative_specs(prefix: str = "aero.", cy_note: str = "") -> tuple[ParameterSpec, ...]:
+    """The control derivatives of LAKSA's rigid kites with control surfaces (per rad of
+    deflection); ``cy_note`` is added to the description of ``Cydelta_r``."""
+    return (
+        _P(f"{prefix}Cydelta_r", "-", f"dCY/ddelta_r{cy_note}"),
+        _P(f"{prefix}Cmdelta_e", "-", "dCm/ddelta_e"),
+        _P(f"{prefix}Cldelta_a", "-", "dCl/ddelta_a"),
+        _P(f"{prefix}Cldelta_r", "-", "dCl/ddelta_r"),
+    )
+
+
 def flight_limit_specs(prefix: str = "aero.") -> tuple[ParameterSpec, ...]:
     """The reference speed of the rate normalisation and the stall and sideslip limits."""
     return (
