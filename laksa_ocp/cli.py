@@ -1,5 +1,5 @@
 """Command line: ``laksa-ocp COMMAND`` (list, info, trim, stability, simulate, periodic, optimize,
-floquet, report, branch, identify, power-curve, montecarlo).
+floquet, report, branch, identify, power-curve, montecarlo, equilibria).
 
 Examples::
 
@@ -12,6 +12,7 @@ Examples::
     laksa-ocp report results/pull_up --animate
     laksa-ocp branch kite_surf --param environment.wind_speed=3:15 --csv wind.csv
     laksa-ocp power-curve kite_flex/pumping_cycle --wind 6:10:1 --out results/power_curve
+    laksa-ocp equilibria kite_surf/pull_up --grid environment.wind_speed=6:12:4 --workers 2
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from .cli_common import apply_sets as _apply_sets
 from .cli_common import finish as _finish
 from .cli_common import plots as _plots
 from .cli_common import print_warnings as _print_warnings
+from .cli_equilibria import add_equilibria_parser
 from .cli_identify import add_csv_arguments, add_identify_parser, check_csv_path, write_csv_if_asked
 from .cli_law import add_floquet_parser, add_law_arguments, simulate_law
 from .cli_montecarlo import add_montecarlo_parser
@@ -370,6 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_identify_parser(sub)
     add_power_curve_parser(sub)
     add_montecarlo_parser(sub)
+    add_equilibria_parser(sub)
     return parser
 
 

@@ -22,6 +22,13 @@ def apply_sets(prob: Problem, sets: list[str]) -> Problem:
     """Apply ``--set table.key=value`` overrides (value in the schema's SI unit)."""
     if not sets:
         return prob
+    changes = parse_sets(sets)
+    prob.parameters = prob.parameters.replace(changes, source=f"{prob.parameters.source} with --set")
+    return prob
+
+
+def parse_sets(sets: list[str]) -> dict[str, float]:
+    """``--set table.key=value`` overrides by name (values SI, finite)."""
     changes = {}
     for item in sets:
         if "=" not in item:
@@ -34,8 +41,7 @@ def apply_sets(prob: Problem, sets: list[str]) -> Problem:
         if not math.isfinite(value):
             raise checks.ArgumentError(f"--set {k.strip()}", f"expected a finite number, got {v}")
         changes[k.strip()] = value
-    prob.parameters = prob.parameters.replace(changes, source=f"{prob.parameters.source} with --set")
-    return prob
+    return changes
 
 
 def print_warnings(warnings: list[str]) -> None:
