@@ -52,7 +52,7 @@ def test_each_point_is_the_problems_equilibrium_there(serial):
 
 
 @pytest.mark.skipif(not dask_available(), reason='needs Dask: pip install -e ".[distributed]"')
-def test_two_workers_give_the_serial_rows(serial, tmp_path):
+def test_two_workers_give_the_serial_rows(serial):
     parallel = equilibrium_grid(PROBLEM, AXES, workers=2)
     assert parallel.workers == 2
     assert parallel.csv_text() == serial.csv_text()
