@@ -55,32 +55,42 @@ def inertia_specs(prefix: str = "kite.", axes: str = "x_B") -> tuple[ParameterSp
     )
 
 
+#: LAKSA's constant stability derivatives (dimensionless): name and description
+STABILITY_DERIVATIVES: tuple[tuple[str, str], ...] = (
+    ("Cx0", "CX at zero alpha"),
+    ("Cxalpha", "dCX/dalpha (per rad)"),
+    ("Cybeta", "dCY/dbeta (per rad)"),
+    ("Cz0", "CZ at zero alpha"),
+    ("Czalpha", "dCZ/dalpha (per rad)"),
+    ("Clbeta", "dCl/dbeta (per rad)"),
+    ("Clp", "dCl/dp~"),
+    ("Cm0", "Cm at zero alpha"),
+    ("Cmalpha", "dCm/dalpha (per rad)"),
+    ("Cmq", "dCm/dq~"),
+    ("Cnbeta", "dCn/dbeta (per rad)"),
+    ("Cnr", "dCn/dr~"),
+)
+
+#: the control derivatives of LAKSA's rigid kites with control surfaces (per rad)
+CONTROL_DERIVATIVES: tuple[tuple[str, str], ...] = (
+    ("Cydelta_r", "dCY/ddelta_r"),
+    ("Cmdelta_e", "dCm/ddelta_e"),
+    ("Cldelta_a", "dCl/ddelta_a"),
+    ("Cldelta_r", "dCl/ddelta_r"),
+)
+
+
 def stability_derivative_specs(prefix: str = "aero.") -> tuple[ParameterSpec, ...]:
     """LAKSA's constant stability derivatives (rates normalised as in LAKSA, ``~``)."""
-    return (
-        _P(f"{prefix}Cx0", "-", "CX at zero alpha"),
-        _P(f"{prefix}Cxalpha", "-", "dCX/dalpha (per rad)"),
-        _P(f"{prefix}Cybeta", "-", "dCY/dbeta (per rad)"),
-        _P(f"{prefix}Cz0", "-", "CZ at zero alpha"),
-        _P(f"{prefix}Czalpha", "-", "dCZ/dalpha (per rad)"),
-        _P(f"{prefix}Clbeta", "-", "dCl/dbeta (per rad)"),
-        _P(f"{prefix}Clp", "-", "dCl/dp~"),
-        _P(f"{prefix}Cm0", "-", "Cm at zero alpha"),
-        _P(f"{prefix}Cmalpha", "-", "dCm/dalpha (per rad)"),
-        _P(f"{prefix}Cmq", "-", "dCm/dq~"),
-        _P(f"{prefix}Cnbeta", "-", "dCn/dbeta (per rad)"),
-        _P(f"{prefix}Cnr", "-", "dCn/dr~"),
-    )
+    return tuple(_P(f"{prefix}{name}", "-", text) for name, text in STABILITY_DERIVATIVES)
 
 
 def control_derivative_specs(prefix: str = "aero.", cy_note: str = "") -> tuple[ParameterSpec, ...]:
     """The control derivatives of LAKSA's rigid kites with control surfaces (per rad of
     deflection); ``cy_note`` is added to the description of ``Cydelta_r``."""
-    return (
-        _P(f"{prefix}Cydelta_r", "-", f"dCY/ddelta_r{cy_note}"),
-        _P(f"{prefix}Cmdelta_e", "-", "dCm/ddelta_e"),
-        _P(f"{prefix}Cldelta_a", "-", "dCl/ddelta_a"),
-        _P(f"{prefix}Cldelta_r", "-", "dCl/ddelta_r"),
+    return tuple(
+        _P(f"{prefix}{name}", "-", text + (cy_note if name == "Cydelta_r" else ""))
+        for name, text in CONTROL_DERIVATIVES
     )
 
 
