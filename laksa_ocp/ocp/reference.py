@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -30,6 +30,9 @@ from .protocols import SavedProblem
 from .scheme import CollocationScheme, collocation_scheme
 from .solve import OcpSolution, SavedSolution
 from .spec import Term
+
+if TYPE_CHECKING:
+    from ..problems import Problem
 
 
 @dataclass(frozen=True, eq=False)
@@ -406,7 +409,7 @@ def saved_parameters(folder: str | Path) -> dict[str, float]:
     return {str(k): float(v) for k, v in values.items()}
 
 
-def saved_orbit(folder: str | Path, problem: str | None = None) -> tuple[Any, OptimalOrbit]:
+def saved_orbit(folder: str | Path, problem: str | None = None) -> tuple[Problem, OptimalOrbit]:
     """The problem and the optimal orbit of a solution folder (written by ``laksa-ocp
     optimize --out`` or a power curve), both at the parameters the solution was
     computed at (:func:`saved_parameters` over the problem file's).
