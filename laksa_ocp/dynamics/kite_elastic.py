@@ -486,10 +486,12 @@ def kite_elastic(
         b.output(
             f"tether{j}_strains", "dimensionless", f"segment strains of tether {j}, lower end first", strains
         )
-    ground_tension, ground_power = 0, 0
+    ground_tension, ground_power, power = 0, 0, 0
     for j, (link, (tens, _, _)) in enumerate(zip(topo.tethers, tether_out, strict=True)):
-        if link.down == 0:  # reel-out speed of a ground winch: d(natural length)/dt
-            reel_speed = u[3 * NK + 2 * j + 1] * (link.masses + 1) / d["tethers"][j]["seda0"]
+        # every tether is reeled at its lower end (a ground winch or one on the kite below)
+        reel_speed = u[3 * NK + 2 * j + 1] * (link.masses + 1) / d["tethers"][j]["seda0"]
+        power = power + tens[0] * reel_speed
+        if link.down == 0:
             ground_tension = ground_tension + tens[0]
             ground_power = ground_power + tens[0] * reel_speed
     b.output("ground_tension", "force", "sum of the ground tethers' tensions at the ground", ground_tension)
@@ -498,6 +500,12 @@ def kite_elastic(
         "power",
         "mechanical power of the ground winches: ground tension x reel-out speed, summed",
         ground_power,
+    )
+    b.output(
+        "winch_power",
+        "power",
+        "mechanical power of every winch (each tether reeled at its lower end), summed",
+        power,
     )
     b.output("kinetic_energy", "energy", "kinetic energy of kites and tether masses", kinetic)
     b.output("potential_energy", "energy", "gravitational plus elastic potential energy", potential)

@@ -1,10 +1,12 @@
-"""KiteElastic optimal control: ``kite_elastic/train_2_pumping``, periodic reeling of
-the ground tethers of the two-kite train for maximum mean ground-winch power.
+"""KiteElastic optimal control: ``kite_elastic/train_2_upper_manoeuvre``, a periodic
+manoeuvre of the upper kite of the two-kite train (flown by the lengths of its two
+tethers) for maximum mean tension at the ground.
 
-The fast tests check the model's ground-winch outputs against their definition, that the
-bundled problem loads with its declared limits and that its NLP builds on a small grid.
-The slow test solves it from its cold start (the declared grid, refined until every
-interval re-integrates within 1e-4).
+The fast tests check the model's winch outputs against their definition, the measurement
+behind the choice of cycle (symmetric reeling of the ground tethers without depower
+consumes power), that the bundled problem loads with its declared limits and that its NLP
+builds on a small grid. The slow test solves it from its cold start (the declared grid,
+refined until every interval re-integrates within 1e-4).
 """
 
 from __future__ import annotations
@@ -18,40 +20,76 @@ from laksa_ocp.ocp.collocation import Transcription, guess_from_samples
 from laksa_ocp.ocp.problem_setup import sampled_guess
 from tests.conftest import assert_loop_closes, assert_ocp_bounds_hold
 
-PUMPING = "kite_elastic/train_2_pumping"
+MANOEUVRE = "kite_elastic/train_2_upper_manoeuvre"
 
 
 @pytest.fixture(scope="module")
 def problem():
-    return lk.load_problem(PUMPING)
+    return lk.load_problem(MANOEUVRE)
 
 
-def test_ground_winch_power_is_ground_tension_times_reel_out_speed(problem):
+def test_winch_powers_are_tension_times_reel_out_speed(problem):
     """``ground_winch_power`` = sum over the ground tethers of the tension of the lowest
-    segment times d(natural length)/dt, in SI; ``ground_tension`` the sum of those
-    tensions (checked at a state off the equilibrium with non-zero reel rates)."""
+    segment times d(natural length)/dt, ``winch_power`` the same over every tether (each
+    reeled at its lower end), ``ground_tension`` the sum of the ground tethers' lowest
+    tensions (checked at the equilibrium state with non-zero reel rates: a perturbation of
+    1e-4 of the positions would slacken the stiff segments)."""
     m, p = problem.model, problem.p
-    rng = np.random.default_rng(3)
-    x = problem.initial_state() * (1 + 1e-4 * rng.standard_normal(m.n_states))
+    x = problem.initial_state()
     u = np.asarray(problem.equilibrium_controls(), float).copy()
-    rates = {1: 0.02, 2: -0.01, 3: 0.03, 4: 0.005}  # d(ratio)/dtau
+    rates = {1: 0.002, 2: -0.001, 3: 0.003, 4: 0.0005}  # d(ratio)/dtau, slow: the lines stay taut
     for j, r in rates.items():
         u[m.control_index(f"tether{j}_length_ratio_rate")] = r
     outs = m.output_function(0.0, x, u, p)
     od = {n: np.asarray(ca.DM(v)).ravel() for n, v in zip(m.output_names, outs, strict=True)}
     value = dict(zip(m.parameter_names, p, strict=True))
     L0 = value["reference.length"]
-    tension, power = 0.0, 0.0
-    for j in (1, 2):  # the two ground tethers
+    tension, power, total = 0.0, 0.0, 0.0
+    for j in (1, 2, 3, 4):  # tethers 1 and 2 from the ground, 3 and 4 from kite 1
         L00 = value[f"tether_{j}.natural_length"]
         T = od[f"tether{j}_tensions"][0]
-        tension += T
-        power += T * rates[j] * L00 / L0
+        total += T * rates[j] * L00 / L0
+        if j <= 2:
+            tension += T
+            power += T * rates[j] * L00 / L0
     assert od["ground_tension"][0] == pytest.approx(tension, rel=1e-12)
-    assert power != 0.0
+    assert power != 0.0 and total != power
+    assert all(od[f"tether{j}_tensions"][0] > 0 for j in (1, 2, 3, 4))
     assert od["ground_winch_power"][0] == pytest.approx(power, rel=1e-12)
+    assert od["winch_power"][0] == pytest.approx(total, rel=1e-12)
     # in SI: units m_1 g of force and sqrt(g L0) of speed
     assert m.si_factor("power", p) == pytest.approx(m.si_factor("force", p) * m.si_factor("velocity", p))
+
+
+def test_symmetric_ground_reeling_without_depower_consumes_power(tmp_path):
+    """The measurement behind the choice of cycle: train_2's deflections do not enter the
+    dynamics (zero control derivatives), so nothing depowers the kites, and reeling both
+    ground tethers out and in (1 + 0.03 sin(omega t), 31.9 s) takes more work on
+    reel-in than it gives on reel-out: the mean ground-winch power over the third period
+    is negative (the reel-in tension exceeds the reel-out tension)."""
+    file = tmp_path / "reeling.toml"
+    signal = (
+        '{ shape = "sinusoid", amplitude = 0.03, omega = { value = 0.19679, unit = "rad/s" }, offset = 1.0 }'
+    )
+    file.write_text(
+        'extends = "kite_elastic/train_2"\n'
+        '[control]\nlaw = "open_loop"\n[control.signals]\n'
+        f"tether1_length_ratio = {signal}\ntether2_length_ratio = {signal}\n"
+    )
+    prob = lk.load_problem(file)
+    m, x = prob.model, prob.initial_state()
+    y, u, p = ca.SX.sym("y", m.n_states), ca.SX.sym("u", m.n_controls), ca.SX.sym("p", m.n_parameters)
+    du = ca.Function("du", [y, u, p], [ca.jacobian(m.ode(0, y, u, p), u)])
+    J = np.asarray(du(x, prob.equilibrium_controls(), prob.p))
+    for k in (1, 2):
+        for c in "are":
+            assert np.all(J[:, m.control_index(f"kite{k}_delta_{c}")] == 0.0)
+    traj = prob.simulate(end=30.0, step=0.05)
+    assert traj.status == "completed"
+    window = traj.tau >= 20.0 - 1e-9
+    power = np.asarray(traj.signals["ground_winch_power"]).ravel()[window]
+    mean_power = np.trapezoid(power, traj.tau[window]) / 10.0
+    assert mean_power < 0.0
 
 
 def test_bundled_problem_declares_its_limits(problem):
@@ -70,32 +108,25 @@ def test_bundled_problem_declares_its_limits(problem):
     assert all(bounded[n].upper < 0 for n in heights)
     for k in (1, 2):
         assert f"kite{k}_alpha" in bounded and f"kite{k}_beta" in bounded
-    for j in (1, 2, 3, 4):
+    for j in (3, 4):  # the upper tethers are the decisions
         assert f"tether{j}_length_ratio" in bounded and f"tether{j}_length_ratio_rate" in bounded
     assert problem.ocp.expected["objective_lower"] < problem.ocp.expected["objective_upper"]
 
 
 def test_nlp_builds_and_is_finite_at_the_cold_start(problem):
     """The transcription builds on a small grid; constraints and objective are finite at
-    the cold start, and the cold start consumes power (symmetric yo-yo reeling without
-    depower: the reel-out tension is lower than the reel-in tension)."""
+    the cold start."""
     ocp = problem.ocp.with_grid(4, 3)
     sample, _ = sampled_guess(problem, ocp)
     tr = Transcription(problem.model, problem.p, ocp.spec)
-    nx = problem.model.n_states + 8  # 108 states + length ratios and reel rates
-    assert tr.nx == nx
-    assert tr.n_w >= 4 * 4 * nx
+    assert tr.nx >= problem.model.n_states + 4  # + the upper length ratios and reel rates
+    assert tr.n_w >= 4 * 4 * tr.nx
     g = guess_from_samples(tr, ocp.horizon_guess_tau, sample)
     w = tr.pack(g)
     P = tr.parameters(0.0, 1.0, w)
     fg = ca.Function("fg", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"], tr.nlp["g"]])
     f, gg = (np.asarray(v).ravel() for v in fg(w, P))
     assert np.all(np.isfinite(f)) and np.all(np.isfinite(gg))
-    traj = problem.simulate(end=30.0, step=0.05)
-    assert traj.status == "completed"
-    window = traj.tau >= 20.0 - 1e-9
-    mean_power = np.trapezoid(np.asarray(traj.signals["ground_winch_power"])[window], traj.tau[window]) / 10.0
-    assert mean_power < 0.0
 
 
 @pytest.mark.slow
