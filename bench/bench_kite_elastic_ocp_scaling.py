@@ -5,7 +5,7 @@ masses on each of its four tethers (the train of ``models/kite_elastic/train_2.t
 otherwise unchanged; the tension bounds on every segment and the altitude bound on every
 mass follow the structure) and prints, for each, the number of states, the NLP size, the
 CPU seconds to build the NLP with its derivatives, and the CPU seconds per IPOPT iteration
-of the cold-start stage (``--iterations`` iterations from the cold start, MUMPS). The
+of the optimisation (``--iterations`` iterations from the cold start, no homotopy, MUMPS). The
 exponents of a least-squares fit ``cost ~ states^k`` close the table (k = 1: linear).
 
 The cold start is the problem's own (its reeling law flown from the equilibrium of each
@@ -81,7 +81,7 @@ def measure(masses: int, intervals: int, iterations: int, folder: Path) -> dict:
         setup,
         spec=replace(
             spec,
-            homotopy=replace(spec.homotopy, stages=(0.0,)),
+            homotopy=replace(spec.homotopy, stages=(1.0,)),
             solver=replace(spec.solver, max_iter=iterations),
             refinement=replace(spec.refinement, passes=0),
         ),
