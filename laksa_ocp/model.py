@@ -241,8 +241,12 @@ class Model:
 
     def reference_scales(self, p: np.ndarray) -> tuple[float, float, float]:
         """(length [m], time [s], force [N]) for the parameter vector ``p``."""
-        L, T, F = (float(x) for x in self.scales(p))
-        return L, T, F
+        key = np.asarray(p, dtype=float).tobytes()
+        last = self.__dict__.get("_last_scales")  # one CasADi call costs ~0.1 ms
+        if last is None or last[0] != key:
+            last = (key, tuple(float(x) for x in self.scales(p)))
+            self.__dict__["_last_scales"] = last
+        return last[1]
 
     def si_factor(self, quantity_name: str, p: np.ndarray) -> float:
         """Factor turning a dimensionless value of ``quantity_name`` into SI."""

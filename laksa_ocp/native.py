@@ -147,6 +147,36 @@ CASADI_SYMBOL_EXPORT int {name}_batch(casadi_int n, const casadi_real** arg,
   free(a); free(r); free(iw); free(w);
   return (int) flag;
 }}
+
+/* {name} at n points as above, component i of point k scaled by scale[i] and written
+   to out[base[i] + k * step[i]] (a caller's layout, e.g. one row per signal) */
+CASADI_SYMBOL_EXPORT int {name}_scatter(casadi_int n, const casadi_real** arg,
+                                         const casadi_int* stride, casadi_real* out,
+                                         const casadi_int* base, const casadi_int* step,
+                                         const casadi_real* scale) {{
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, k, i, flag = 0;
+  const casadi_real** a;
+  casadi_real** r;
+  casadi_int* iw;
+  casadi_real *w, *tmp;
+  {name}_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  if (sz_arg < {n_in}) sz_arg = {n_in};
+  if (sz_res < 1) sz_res = 1;
+  a = (const casadi_real**) malloc(sz_arg * sizeof(casadi_real*));
+  r = (casadi_real**) malloc(sz_res * sizeof(casadi_real*));
+  iw = (casadi_int*) malloc((sz_iw > 0 ? sz_iw : 1) * sizeof(casadi_int));
+  w = (casadi_real*) malloc((sz_w > 0 ? sz_w : 1) * sizeof(casadi_real));
+  tmp = (casadi_real*) malloc(({n_out} > 0 ? {n_out} : 1) * sizeof(casadi_real));
+  if (!a || !r || !iw || !w || !tmp) flag = 1;
+  for (k = 0; k < n && !flag; ++k) {{
+    for (i = 0; i < {n_in}; ++i) a[i] = arg[i] + k * stride[i];
+    r[0] = tmp;
+    if ({name}(a, r, iw, w, 0)) flag = 1;
+    for (i = 0; i < {n_out}; ++i) out[base[i] + k * step[i]] = tmp[i] * scale[i];
+  }}
+  free(a); free(r); free(iw); free(w); free(tmp);
+  return (int) flag;
+}}
 """
 
 
@@ -168,25 +198,72 @@ class BatchedFunction:
             ctypes.POINTER(ctypes.c_longlong),
             ctypes.POINTER(ctypes.c_double),
         ]
+        self._scatter = getattr(library, f"{self.name}_scatter")
+        self._scatter.restype = ctypes.c_int
+        self._scatter.argtypes = [
+            *self._call.argtypes,
+            ctypes.POINTER(ctypes.c_longlong),
+            ctypes.POINTER(ctypes.c_longlong),
+            ctypes.POINTER(ctypes.c_double),
+        ]
         self.sizes = [fn.nnz_in(i) for i in range(fn.n_in())]
         self.shared = set(shared)
         self.n_out = fn.nnz_out(0)
 
-    def __call__(self, n: int, *inputs: np.ndarray) -> np.ndarray:
+    def _inputs(self, n: int, inputs: Sequence[np.ndarray]) -> tuple:
         arrays = [np.ascontiguousarray(a, dtype=float) for a in inputs]
         for i, (a, size) in enumerate(zip(arrays, self.sizes, strict=True)):
             want = size if i in self.shared else n * size
             if a.size != want:
                 raise ValueError(f"{self.name}: input {i} has {a.size} values, expected {want}")
-        out = np.empty((n, self.n_out))
         ptr = ctypes.POINTER(ctypes.c_double)
         args = (ptr * len(arrays))(*[a.ctypes.data_as(ptr) for a in arrays])
         strides = (ctypes.c_longlong * len(arrays))(
             *[0 if i in self.shared else s for i, s in enumerate(self.sizes)]
         )
-        if self._call(n, args, strides, out.ctypes.data_as(ptr)):
+        return arrays, args, strides  # the arrays keep the pointers valid
+
+    def __call__(self, n: int, *inputs: np.ndarray) -> np.ndarray:
+        _, args, strides = self._inputs(n, inputs)
+        out = np.empty((n, self.n_out))
+        if self._call(n, args, strides, out.ctypes.data_as(ctypes.POINTER(ctypes.c_double))):
             raise RuntimeError(f"{self.name}: evaluation failed")
         return out
+
+    def scatter(
+        self,
+        n: int,
+        inputs: Sequence[np.ndarray],
+        out: np.ndarray,
+        base: np.ndarray,
+        step: np.ndarray,
+        scale: np.ndarray,
+    ) -> None:
+        """Evaluate at ``n`` points and write component ``i`` of point ``k``, times
+        ``scale[i]``, to ``out.flat[base[i] + k * step[i]]`` (``out``: a contiguous float
+        array; one pass, no intermediate table)."""
+        _, args, strides = self._inputs(n, inputs)
+        base = np.ascontiguousarray(base, dtype=np.int64)
+        step = np.ascontiguousarray(step, dtype=np.int64)
+        scale = np.ascontiguousarray(scale, dtype=float)
+        if not (out.flags.c_contiguous and out.dtype == float):
+            raise ValueError(f"{self.name}: out must be a contiguous float array")
+        if not base.size == step.size == scale.size == self.n_out:
+            raise ValueError(f"{self.name}: layout of {base.size} components, expected {self.n_out}")
+        if n > 0 and (base.min() < 0 or int(np.max(base + (n - 1) * step)) >= out.size):
+            raise ValueError(f"{self.name}: layout outside the output array")
+        ll, dbl = ctypes.POINTER(ctypes.c_longlong), ctypes.POINTER(ctypes.c_double)
+        flag = self._scatter(
+            n,
+            args,
+            strides,
+            out.ctypes.data_as(dbl),
+            base.ctypes.data_as(ll),
+            step.ctypes.data_as(ll),
+            scale.ctypes.data_as(dbl),
+        )
+        if flag:
+            raise RuntimeError(f"{self.name}: evaluation failed")
 
 
 @dataclass(frozen=True, eq=False)

@@ -81,14 +81,17 @@ def physical_warnings(
         Empty when nothing is wrong.
     """
     out: list[str] = []
-    bad = [k for k, v in outputs.items() if not np.all(np.isfinite(np.asarray(v, dtype=float)))]
+    arrays = {k: np.asarray(v, dtype=float) for k, v in outputs.items()}
+    bad = []
+    # one check over everything first (a sum is finite when every term is, and
+    # overflows only where values near 1e308 are summed): per-output checks only then
+    if arrays and not np.isfinite(sum(float(np.add.reduce(a, axis=None)) for a in arrays.values())):
+        bad = [k for k, a in arrays.items() if not np.all(np.isfinite(a))]
     if state is not None and not np.all(np.isfinite(state)):
         bad.insert(0, "state")
     if bad:
         out.append(f"non-finite values in {', '.join(bad)}")
-    tensions = {
-        k: np.asarray(v, dtype=float) for k, v in outputs.items() if "tension" in k and np.asarray(v).size
-    }
+    tensions = {k: a for k, a in arrays.items() if "tension" in k and a.size}
     tensions.update(axial_joint_forces(outputs))
     if tensions:
         peak = max(float(np.nanmax(np.abs(v))) for v in tensions.values())

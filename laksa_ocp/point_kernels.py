@@ -44,14 +44,27 @@ class PointKernels:
     compiled: bool
     outputs: ca.Function | None = None
 
+    def buffered(self, name: str) -> BufferedCall:
+        """Zero-copy call (:class:`~laksa_ocp.native.BufferedCall`) of the function
+        ``name`` (``"residual"``, ``"jacobian"``, ``"linearisation"`` or ``"outputs"``),
+        built on first use and kept: each output read, every input set."""
+        calls = self.__dict__.setdefault("_buffered", {})
+        if name not in calls:
+            fn = getattr(self, name)
+            calls[name] = BufferedCall(fn, fn.name_in(), fn.name_out())
+        return calls[name]
+
+    def dense_linearisation(
+        self, y: np.ndarray, u: np.ndarray, p: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, B)`` at a point as dense NumPy arrays (one zero-copy call)."""
+        values = self.buffered("linearisation")(y=y, u=u, p=p)
+        return tuple(_dense(self.linearisation.sparsity_out(k), values[n]) for k, n in enumerate(("A", "B")))
+
     def output_values(self, model: Model, y: np.ndarray, u: np.ndarray, p: np.ndarray) -> dict[str, Any]:
         """Every output at ``(y, u)`` in SI, as :meth:`Model.evaluate_outputs` gives them
         (one call of the stacked output function)."""
-        call = self.__dict__.get("_output_call")
-        if call is None:
-            call = BufferedCall(self.outputs, ["y", "u", "p"], ["h"])
-            self.__dict__["_output_call"] = call
-        flat = call(y=y, u=u, p=p)["h"]
+        flat = self.buffered("outputs")(y=y, u=u, p=p)["h"]
         L, T, F = model.reference_scales(p)
         out, at = {}, 0
         for v in model.outputs:
@@ -75,18 +88,24 @@ def point_kernels(model: Model, tau0: float = 0.0, compiled: bool | None = None)
     return cache[key]
 
 
+#: common subexpressions merged (the same operations, so the same numbers): a quarter
+#: fewer instructions in the exact Jacobians (KiteSurf 67k -> 51k), faster to compile
+#: and to run
+_CSE = {"cse": True}
+
+
 def _build(model: Model, tau0: float, compiled: bool) -> PointKernels:
     y = ca.SX.sym("y", model.n_states)
     u = ca.SX.sym("u", model.n_controls)
     p = ca.SX.sym("p", model.n_parameters)
     g = model.ode(tau0, y, u, p)
     names = ["y", "u", "p"]
-    residual = ca.Function("trim_residual", [y, u, p], [g], names, ["g"])
+    residual = ca.Function("trim_residual", [y, u, p], [g], names, ["g"], _CSE)
     A, B = ca.jacobian(g, y), ca.jacobian(g, u)
-    lin = ca.Function("point_linearisation", [y, u, p], [A, B], names, ["A", "B"])
+    lin = ca.Function("point_linearisation", [y, u, p], [A, B], names, ["A", "B"], _CSE)
     h = model.output_function(tau0, y, u, p)
     h = ca.densify(ca.vertcat(*[ca.vec(v) for v in (h if isinstance(h, (list, tuple)) else [h])]))
-    outs = ca.Function("point_outputs", [y, u, p], [h], names, ["h"])
+    outs = ca.Function("point_outputs", [y, u, p], [h], names, ["h"], _CSE)
     if compiled:
         group = compile_group([residual, lin, outs], label=f"{model.name}_point", force=True)
         if group.compiled:
@@ -100,3 +119,11 @@ def _first(fn: ca.Function) -> ca.Function:
     """``fn``'s first output alone (an MX call of ``fn``: no second copy of its code)."""
     args = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
     return ca.Function("trim_jacobian", args, [fn(*args)[0]], fn.name_in(), ["A"])
+
+
+def _dense(pattern: ca.Sparsity, nonzeros: np.ndarray) -> np.ndarray:
+    """The dense matrix of ``pattern`` with the (column-major) ``nonzeros``."""
+    out = np.zeros((pattern.size1(), pattern.size2()))
+    cols = np.repeat(np.arange(pattern.size2()), np.diff(pattern.colind()))
+    out[np.asarray(pattern.row(), dtype=int), cols] = nonzeros
+    return out

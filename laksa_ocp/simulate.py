@@ -10,6 +10,7 @@ far is kept. Its ``warnings`` list physically impossible findings along the way
 
 from __future__ import annotations
 
+import threading
 import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -106,21 +107,32 @@ class SimulationOptions:
             raise ArgumentError("max_wall_time", f"must be > 0 s (or None), got {self.max_wall_time!r}")
 
 
+#: integrators kept per system kernels (building one costs about 2 ms, as much as a
+#: short integration); the oldest is dropped beyond this many
+_KEPT_INTEGRATORS = 32
+
+
 class _ChunkIntegrators:
-    """Integrators over relative output grids, cached by grid shape (parameters
-    ``[start, 1, p]`` of the system's segment-time right-hand side)."""
+    """Integrators over relative output grids, cached by options and grid shape
+    (parameters ``[start, 1, p]`` of the system's segment-time right-hand side); the
+    cache lives with the kernels, so later simulations of the system reuse them."""
 
     def __init__(self, kernels: SystemKernels, options: SimulationOptions):
         self.options = options
         self.dae = kernels.dae
-        self.cache: dict[tuple, BufferedCall] = {}
+        self.cache: dict[tuple, BufferedCall] = kernels.integrators
 
     def get(self, rel_grid: np.ndarray, guarded: bool = False) -> BufferedCall:
         """The integrator over ``rel_grid``; ``guarded``: with the collapse guard
         (``collapse_step`` as the minimum step)."""
-        key = (guarded, *np.round(rel_grid, 12))
+        o = self.options
+        key = (o.method, o.atol, o.rtol, o.max_steps, o.linear_solver, o.linear_multistep, o.min_step)
+        # per thread: a kept integrator's buffers are not shared between threads
+        key += (threading.get_ident(), o.collapse_step if guarded else None, rel_grid.size)
+        key += tuple(np.round(rel_grid, 12))
         if key not in self.cache:
-            o = self.options
+            while len(self.cache) >= _KEPT_INTEGRATORS:
+                self.cache.pop(next(iter(self.cache)))
             opts = {
                 "abstol": o.atol,
                 "reltol": o.rtol,
@@ -273,8 +285,8 @@ def trajectory_from_states(
     (``(len(tau), n_signals)``, see :meth:`SystemKernels.signal_table`) gives them."""
     model = system.model
     Y = np.asarray(Y, float)
-    if table is None:
-        table = system.kernels(compiled).signal_table(np.asarray(tau, float), Y, p)
+    tau = np.asarray(tau, float)
+    n = len(tau)
     signals: dict[str, np.ndarray] = {}
     units: dict[str, str] = {}
     desc: dict[str, str] = {}
@@ -294,18 +306,29 @@ def trajectory_from_states(
         q = quantity(law_quantities[j])
         signals[name] = Y[:, model.n_states + j] * si(q.name)
         units[name], desc[name] = q.unit, "control-law state"
+    # the signals in SI in one buffer: block b (a control, or an output of size s) holds
+    # its n points as an (n, s) row-major array at n * offset_b, so each signal is a view
+    blocks = [(v, 1) for v in model.controls] + [(v, v.size) for v in model.outputs]
+    n_controls = model.n_controls
+    sizes = np.array([s for _, s in blocks])
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    within = np.concatenate([np.arange(s) for s in sizes])
+    step = np.repeat(sizes, sizes)
+    base = n * np.repeat(offsets, sizes) + within
+    scale = np.repeat([si(v.quantity) for v, _ in blocks], sizes)
+    buffer = np.empty(n * int(sizes.sum()))
+    if table is None:
+        system.kernels(compiled).signals_into(tau, Y, p, buffer, base, step, scale)
+    else:
+        table = np.asarray(table, float)
+        for i in range(table.shape[1]):
+            buffer[base[i] + step[i] * np.arange(n)] = table[:, i] * scale[i]
     outputs_named = set(model.output_names)
-    columns = np.ascontiguousarray(table.T)  # one contiguous row per signal component
-    for j, v in enumerate(model.controls):
-        if v.name in outputs_named:
+    for b, ((v, size), at) in enumerate(zip(blocks, offsets, strict=True)):
+        if b < n_controls and v.name in outputs_named:
             continue  # the output of the same name carries it
-        signals[v.name] = columns[j] * si(v.quantity)
-        units[v.name], desc[v.name] = v.unit, v.description
-    col = model.n_controls
-    for v in model.outputs:
-        a = columns[col : col + v.size] * si(v.quantity)
-        col += v.size
-        signals[v.name] = a[0] if v.size == 1 else np.ascontiguousarray(a.T)
+        block = buffer[n * at : n * (at + size)]
+        signals[v.name] = block if size == 1 else block.reshape(n, size)
         units[v.name], desc[v.name] = v.unit, v.description
     outputs_si = {v.name: signals[v.name] for v in model.outputs}
     return Trajectory(

@@ -26,8 +26,7 @@ def jacobians(
     """``A = dg/dy`` and ``B = dg/du`` at a point (dimensionless, exact AD), from the
     model's point kernels (built once, compiled as ``compiled`` or
     ``$LAKSA_OCP_COMPILE`` says; see :mod:`laksa_ocp.point_kernels`)."""
-    A, B = point_kernels(model, tau, compiled).linearisation(y, u, p)
-    return A.full(), B.full()
+    return point_kernels(model, tau, compiled).dense_linearisation(y, u, p)
 
 
 def state_space(model: Model, A: np.ndarray, B: np.ndarray) -> control.StateSpace:
@@ -65,18 +64,20 @@ def modes(
         members[b].append(i)
     W = np.abs(V) ** 2
     GW = np.array([W[members[g], :].sum(axis=0) for g in groups])  # (groups, modes)
+    totals = GW.sum(axis=0)
+    GW = np.divide(GW, totals, out=GW.copy(), where=totals > 0)
+    tops = np.argsort(-GW, axis=0, kind="stable")[:n_dominant]
+    ls_all = lam / time_scale
     out = []
     for k in range(len(lam)):
         gw = GW[:, k]
-        gw = gw / gw.sum() if gw.sum() > 0 else gw
-        top = np.argsort(-gw)[:n_dominant]
-        dom = [(groups[i], float(gw[i])) for i in top if gw[i] > 0.05]
-        ls = lam[k] / time_scale
+        dom = [(groups[i], float(gw[i])) for i in tops[:, k] if gw[i] > 0.05]
+        ls = complex(ls_all[k])
         mag = abs(ls)
         out.append(
             Mode(
                 eigenvalue=complex(lam[k]),
-                eigenvalue_si=complex(ls),
+                eigenvalue_si=ls,
                 frequency=float(mag),
                 damping=float(-ls.real / mag) if mag > 0 else 0.0,
                 time_constant=float(-1.0 / ls.real) if ls.real != 0 else float("inf"),

@@ -35,6 +35,11 @@ from .laws.open_loop import ConstantControls
 from .model import Model
 from .native import BatchedFunction, compilation_enabled, compile_group
 
+#: common subexpressions merged in the compiled functions: the same operations on the
+#: same operands, so the same numbers, with a quarter fewer instructions on the KiteSurf
+#: right-hand side (7566 -> 5884) and outputs (9438 -> 7089)
+_CSE = {"cse": True}
+
 
 @dataclass(frozen=True, eq=False)
 class SystemKernels:
@@ -63,11 +68,36 @@ class SystemKernels:
     signals: ca.Function
     altitude: ca.Function | None
     loops: dict[str, BatchedFunction] = field(default_factory=dict)
+    #: integrators built on ``dae`` (kept by :func:`laksa_ocp.simulate.simulate`)
+    integrators: dict = field(default_factory=dict)
 
     def signal_table(self, tau: np.ndarray, X: np.ndarray, p: np.ndarray) -> np.ndarray:
         """All signals at the points ``tau`` (``X``: one state per row), one batched
         call: array ``(len(tau), n_signals)``."""
         return self._batched(self.signals, tau, X, p)
+
+    def signals_into(
+        self,
+        tau: np.ndarray,
+        X: np.ndarray,
+        p: np.ndarray,
+        out: np.ndarray,
+        base: np.ndarray,
+        step: np.ndarray,
+        scale: np.ndarray,
+    ) -> None:
+        """All signals at the points ``tau``, component ``i`` of point ``k`` times
+        ``scale[i]`` written to ``out.flat[base[i] + k * step[i]]``: one compiled pass
+        (no intermediate table) or, interpreted, from :meth:`signal_table`."""
+        loop = self.loops.get(self.signals.name())
+        if loop is not None:
+            loop.scatter(len(tau), (tau, X, p), out, base, step, scale)
+            return
+        table = self.signal_table(tau, X, p)
+        flat = out.reshape(-1)
+        k = np.arange(len(tau))
+        for i in range(table.shape[1]):
+            flat[base[i] + k * step[i]] = table[:, i] * scale[i]
 
     def altitudes(self, tau: np.ndarray, X: np.ndarray, p: np.ndarray) -> np.ndarray:
         """``altitude`` (dimensionless) at the points ``tau`` (``X``: one state per row)."""
@@ -213,11 +243,11 @@ def build_kernels(
     outs = model.output_function(tau, y, u, p)
     outs = outs if isinstance(outs, (list, tuple)) else [outs]
     stacked = ca.densify(ca.vertcat(u, *[ca.vec(o) for o in outs]))
-    signals = ca.Function("signals", [tau, x, pq], [stacked], ["tau", "x", "p"], ["s"])
+    signals = ca.Function("signals", [tau, x, pq], [stacked], ["tau", "x", "p"], ["s"], _CSE)
     altitude = None
     if "altitude" in model.output_names:
         alt = ca.densify(outs[model.output_names.index("altitude")])
-        altitude = ca.Function("altitude", [tau, x, pq], [alt], ["tau", "x", "p"], ["altitude"])
+        altitude = ca.Function("altitude", [tau, x, pq], [alt], ["tau", "x", "p"], ["altitude"], _CSE)
     dae: ca.Function | dict = {"x": x, "t": s, "p": par, "ode": ode}
     if not compiled:
         return SystemKernels(False, dae, signals, altitude)
@@ -228,6 +258,7 @@ def build_kernels(
         [ode, empty, empty, empty],
         ca.dyn_in()[:5],
         ca.dyn_out()[:4],
+        _CSE,
     )
     # two objects: the integrator's right-hand side on its own, so that a large model
     # (whose outputs alone may be too large to compile quickly) still integrates in C

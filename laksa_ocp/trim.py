@@ -162,6 +162,23 @@ def subset_residual_functions(
     return res, jac
 
 
+#: zero-copy calls of the residual/Jacobian pairs solved last (building them costs
+#: about as much as a Newton step); keyed by identity, the functions kept alive
+_CALLS: dict[tuple[int, int], tuple[ca.Function, ca.Function, BufferedCall, BufferedCall]] = {}
+
+
+def _buffered_pair(residual: ca.Function, jacobian: ca.Function) -> tuple[BufferedCall, BufferedCall]:
+    key = (id(residual), id(jacobian))
+    hit = _CALLS.get(key)
+    if hit is None or hit[0] is not residual or hit[1] is not jacobian:
+        if len(_CALLS) >= 16:
+            _CALLS.pop(next(iter(_CALLS)))
+        res_call = BufferedCall(residual, residual.name_in(), [residual.name_out(0)])
+        jac_call = BufferedCall(jacobian, jacobian.name_in(), [jacobian.name_out(0)])
+        hit = _CALLS[key] = (residual, jacobian, res_call, jac_call)
+    return hit[2], hit[3]
+
+
 def newton(
     residual: ca.Function,
     jacobian: ca.Function,
@@ -182,8 +199,7 @@ def newton(
     # compiled residual
     names = residual.name_in()
     fixed = dict(zip(names[1:], args, strict=True))
-    res_call = BufferedCall(residual, names, [residual.name_out(0)])
-    jac_call = BufferedCall(jacobian, jacobian.name_in(), [jacobian.name_out(0)])
+    res_call, jac_call = _buffered_pair(residual, jacobian)
     pattern = jacobian.sparsity_out(0)
     colind, rows = np.asarray(pattern.colind()), np.asarray(pattern.row())
     cols = np.repeat(np.arange(pattern.size2()), np.diff(colind))

@@ -70,6 +70,22 @@ def test_compiled_signals_equal_the_interpreted_ones(pull_up):
     np.testing.assert_allclose(alt * pull_up.model.reference_scales(pull_up.p)[0], tr["altitude"], rtol=1e-12)
 
 
+def test_compiled_trajectory_signals_equal_the_interpreted_ones(pull_up):
+    """Signals written in SI by the compiled scattered loop and by the interpreted
+    table path, at the same states: the same products of the same values (round-off
+    of the compiled/interpreted difference only, 1e-12 of each signal's magnitude)."""
+    from laksa_ocp.simulate import trajectory_from_states
+
+    tr = pull_up.simulate(end=0.5, step=0.01)
+    a = trajectory_from_states(pull_up.system, pull_up.p, tr.tau, tr.y, compiled=True)
+    b = trajectory_from_states(pull_up.system, pull_up.p, tr.tau, tr.y, compiled=False)
+    assert list(a.signals) == list(b.signals)
+    for name, va in a.signals.items():
+        vb = b.signals[name]
+        assert va.shape == vb.shape, name
+        assert np.all(np.abs(va - vb) <= 1e-12 * max(np.max(np.abs(vb)), 1e-300)), name
+
+
 def test_equilibrium_and_eigenvalues_match_laksa_compiled(pull_up):
     eq = pull_up.equilibrium()
     ref = load_reference("kite_surf", PU, "equilibrium")

@@ -116,6 +116,26 @@ def test_batched_loop_equals_the_pointwise_function(cache):
         loop(n, t, X[:-1], p)
 
 
+@needs_cc
+def test_scattered_loop_writes_each_component_scaled_where_asked(cache):
+    fn = _point()
+    loop = native.compile_group([fn], label="batched", batched={"test_point": [2]}).batched["test_point"]
+    rng = np.random.default_rng(6)
+    n = 11
+    t, X, p = rng.standard_normal(n), rng.standard_normal((n, 3)), rng.standard_normal(2)
+    table = loop(n, t, X, p)
+    # component 0 alone in a row, components 1 and 2 as an (n, 2) block after it
+    base, step, scale = np.array([0, n, n + 1]), np.array([1, 2, 2]), np.array([2.0, -1.0, 0.5])
+    out = np.full(3 * n, np.nan)
+    loop.scatter(n, (t, X, p), out, base, step, scale)
+    np.testing.assert_array_equal(out[:n], table[:, 0] * 2.0)  # the same product: exact
+    np.testing.assert_array_equal(out[n:].reshape(n, 2), table[:, 1:] * np.array([-1.0, 0.5]))
+    with pytest.raises(ValueError, match="outside"):
+        loop.scatter(n, (t, X, p), out[:-1], base, step, scale)
+    with pytest.raises(ValueError, match="layout of 2"):
+        loop.scatter(n, (t, X, p), out, base[:2], step[:2], scale[:2])
+
+
 def test_buffered_call_equals_a_plain_call():
     fn = _point()
     call = native.BufferedCall(fn, ["i0", "i1", "i2"], ["o0"])
