@@ -59,8 +59,10 @@ LARGE_FLAGS: tuple[str, ...] = ("-O0",)
 #: instruction count above which a group is compiled with :data:`LARGE_FLAGS`
 LARGE_INSTRUCTIONS = 20_000
 #: instruction count of a group above which it is not compiled (gcc would take more
-#: than about 30 s even at ``-O0``; 359k instructions took 57 s on a loaded machine)
-MAX_INSTRUCTIONS = 300_000
+#: than about 30 s even at ``-O0``: 359k instructions took 57 s on a loaded machine,
+#: the KiteFlex fly-gen point kernels, 254k once common subexpressions are merged,
+#: 43 s; a 179k group 25-48 s depending on the load)
+MAX_INSTRUCTIONS = 200_000
 
 _OFF = {"0", "off", "no", "false", "interpret", "interpreter"}
 _notices: set[str] = set()
@@ -432,11 +434,16 @@ class BufferedCall:
         for n, a in self._res.items():
             self._buf.set_res(fn.index_out(n), memoryview(a))
 
-    def __call__(self, **inputs: np.ndarray | float) -> dict[str, np.ndarray]:
-        """Evaluate with the given inputs; returns a copy of each output's nonzeros
-        (column-major). Raises what the function raises (``RuntimeError``)."""
+    def set_inputs(self, **inputs: np.ndarray | float) -> None:
+        """Set inputs kept for the following calls (without evaluating)."""
         for n, v in inputs.items():
             self._args[n][:] = np.ravel(np.asarray(v, dtype=float), order="F")
+
+    def __call__(self, **inputs: np.ndarray | float) -> dict[str, np.ndarray]:
+        """Evaluate with the given inputs (the others as last set); returns a copy of
+        each output's nonzeros (column-major). Raises what the function raises
+        (``RuntimeError``)."""
+        self.set_inputs(**inputs)
         self._eval()
         return {n: a.copy() for n, a in self._res.items()}
 

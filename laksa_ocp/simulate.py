@@ -23,7 +23,7 @@ from .native import BufferedCall
 from .physical import physical_warnings
 from .quantities import quantity
 from .results import Trajectory
-from .system import System, SystemKernels
+from .system import System, SystemKernels, scatter_table
 
 INTEGRATORS = ("cvodes", "idas")
 
@@ -320,9 +320,7 @@ def trajectory_from_states(
     if table is None:
         system.kernels(compiled).signals_into(tau, Y, p, buffer, base, step, scale)
     else:
-        table = np.asarray(table, float)
-        for i in range(table.shape[1]):
-            buffer[base[i] + step[i] * np.arange(n)] = table[:, i] * scale[i]
+        scatter_table(np.asarray(table, float), buffer, base, step, scale)
     outputs_named = set(model.output_names)
     for b, ((v, size), at) in enumerate(zip(blocks, offsets, strict=True)):
         if b < n_controls and v.name in outputs_named:

@@ -41,6 +41,18 @@ from .native import BatchedFunction, compilation_enabled, compile_group
 _CSE = {"cse": True}
 
 
+def scatter_table(
+    table: np.ndarray, out: np.ndarray, base: np.ndarray, step: np.ndarray, scale: np.ndarray
+) -> None:
+    """``out.flat[base[i] + k * step[i]] = table[k, i] * scale[i]`` (the layout of
+    :meth:`SystemKernels.signals_into`, for a table computed beforehand)."""
+    flat = out.reshape(-1)
+    n = table.shape[0]
+    for i in range(table.shape[1] if n else 0):
+        b, st = int(base[i]), int(step[i])
+        np.multiply(table[:, i], scale[i], out=flat[b : b + (n - 1) * st + 1 : st])
+
+
 @dataclass(frozen=True, eq=False)
 class SystemKernels:
     """The hot functions of a closed-loop system (see the module notes).
@@ -93,11 +105,7 @@ class SystemKernels:
         if loop is not None:
             loop.scatter(len(tau), (tau, X, p), out, base, step, scale)
             return
-        table = self.signal_table(tau, X, p)
-        flat = out.reshape(-1)
-        k = np.arange(len(tau))
-        for i in range(table.shape[1]):
-            flat[base[i] + k * step[i]] = table[:, i] * scale[i]
+        scatter_table(self.signal_table(tau, X, p), out, base, step, scale)
 
     def altitudes(self, tau: np.ndarray, X: np.ndarray, p: np.ndarray) -> np.ndarray:
         """``altitude`` (dimensionless) at the points ``tau`` (``X``: one state per row)."""

@@ -203,10 +203,13 @@ def newton(
     pattern = jacobian.sparsity_out(0)
     colind, rows = np.asarray(pattern.colind()), np.asarray(pattern.row())
     cols = np.repeat(np.arange(pattern.size2()), np.diff(colind))
-    jac_fixed = dict(zip(jacobian.name_in()[1:], args, strict=True))
+    jac_names = jacobian.name_in()
+    res_call.set_inputs(**fixed)
+    jac_call.set_inputs(**dict(zip(jac_names[1:], args, strict=True)))
+    res_out, jac_out = residual.name_out(0), jacobian.name_out(0)
 
     def F(v):
-        return res_call(**{names[0]: v, **fixed})[residual.name_out(0)]
+        return res_call(**{names[0]: v})[res_out]
 
     f = F(y)
     nrm = float(np.max(np.abs(f)))
@@ -216,17 +219,17 @@ def newton(
             return TrimResult(y, nrm, it, history)
         if it == o.max_iter:
             break
-        data = jac_call(**{jacobian.name_in(0): y, **jac_fixed})[jacobian.name_out(0)]
+        data = jac_call(**{jac_names[0]: y})[jac_out]
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("error", spla.MatrixRankWarning)
-                if pattern.size1() > 50:
+            if pattern.size1() > 50:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("error", spla.MatrixRankWarning)
                     Js = sp.csc_matrix((data, rows, colind), shape=(pattern.size1(), pattern.size2()))
                     step = spla.spsolve(Js, -f)
-                else:
-                    Jd = np.zeros((pattern.size1(), pattern.size2()))
-                    Jd[rows, cols] = data
-                    step = np.linalg.solve(Jd, -f)
+            else:
+                Jd = np.zeros((pattern.size1(), pattern.size2()))
+                Jd[rows, cols] = data
+                step = np.linalg.solve(Jd, -f)
         except (np.linalg.LinAlgError, RuntimeError, spla.MatrixRankWarning) as exc:
             raise ConvergenceError(
                 f"singular Jacobian at Newton step {it} (|g|_inf = {nrm:.3e}): {exc}",
