@@ -140,4 +140,7 @@ def main(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
+    from peak_memory import print_peak_memory
+
     main(sys.argv[1:])
+    print_peak_memory()

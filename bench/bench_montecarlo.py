@@ -127,4 +127,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    from peak_memory import print_peak_memory
+
     main()
+    print_peak_memory()

@@ -282,7 +282,11 @@ def trajectory_from_states(
 
     Controls and outputs at every point come from one batched call of the system's
     signal function (``compiled`` as in :meth:`System.kernels`), unless ``table``
-    (``(len(tau), n_signals)``, see :meth:`SystemKernels.signal_table`) gives them."""
+    (``(len(tau), n_signals)``, see :meth:`SystemKernels.signal_table`) gives them.
+    Compiled, that call writes every signal in SI straight into one buffer laid out
+    signal by signal (:meth:`SystemKernels.signals_into`), so each signal of the
+    trajectory is a contiguous view of it: no table, transposes or scaling passes in
+    NumPy (on the 15001-point KiteSurf pull-up those took as long as the signals)."""
     model = system.model
     Y = np.asarray(Y, float)
     tau = np.asarray(tau, float)

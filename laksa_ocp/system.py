@@ -13,6 +13,10 @@ in their hot loops, compiled to C (:mod:`laksa_ocp.native`) or interpreted:
   for all output points in one batched call;
 * the ``altitude`` output alone (the ground-contact check reads nothing else).
 
+The compiled functions are built with CasADi's common-subexpression elimination
+(``cse``): the same operations on the same operands, so bit-for-bit the same results,
+with about a quarter fewer instructions to compile and run.
+
 The compiled right-hand side is given to CVODES with a forward finite-difference
 Jacobian for its Newton matrix (measured on the KiteSurf pull-up, 15001 output points:
 9 ms against 22 ms with a compiled exact Jacobian, which also takes 40 s to compile at
