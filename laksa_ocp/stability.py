@@ -7,11 +7,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .model import Model
+from .native import single_blas_thread
 from .point_kernels import point_kernels
 from .results import Mode
 
 if TYPE_CHECKING:
     import control
+
+#: matrix size above which the eigen-decomposition runs on one BLAS thread
+_BLAS_SINGLE_ABOVE = 40
 
 
 def jacobians(
@@ -54,7 +58,13 @@ def modes(
     The dominant states of a mode are those with the largest eigenvector components,
     with coordinate and rate of the same variable merged (weights sum to 1).
     """
-    lam, V = np.linalg.eig(A)
+    if A.shape[0] > _BLAS_SINGLE_ABOVE:
+        # extra BLAS threads only spin on a loaded machine: the 10-kite KiteElastic
+        # train's eigenvalues took 31 s on two busy cores with the default threads
+        with single_blas_thread():
+            lam, V = np.linalg.eig(A)
+    else:  # too small for threads to matter (and to pay for finding the library)
+        lam, V = np.linalg.eig(A)
     order = np.lexsort((-lam.imag, -lam.real))
     lam, V = lam[order], V[:, order]
     base = [n[:-4] if n.endswith("_dot") else n for n in state_names]
