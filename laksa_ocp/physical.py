@@ -85,7 +85,9 @@ def physical_warnings(
     bad = []
     # one check over everything first (a sum is finite when every term is, and
     # overflows only where values near 1e308 are summed): per-output checks only then
-    if arrays and not np.isfinite(sum(float(np.add.reduce(a, axis=None)) for a in arrays.values())):
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = sum(float(np.add.reduce(a, axis=None)) for a in arrays.values())
+    if arrays and not np.isfinite(total):
         bad = [k for k, a in arrays.items() if not np.all(np.isfinite(a))]
     if state is not None and not np.all(np.isfinite(state)):
         bad.insert(0, "state")

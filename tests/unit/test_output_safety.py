@@ -183,6 +183,16 @@ def test_physical_warnings():
     assert "non-finite values in state" in w
 
 
+def test_physical_warnings_name_every_non_finite_output():
+    series = {"a": np.ones(4), "b": np.array([1.0, math.inf, 2.0]), "c": np.array([[1.0, math.nan]])}
+    (w,) = physical_warnings(series)
+    assert w == "non-finite values in b, c"
+    # opposite infinities (a NaN sum) and an overflowing sum of finite values
+    (w,) = physical_warnings({"a": math.inf, "b": -math.inf})
+    assert w == "non-finite values in a, b"
+    assert physical_warnings({"a": np.full(3, 1e308), "b": 1e308}) == []
+
+
 def test_axial_forces_of_a_rod_tether_have_the_sign_of_the_load():
     # two rods straight up from the anchor; pulled up at every joint: tension
     nodes = np.array([0, 0, 0, 0, 0, 1, 0, 0, 2], float)
