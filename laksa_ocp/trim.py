@@ -16,6 +16,7 @@ generalised momenta, equations ``dp_gamma/dt = dp_theta/dt = 0``).
 
 from __future__ import annotations
 
+import threading
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -163,12 +164,13 @@ def subset_residual_functions(
 
 
 #: zero-copy calls of the residual/Jacobian pairs solved last (building them costs
-#: about as much as a Newton step); keyed by identity, the functions kept alive
-_CALLS: dict[tuple[int, int], tuple[ca.Function, ca.Function, BufferedCall, BufferedCall]] = {}
+#: about as much as a Newton step); keyed by identity (the functions kept alive) and
+#: by thread (a call's buffers are not shared between threads)
+_CALLS: dict[tuple[int, int, int], tuple[ca.Function, ca.Function, BufferedCall, BufferedCall]] = {}
 
 
 def _buffered_pair(residual: ca.Function, jacobian: ca.Function) -> tuple[BufferedCall, BufferedCall]:
-    key = (id(residual), id(jacobian))
+    key = (id(residual), id(jacobian), threading.get_ident())
     hit = _CALLS.get(key)
     if hit is None or hit[0] is not residual or hit[1] is not jacobian:
         if len(_CALLS) >= 16:
