@@ -9,6 +9,14 @@ OCP is solved (or read with ``--folder``) and flown for ``--periods`` periods:
   times its optimal peak for each ``F`` of ``--limits``: NMPC (the limits are
   constraints) and TV-LQR whose decisions are clipped to them.
 
+With ``--replan`` the disturbance is first measured along the orbit (the shear factor
+of the wind at the vehicle, the gust against the cycle) and the orbit re-planned in the
+plant's measured wind profile (the shear, no gust; the lift-slope error unknown to the
+controller, :mod:`laksa_ocp.ocp.mpc_replan`); its peak decisions are printed in units of
+the nominal peaks, and NMPC and clipped TV-LQR tracking the re-planned orbit are flown on
+the same perturbed plant with the same limits (the nominal peaks times ``F``); their
+objective is given against the re-planned optimum and against the nominal one.
+
 The table gives periods completed, RMS relative deviation from the orbit, the mean of
 the OCP's objective term against the optimum, the worst constraint violation (relative
 to the bound's scale), the per-step solve time of the NMPC (process CPU, mean and max,
@@ -18,8 +26,9 @@ units of its optimal peak. ``--solvers`` first times the QP solvers of the CasAD
 wheel on a short nominal flight; ``--no-nominal`` leaves out the nominal rows.
 
 Run: ``python bench/bench_mpc.py [--problem P] [--folder F] [--periods M]
-[--horizon N] [--ts S] [--limits 1.5,10] [--solvers] [--no-nominal]``. Times are CPU seconds of this
-process; on a shared machine wall times are longer.
+[--horizon N] [--ts S] [--limits 1.5,10] [--solvers] [--no-nominal] [--replan]
+[--reference-height H] [--refine R]``. Times are CPU seconds of this process; on a
+shared machine wall times are longer.
 """
 
 from __future__ import annotations
@@ -34,6 +43,7 @@ from laksa_ocp.ocp import load_solution
 from laksa_ocp.ocp.flight import FlightOptions, tracking_run
 from laksa_ocp.ocp.mpc import QP_SOLVERS, MpcOptions, TrackingMpc
 from laksa_ocp.ocp.mpc_flight import flight_violations, mpc_run
+from laksa_ocp.ocp.mpc_replan import GUST, peak_ratios, replan_in_shear, wind_along_orbit
 from laksa_ocp.ocp.optimal_law import OptimalControlLaw
 from laksa_ocp.ocp.reference import OptimalOrbit
 from laksa_ocp.ocp.tvlqr import LqrOptions, periodic_lqr
@@ -44,12 +54,13 @@ PLANT = FlightOptions(rtol=1e-7, atol=1e-9)
 
 
 def peak_limits(orbit: OptimalOrbit, factor: float) -> tuple[np.ndarray, np.ndarray]:
+    """``factor`` times the peak of every decision on ``orbit`` (the nominal one)."""
     peak = np.max(np.abs(orbit.nodes.V), axis=0)
     return -factor * peak, factor * peak
 
 
 def peak_used(orbit, traj) -> str:
-    """Largest applied decision along the flight, in units of its optimal peak."""
+    """Largest applied decision along the flight, in units of its peak on ``orbit``."""
     ratios = []
     for j in orbit.free_decisions:
         name = orbit.chains.decision_names[j]
@@ -96,47 +107,64 @@ def relative(obj: float, ocp: float) -> str:
     return f"{100 * (obj / ocp - 1):+.1f} %" if np.isfinite(obj) and np.isfinite(ocp) else "-"
 
 
-def mpc_row(orbit, options, bounds, factor, periods, plant_kw) -> str:
-    limits = None if factor is None else peak_limits(orbit, factor)
+def mpc_row(orbit, options, bounds, factor, periods, plant_kw, nominal=None, label="NMPC") -> str:
+    """One NMPC flight; ``nominal``: the orbit whose peaks set the limits (default
+    ``orbit``), against whose optimum the objective is also given."""
+    ref = nominal or orbit
+    limits = None if factor is None else peak_limits(ref, factor)
     ctrl = TrackingMpc(orbit, options, bounds, limits)
     rep = mpc_run(ctrl, periods, options=PLANT, **plant_kw)
     c = rep.solve_cpu_s
     ts = rep.sample_time
     solve = f"{1e3 * c.mean():.1f}/{1e3 * c.max():.1f} ({100 * c.mean() / ts:.1f}/{100 * c.max() / ts:.1f})"
-    return row(
-        "NMPC",
-        "perturbed" if plant_kw else "nominal",
-        "-" if factor is None else f"{factor:g}x",
-        f"{rep.periods:.2f}",
-        f"{rep.rms_error:.3f}",
-        relative(rep.mean_objective, rep.ocp_objective),
-        worst(rep.violations),
-        solve,
-        str(len(rep.failed_steps)),
-        f"{rep.real_time_factor_cpu:.1f}",
-        peak_used(orbit, rep.trajectory),
-    ).rstrip() + ("" if rep.trajectory.completed else f"   ({rep.trajectory.status})")
+    return (
+        row(
+            label,
+            "perturbed" if plant_kw else "nominal",
+            "-" if factor is None else f"{factor:g}x",
+            f"{rep.periods:.2f}",
+            f"{rep.rms_error:.3f}",
+            relative(rep.mean_objective, rep.ocp_objective),
+            worst(rep.violations),
+            solve,
+            str(len(rep.failed_steps)),
+            f"{rep.real_time_factor_cpu:.1f}",
+            peak_used(ref, rep.trajectory),
+        ).rstrip()
+        + versus(rep.mean_objective, orbit, ref)
+        + ("" if rep.trajectory.completed else f"   ({rep.trajectory.status})")
+    )
 
 
-def lqr_row(orbit, gains, bounds, factor, periods, plant_kw) -> str:
-    law = OptimalControlLaw(orbit, gains, None if factor is None else peak_limits(orbit, factor))
+def lqr_row(orbit, gains, bounds, factor, periods, plant_kw, nominal=None, label="TV-LQR") -> str:
+    ref = nominal or orbit
+    law = OptimalControlLaw(orbit, gains, None if factor is None else peak_limits(ref, factor))
     c0 = time.process_time()
     rep = tracking_run(law, periods=periods, options=PLANT, **plant_kw)
     cpu = time.process_time() - c0
     tr = rep.flight.trajectory
-    return row(
-        "TV-LQR",
-        "perturbed" if plant_kw else "nominal",
-        "-" if factor is None else f"{factor:g}x clip",
-        f"{rep.periods:.2f}",
-        f"{rep.rms_error:.3f}",
-        relative(rep.mean_objective, rep.ocp_objective),
-        worst(flight_violations(orbit, tr, bounds)),
-        "-",
-        "-",
-        f"{(tr.t[-1] - tr.t[0]) / cpu:.1f}",
-        peak_used(orbit, tr),
-    ).rstrip() + ("" if tr.completed else f"   ({tr.status})")
+    return (
+        row(
+            label,
+            "perturbed" if plant_kw else "nominal",
+            "-" if factor is None else f"{factor:g}x clip",
+            f"{rep.periods:.2f}",
+            f"{rep.rms_error:.3f}",
+            relative(rep.mean_objective, rep.ocp_objective),
+            worst(flight_violations(orbit, tr, bounds)),
+            "-",
+            "-",
+            f"{(tr.t[-1] - tr.t[0]) / cpu:.1f}",
+            peak_used(ref, tr),
+        ).rstrip()
+        + versus(rep.mean_objective, orbit, ref)
+        + ("" if tr.completed else f"   ({tr.status})")
+    )
+
+
+def versus(obj: float, orbit, nominal) -> str:
+    """The objective against the nominal optimum when ``orbit`` is another (re-planned) one."""
+    return "" if orbit is nominal else f"   ({relative(obj, nominal.objective)} vs nominal OCP)"
 
 
 def time_solvers(orbit, options, bounds, periods: float) -> None:
@@ -161,20 +189,25 @@ def main() -> None:
     ap.add_argument("--problem", default="kite_surf/optimal_steering")
     ap.add_argument("--folder", default=None, help="solution folder (default: solve now)")
     ap.add_argument("--intervals", type=int, default=None)
+    ap.add_argument("--refine", type=int, default=None, help="mesh refinement passes (default the problem's)")
     ap.add_argument("--periods", type=float, default=10)
     ap.add_argument("--horizon", type=int, default=10)
     ap.add_argument("--ts", type=float, default=None, help="sample time [s] (default: period / 64)")
     ap.add_argument("--limits", default="1.5,10", help="decision limits, times the optimal peak")
     ap.add_argument("--solvers", action="store_true", help="also time the QP solvers")
     ap.add_argument("--no-nominal", action="store_true", help="only the perturbed rows")
+    ap.add_argument("--replan", action="store_true", help="also track the orbit re-planned in the shear")
+    ap.add_argument("--reference-height", type=float, default=None, help="plant's shear reference height [m]")
     args = ap.parse_args()
     prob = lk.load_problem(args.problem)
     t0 = time.process_time()
     if args.folder:
+        if args.replan:
+            ap.error("--replan needs the solution solved here (no --folder)")
         orbit = OptimalOrbit.from_saved(load_solution(args.folder), prob)
         print(f"solution read from {args.folder}")
     else:
-        sol = prob.solve(intervals=args.intervals)
+        sol = prob.solve(intervals=args.intervals, refine=args.refine)
         print(f"OCP solve {time.process_time() - t0:.1f} s CPU: {sol.status}, objective {sol.objective:.6g}")
         orbit = OptimalOrbit.from_solution(sol)
     T = orbit.period * orbit.time_scale
@@ -192,14 +225,46 @@ def main() -> None:
         time_solvers(orbit, options, bounds, min(args.periods, 0.5))
     gains = periodic_lqr(orbit, LqrOptions())
     factors = [float(f) for f in args.limits.split(",") if f]
-    print(f"\n{args.periods:g} periods; perturbed plant: {DISTURBANCE}\n")
+    disturbance = dict(DISTURBANCE)
+    if args.reference_height is not None:
+        disturbance["parameters"] = {"environment.reference_height": args.reference_height}
+    wind = wind_along_orbit(orbit, disturbance.get("parameters"))
+    print(f"\nshear_gust along the nominal orbit: {wind.summary()}")
+    replanned = None
+    if args.replan:
+        rp = replan_in_shear(prob, sol, parameters=disturbance.get("parameters"))
+        steps = ", ".join(f"{a:.3g}: {s}" for a, s in rp.steps)
+        print(f"re-planned in the shear ({rp.cpu_s:.1f} s CPU; exponent steps {steps})")
+        if rp.success:
+            replanned = OptimalOrbit.from_solution(rp.solution)
+            ratios = ", ".join(f"{k} {v:.2f}x" for k, v in peak_ratios(replanned, orbit).items())
+            T_rp = replanned.period * replanned.time_scale
+            print(
+                f"  objective {rp.solution.objective:.6g} "
+                f"({relative(rp.solution.objective, orbit.objective)} vs nominal), period {T_rp:.3f} s; "
+                f"peak decisions in units of the nominal peaks: {ratios}"
+            )
+    print(f"\n{args.periods:g} periods; perturbed plant: {disturbance}\n")
     print(header())
     if not args.no_nominal:
         print(mpc_row(orbit, options, bounds, None, args.periods, {}), flush=True)
         print(lqr_row(orbit, gains, bounds, None, args.periods, {}), flush=True)
     for f in factors:
-        print(mpc_row(orbit, options, bounds, f, args.periods, DISTURBANCE), flush=True)
-        print(lqr_row(orbit, gains, bounds, f, args.periods, DISTURBANCE), flush=True)
+        print(mpc_row(orbit, options, bounds, f, args.periods, disturbance), flush=True)
+        print(lqr_row(orbit, gains, bounds, f, args.periods, disturbance), flush=True)
+    if replanned is not None:
+        # the re-planned model flies the shear wind with no gust: the plant's gust restored
+        names = list(prob.parameters)
+        plant = {
+            **disturbance,
+            "wind": None,
+            "parameters": {**disturbance.get("parameters", {}), GUST: float(prob.p[names.index(GUST)])},
+        }
+        opts = MpcOptions(horizon=args.horizon, sample_time=ts)
+        gains_r = periodic_lqr(replanned, LqrOptions())
+        for f in factors:
+            print(mpc_row(replanned, opts, bounds, f, args.periods, plant, orbit, "NMPC rp"), flush=True)
+            print(lqr_row(replanned, gains_r, bounds, f, args.periods, plant, orbit, "LQR rp"), flush=True)
 
 
 if __name__ == "__main__":
