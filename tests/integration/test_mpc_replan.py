@@ -119,7 +119,8 @@ def test_replanned_nmpc_holds_the_shear_and_the_lift_error(nominal, replanned):
     strict=True,
     reason="measured: with LAKSA's 10 % gust (period 10.5 s, 1.87 per cycle) on top, the "
     "re-planned orbit's NMPC at 1.5x the nominal peaks ends in an integrator failure after "
-    "0.69 periods (QP failures from 0.45 periods on); it completes with 10x limits",
+    "0.69 periods (QP failures from 0.45 periods on); two periods complete with 5x limits "
+    "(RMS deviation 0.25), not held at 3x (RMS 33, 47 failed QPs)",
 )
 def test_replanned_nmpc_holds_the_gust(nominal, replanned):
     prob, _, orbit = nominal
