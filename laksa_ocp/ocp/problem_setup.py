@@ -203,7 +203,8 @@ def solve_problem(
     perturbation, seed
         Solve once from the cold start perturbed by this relative amount with this seed
         (:func:`~laksa_ocp.ocp.multistart.perturbed_sampler`), instead of the
-        ``[ocp.multistart]`` starts.
+        ``[ocp.multistart]`` starts (the horizon guess scaled by the first of its
+        ``horizon_factors``).
     parametric
         Build the NLP with the model parameters as NLP parameters (the solution's
         ``transcription`` then re-solves at other parameters without a rebuild, see
@@ -227,7 +228,10 @@ def solve_problem(
         setup = replace(setup, spec=spec)
     ms = setup.multistart
     if seed is not None or ms.total == 1:
-        sol = _solve_from_start(problem, setup, perturbation, seed, parametric)
+        # one start: the first horizon factor's (a problem may declare its start's factor
+        # alone, ``horizon_factors = [f]``; a perturbed solve perturbs that start)
+        first = replace(setup, horizon_guess_tau=setup.horizon_guess_tau * ms.horizon_factors[0])
+        sol = _solve_from_start(problem, first, perturbation, seed, parametric)
     else:
         plan = ms.plan()
         sols = [

@@ -95,3 +95,25 @@ def test_spread_over_the_converged_starts():
     assert out["relative_spread"] == pytest.approx(0.01)
     assert (out["period_min_s"], out["period_max_s"]) == (30.0, 31.0)
     assert np.isnan(spread(recs[2:])["relative_spread"])
+
+
+def test_one_start_is_scaled_by_its_horizon_factor(tmp_path, monkeypatch):
+    """A single declared start (``horizon_factors = [f]``) and a perturbed solve both use
+    the horizon guess scaled by the first factor (no solve: the start's setup is caught)."""
+    from laksa_ocp.ocp import problem_setup
+
+    seen = []
+
+    def caught(problem, setup, perturbation, seed, parametric=False):
+        seen.append((setup.horizon_guess_tau, seed))
+        return SimpleNamespace(success=False, stats={}, problem="")
+
+    monkeypatch.setattr(problem_setup, "_solve_from_start", caught)
+    prob = _read(tmp_path, "[ocp.multistart]\nhorizon_factors = [1.6]\n")
+    base = lk.load_problem("kite_surf/optimal_steering")  # any problem of one plain start
+    problem_setup.solve_problem(prob, refine=0)
+    problem_setup.solve_problem(prob, refine=0, perturbation=1e-12, seed=3)
+    problem_setup.solve_problem(base, refine=0)
+    tau = prob.ocp.horizon_guess_tau
+    assert seen[:2] == [(pytest.approx(1.6 * tau, rel=1e-15), None), (pytest.approx(1.6 * tau, rel=1e-15), 3)]
+    assert seen[2] == (base.ocp.horizon_guess_tau, None)  # factor 1: unchanged
