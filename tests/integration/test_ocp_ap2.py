@@ -1,11 +1,11 @@
 """The Ampyx AP2 pumping-cycle benchmark (``kite_flex/ap2_pumping``) from its cold start.
 
-The declared solve (two cold starts, each the homotopy on 20 intervals of degree 4 then
-the 40 intervals warm-started; the better one's state grid refined with the 40
-decisions held: several minutes of CPU) runs under ``pytest -m slow``. The problem has
-many local optima and which one a single start reaches depends on round-off (a 1e-12
-perturbation of the start moved it from 4674 to 4501 W on one machine), so the
-regression band is the measured spread of the optima (the problem file's header). The
+The declared solve (one cold start, the homotopy on 20 intervals of degree 4 then the
+40 intervals warm-started; the state grid refined with the 40 decisions held: minutes
+of CPU) runs under ``pytest -m slow``. The problem has many local optima and which one
+a start reaches depends on round-off (1e-12 perturbations of the start ended at
+4685-4826 W on one machine), so the regression band is the measured spread of the
+optima (the problem file's header). The
 default run checks the pieces it is built from (the circular cold start, the
 tether-frame attitude: ``test_kite_flex_attitude.py``) and that the problem file reads
 into the benchmark's OCP.
@@ -34,7 +34,7 @@ def test_ap2_problem_declares_the_benchmark():
     c = spec.collocation
     assert (c.intervals, c.degree, c.scheme) == (40, 4, "radau")
     assert spec.homotopy.coarse_intervals == 20
-    assert prob.ocp.multistart.plan() == [(1.0, None), (1.5, None)]
+    assert prob.ocp.multistart.plan() == [(1.6, None)]  # one start, the circle sampled over 34.69 s
     bounds = {(b.name, b.component): (b.lower, b.upper) for b in spec.bounds}
     assert bounds[("tension_ground", None)] == (50.0, 1800.0)
     assert bounds[("airspeed", None)] == (10.0, 32.0)
@@ -51,11 +51,11 @@ def test_ap2_problem_declares_the_benchmark():
 
 
 @pytest.mark.slow
-def test_ap2_pumping_from_its_cold_starts_through_the_coarse_grid():
-    """The declared solve: both cold starts (the circle flown in 21.68 s and in 32.52 s)
-    are solved, the better one kept; its 40 x 4 power is within 5 % of awebox's
+def test_ap2_pumping_from_its_cold_start_through_the_coarse_grid():
+    """The declared solve from its one cold start (the circle sampled over 1.6 x 21.68 s):
+    its 40 x 4 power is within 5 % of awebox's
     4794.29 W on the same grid or above it (the benchmark's criterion; the measured
-    single-start optima lie in 4653-5146 W) and within the file's band. Then the state
+    optima lie in 4653-5146 W) and within the file's band. Then the state
     grid is refined with the 40 piecewise-constant decisions held: every interval
     re-integrates within 1e-4, every declared bound holds and the period closes with
     one turn of the heading."""
@@ -63,13 +63,8 @@ def test_ap2_pumping_from_its_cold_starts_through_the_coarse_grid():
     sol = prob.solve()
     assert sol.success, sol.summary()
     expected = prob.ocp.expected
-    ms = sol.stats["multistart"]
-    assert [st["horizon_factor"] for st in ms["starts"]] == [1.0, 1.5]
-    kept = ms["starts"][ms["kept"]]
-    assert kept["success"] and kept["cost"] == min(st["cost"] for st in ms["starts"] if st["success"])
     declared, *passes = sol.stats["refinement"]["passes"]
     assert declared["intervals"] == 40 and declared["status"] == "Solve_Succeeded"
-    assert declared["objective"] == pytest.approx(kept["objective"], rel=1e-12)
     assert declared["objective"] >= 0.95 * 4794.29
     assert declared["objective"] == pytest.approx(expected["objective"], rel=expected["rel_tol"])
     # the refined solution: the benchmark's 40 decisions, the dynamics resolved
