@@ -36,8 +36,9 @@ def problem_keys():
 
 
 #: tables whose keys are free (text, reference numbers) or documented elsewhere
-#: (parameter overrides: the model's parameter schema; build options: the model page)
-FREE = ("about", "expected", "ocp.expected", "model.set", "model.options")
+#: (parameter overrides: the model's parameter schema; build options: the model page;
+#: ``[ocp.solver.ipopt]``: IPOPT's own options by IPOPT's names, the table documented)
+FREE = ("about", "expected", "ocp.expected", "model.set", "model.options", "ocp.solver.ipopt.")
 
 
 def _file_keys(data, prefix=""):
