@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import checks
+from . import checks, interrupts
 from .cli_branch import add_branch_parser
 from .cli_common import (
     EXIT_FAILED,
@@ -380,7 +380,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code (see ``EPILOG``)."""
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        with interrupts.recorded():  # a Ctrl-C inside CVODES is told from a failure
+            return args.func(args)
     except KeyboardInterrupt:
         print("interrupted: nothing was written", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from .exceptions import ProblemError, SimulationError
+from .interrupts import failure_text
 from .options import option
 from .results import Trajectory
 from .simulate import SimulationOptions, simulate, trajectory_from_states
@@ -167,8 +168,7 @@ class FlowMap:
         try:
             return f(x0, np.asarray(p, float), b[:-1], np.diff(b))
         except RuntimeError as exc:
-            text = str(exc).strip()
-            last = text.splitlines()[-1] if text else "unknown error"
+            last = failure_text(exc)
             raise SimulationError(f"cvodes failed over one period from tau = {tau0:g}: {last}") from None
 
     def __call__(self, x0: np.ndarray, p: np.ndarray, period: float, tau0: float = 0.0) -> np.ndarray:

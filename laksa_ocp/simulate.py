@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from .checks import ArgumentError
+from .interrupts import raise_if_interrupted
 from .native import BufferedCall
 from .physical import physical_warnings
 from .quantities import quantity
@@ -211,8 +212,7 @@ def simulate(
         try:
             xs = F(x0=X[-1][-1], p=np.concatenate([[tau[k], 1.0], p]))["xf"].reshape(len(rel), -1)
         except RuntimeError as exc:
-            if "KeyboardInterrupt" in str(exc):  # Ctrl-C inside the integrator: not a failure
-                raise KeyboardInterrupt from None
+            raise_if_interrupted(exc)  # Ctrl-C inside the integrator: not a failure
             if not step_by_step and end > k + 1:
                 step_by_step = True
                 continue

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..interrupts import raise_if_interrupted
 from ..model import Model
 from ..quantities import quantity
 
@@ -85,7 +86,8 @@ class Replay:
         par = np.concatenate([Uk.T.ravel(), sk, [time[0], time[-1] - time[0]], p])
         try:
             out = np.asarray(self.integrator(x0=y0, p=par)["xf"])
-        except RuntimeError:
+        except RuntimeError as exc:
+            raise_if_interrupted(exc)
             return None
         return out if np.all(np.isfinite(out)) else None
 

@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import SimulationError
+from ..interrupts import failure_text
 from ..model import Model
 from ..native import BufferedCall, compilation_enabled
 from ..periodic import Floquet, floquet_from_monodromy
@@ -221,10 +222,7 @@ class Flyer:
             try:
                 xf, Mk = J(x, self.segment_parameters(a, c, p))
             except RuntimeError as exc:
-                text = str(exc).strip().splitlines()
-                raise SimulationError(
-                    f"cvodes failed after tau = {a:g}: {text[-1] if text else ''}"
-                ) from None
+                raise SimulationError(f"cvodes failed after tau = {a:g}: {failure_text(exc)}") from None
             x = np.asarray(xf).ravel()
             M = np.asarray(Mk) @ M
         return x, M
@@ -247,11 +245,8 @@ class Flyer:
                 xf = self._F(x0=x, p=np.concatenate([[a, c - a], kp]))["xf"]
                 xs = xf.reshape(o.samples, -1)
             except RuntimeError as exc:
-                text = str(exc).strip().splitlines()
-                status, message = (
-                    "integrator_failure",
-                    f"cvodes failed after tau = {a:g}: {text[-1] if text else ''}",
-                )
+                message = f"cvodes failed after tau = {a:g}: {failure_text(exc)}"
+                status = "integrator_failure"
                 break
             if not np.all(np.isfinite(xs)):
                 status, message = "non_finite", f"state became non-finite after tau = {a:g}"

@@ -35,6 +35,7 @@ import casadi as ca
 import numpy as np
 
 from ..checks import ArgumentError
+from ..interrupts import failure_text
 from ..model import Model
 from ..output import check_output_file, json_text, replacing
 from ..parameters import ParameterSpec
@@ -334,11 +335,8 @@ class FlightKernel:
             try:
                 xs = np.asarray(self.integrator(x0=x, p=np.concatenate([[a, c - a], kp]))["xf"]).T
             except RuntimeError as exc:
-                text = str(exc).strip().splitlines()
-                crashed, reason = (
-                    True,
-                    f"integrator failure after t = {(a - d) * T:.4g} s: {text[-1] if text else ''}",
-                )
+                reason = f"integrator failure after t = {(a - d) * T:.4g} s: {failure_text(exc)}"
+                crashed = True
                 break
             if not np.all(np.isfinite(xs)):
                 crashed, reason = True, f"state became non-finite after t = {(a - d) * T:.4g} s"

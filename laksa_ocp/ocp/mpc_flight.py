@@ -19,6 +19,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..interrupts import failure_text
 from ..laws.base import ControlLaw, LawContext, LawExpressions
 from ..model import Model
 from ..results import Trajectory
@@ -309,11 +310,7 @@ def mpc_run(
         try:
             xs = np.asarray(F(x0=x, p=np.concatenate([[tau], p]))["xf"]).T
         except RuntimeError as exc:
-            text = str(exc).strip().splitlines()
-            status, message = (
-                "integrator_failure",
-                f"cvodes failed after tau = {tau:g}: {text[-1] if text else ''}",
-            )
+            status, message = "integrator_failure", f"cvodes failed after tau = {tau:g}: {failure_text(exc)}"
             break
         if not np.all(np.isfinite(xs)):
             status, message = "non_finite", f"state became non-finite after tau = {tau:g}"

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from ..interrupts import raise_if_interrupted
 from .collocation import Guess, Transcription
 from .solve import OcpSolution, resimulate, solve
 from .spec import Refinement
@@ -358,7 +359,8 @@ def _whole_horizon_error(sol: OcpSolution) -> float:
     """``sol``'s mismatch flying its whole horizon open loop (``inf`` if CVODES fails)."""
     try:
         return resimulate(sol.transcription, sol.nodes)[0]
-    except RuntimeError:
+    except RuntimeError as exc:
+        raise_if_interrupted(exc)
         return float("inf")
 
 

@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import ResultFileError
+from ..interrupts import raise_if_interrupted
 from ..output import StagedFolder, json_text
 from ..physical import physical_warnings
 from ..results import Trajectory
@@ -575,8 +576,7 @@ def solve(
             if resimulation != "intervals":
                 err, _ = resimulate(tr, nodes)
         except RuntimeError as exc:
-            if "KeyboardInterrupt" in str(exc):  # Ctrl-C inside CVODES: not a failure
-                raise KeyboardInterrupt from None
+            raise_if_interrupted(exc)  # Ctrl-C inside CVODES: not a failure
             err = local = float("inf")
     info = {
         **tr.size,
