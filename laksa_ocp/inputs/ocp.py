@@ -9,6 +9,7 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
     dynamics = "explicit"       # collocate the ODE instead of E(y) ydot = f (default "implicit")
     scale_residuals = true      # balance the implicit residual rows by their inertia
     windings = { psi = -1 }     # angles that turn over the horizon: x(T) = x(0) + 2 pi n
+    half_period_mirror = ["varphi", "eta"]  # x(T/2) = x(0) with these states' sign flipped
     free_controls = ["power_ratio", "bar_angle"]
     fixed_controls = { power_ratio = 0.5 }          # SI values of controls not optimised
     horizon = { guess = { value = 12.566, unit = "tau" }, lower = ..., upper = ... }
@@ -192,6 +193,23 @@ def _windings(r: Reader, model: Model) -> dict[str, int]:
     return windings
 
 
+def _half_period_mirror(r: Reader, model: Model, chains: ControlChains) -> tuple[str, ...]:
+    names = r.get("half_period_mirror", list, [])
+    known = list(model.state_names) + list(chains.state_names)
+    for k, name in enumerate(names):
+        if name not in known:
+            raise ProblemError(
+                f"unknown state '{name}'; states: {', '.join(known)}",
+                file=r.file,
+                key=r.key(f"half_period_mirror[{k}]"),
+            )
+    if names and not r.data.get("periodic", True):
+        raise ProblemError(
+            "a half-period mirror needs a periodic problem", file=r.file, key=r.key("half_period_mirror")
+        )
+    return tuple(names)
+
+
 def _objective(r: Reader, model: Model) -> tuple[Term, ...]:
     """The ``[[ocp.objective]]`` terms; each term's options checked against its schema."""
     terms = []
@@ -329,6 +347,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
         homotopy=homotopy,
         refinement=read_block(Refinement, r.sub("refinement", {})),
         windings=_windings(r, model),
+        half_period_mirror=_half_period_mirror(r, model, chains),
         **scalars,
     )
     multistart = read_block(Multistart, r.sub("multistart", {}))

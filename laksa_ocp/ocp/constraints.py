@@ -50,6 +50,10 @@ def assemble(
     x0 = Xs[0][:, 0]
     if spec.periodic:
         c.add("periodicity", XN - x0, tr.winding_offsets, tr.winding_offsets)
+    if spec.half_period_mirror:
+        k = half_period_node(tr)
+        sign = np.array([-1.0 if n in spec.half_period_mirror else 1.0 for n in tr.state_names])
+        c.add("half_period_mirror", Xs[k][:, 0] - sign * x0, 0.0, 0.0)
     if spec.phase_fix:
         name, val = spec.phase_fix
         i = tr.state_names.index(name)
@@ -80,6 +84,18 @@ def assemble(
     return c
 
 
+def half_period_node(tr: CollocationNlp) -> int:
+    """Index of the interval boundary at exactly half the horizon (an error if none)."""
+    k = tr.boundary_index(0.5)
+    edges = np.concatenate([[0.0], np.cumsum(tr.fractions)])
+    if not 0 < k < tr.N or abs(edges[k] - 0.5) > 1e-9:
+        raise ValueError(
+            f"half_period_mirror needs an interval boundary at half the horizon; the grid of "
+            f"{tr.N} intervals has none (use an even number of equal intervals)"
+        )
+    return k
+
+
 def violations(tr: CollocationNlp, g: np.ndarray, top: int = 5) -> list[tuple[str, float]]:
     """The worst-violated constraints by name."""
     g = np.asarray(g, float).ravel()
@@ -104,8 +120,8 @@ def constraint_name(tr: CollocationNlp, i: int) -> str:
             if b.name == "continuity":
                 k, s = divmod(r, tr.nx)
                 return f"continuity[interval {k}, state {tr.state_names[s]}]"
-            if b.name == "periodicity":
-                return f"periodicity[{tr.state_names[r]}]"
+            if b.name in ("periodicity", "half_period_mirror"):
+                return f"{b.name}[{tr.state_names[r]}]"
             if b.name == "output_bounds":
                 per = tr.n_bounded * tr.d
                 k, r2 = divmod(r, per)

@@ -330,6 +330,13 @@ class OcpSpec:
     windings
         Whole turns of angle states over the horizon (``{"psi": 1}``): periodicity then
         reads ``x(T) = x(0) + 2 pi n`` for those states (a loop turns the heading once).
+    half_period_mirror
+        States whose sign flips after half a period (``()``: no such constraint). When
+        given, ``x(T/2) = S x(0)`` with ``S = -1`` on these states and ``+1`` on every
+        other: the second half of the orbit is the mirror image of the first (a
+        figure-eight symmetric about the wind's vertical plane: azimuth, lateral angles,
+        their rates and the steering control change sign, the rest repeats). The node
+        at ``T/2`` must be an interval boundary (an even number of intervals).
     scale_residuals
         Divide each implicit collocation residual row by its largest mass-matrix entry
         at the model's default state (constant factors: the solution is unchanged,
@@ -359,6 +366,7 @@ class OcpSpec:
     extra_derivatives: int = option(0, minimum=0)
     dynamics: str = option("implicit", choices=DYNAMICS_FORMS)
     windings: Mapping[str, int] = option(read=False, default_factory=dict)
+    half_period_mirror: tuple[str, ...] = option((), read=False)
     scale_residuals: bool = False
 
     def __post_init__(self) -> None:
