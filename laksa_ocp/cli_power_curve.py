@@ -104,8 +104,17 @@ def cmd_power_curve(args: argparse.Namespace) -> int:
             f"  {pt.wind:6.2f} {pt.mean_power:11.5g} {pt.period:10.4g} {pt.max_tension:10.5g} "
             f"{pt.iterations:5d} {pt.cpu_s:8.2f}  {pt.status}"
         )
+    bound = "no tension bound" if curve.tension_limit is None else f"tension bound {curve.tension_limit:g} N"
+    print(
+        f"  cut-in (lowest wind with positive power): {_wind_or_none(curve.cut_in)}; "
+        f"rated ({bound} active): {_wind_or_none(curve.rated)}"
+    )
     good = len(curve.converged) == len(curve.points)
     with StagedFolder(out) as staged:
         files = curve.write(staged.path, plots=not args.no_plots, final=out)
         plots = [f.name for f in files if f.suffix == ".png"]
         return finish(staged, good, "Power curve (power_curve.csv, power_curve.json, points/)", plots)
+
+
+def _wind_or_none(wind: float | None) -> str:
+    return "not among the points" if wind is None else f"{wind:g} m/s"

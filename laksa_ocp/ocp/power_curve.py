@@ -13,6 +13,14 @@ last converged point with half the step (which then stays the largest step of th
 walk); after ``retries`` failures on the way to one requested point it is reported
 failed with its status (never dropped), and the walk goes on to the next point from the
 last converged one.
+
+Two wind speeds are read off the converged points (:func:`cut_in_wind`,
+:func:`rated_wind`), both among the computed points, so only as fine as their spacing:
+
+- **cut-in**: the lowest wind speed whose optimal cycle has a positive mean power;
+- **rated**: the lowest wind speed at which the problem's upper bound on the tether
+  tension (``[[ocp.bounds]]`` on one of :data:`TENSION_OUTPUTS`) becomes active, i.e. the
+  cycle's maximum tension reaches it within :data:`ACTIVE_BOUND_RTOL`.
 """
 
 from __future__ import annotations
@@ -64,6 +72,11 @@ UNITS = {
 #: tension outputs looked for, in this order (the ground end first)
 TENSION_OUTPUTS = ("tension_ground", "tension_tether", "tension_kite")
 
+#: a bound counts as active where the cycle's maximum comes within this fraction of it
+#: (IPOPT's interior-point iterates stop a little inside an active bound: its default
+#: bound_relax_factor and tolerances leave far less than 1e-3 of a kilonewton cap)
+ACTIVE_BOUND_RTOL = 1e-3
+
 
 @dataclass
 class CurvePoint:
@@ -107,10 +120,22 @@ class PowerCurve:
     parameter: str
     points: list[CurvePoint]
     start: CurvePoint
+    #: the problem's upper bound on its tension output (N), ``None`` if it has none
+    tension_limit: float | None = None
 
     @property
     def converged(self) -> list[CurvePoint]:
         return [pt for pt in self.points if pt.success]
+
+    @property
+    def cut_in(self) -> float | None:
+        """:func:`cut_in_wind` of this curve."""
+        return cut_in_wind(self.points)
+
+    @property
+    def rated(self) -> float | None:
+        """:func:`rated_wind` of this curve (``None`` without a tension bound)."""
+        return None if self.tension_limit is None else rated_wind(self.points, self.tension_limit)
 
     def table(self) -> list[dict[str, Any]]:
         return [pt.row() for pt in self.points]
@@ -143,6 +168,9 @@ class PowerCurve:
             "parameter": self.parameter,
             "units": UNITS,
             "start": {**self.start.row(), "tried": self.start.tried},
+            "tension_limit": self.tension_limit,
+            "cut_in_wind": self.cut_in,
+            "rated_wind": self.rated,
             "points": [{**pt.row(), "tried": pt.tried} for pt in self.points],
         }
         written[1].write_text(json_text(info))
@@ -164,6 +192,33 @@ class PowerCurve:
                 (where / "point.json").write_text(json_text(fly))
                 written.append(where)
         return written
+
+
+def cut_in_wind(points: Sequence[CurvePoint]) -> float | None:
+    """The lowest wind speed among the converged ``points`` whose mean power is
+    positive (``None``: none is). Only as fine as the points' spacing: the true cut-in
+    lies between it and the converged point below it, if any."""
+    good = sorted((pt for pt in points if pt.success and pt.mean_power > 0.0), key=lambda pt: pt.wind)
+    return good[0].wind if good else None
+
+
+def rated_wind(points: Sequence[CurvePoint], tension_limit: float) -> float | None:
+    """The lowest wind speed among the converged ``points`` whose maximum tension
+    reaches ``tension_limit`` within :data:`ACTIVE_BOUND_RTOL` (the tension bound
+    active); ``None``: the bound is active at none of them."""
+    reach = (1.0 - ACTIVE_BOUND_RTOL) * tension_limit
+    good = sorted((pt for pt in points if pt.success and pt.max_tension >= reach), key=lambda pt: pt.wind)
+    return good[0].wind if good else None
+
+
+def tension_bound(problem) -> float | None:
+    """The problem's upper bound (N) on the first of :data:`TENSION_OUTPUTS` it bounds."""
+    bounds = problem.ocp.spec.bounds if problem.ocp is not None else ()
+    for name in TENSION_OUTPUTS:
+        for b in bounds:
+            if b.name == name and math.isfinite(b.upper):
+                return float(b.upper)
+    return None
 
 
 def point_folder_name(wind: float) -> str:
@@ -348,7 +403,7 @@ def power_curve(
         failed = [
             CurvePoint(wind=w, status=f"cold start failed: {start.status}", success=False) for w in winds
         ]
-        return PowerCurve(problem.name, parameter, failed, first)
+        return PowerCurve(problem.name, parameter, failed, first, tension_bound(problem))
     below = [w for w in winds if w < anchor_wind - 1e-12][::-1]
     above = [w for w in winds if w > anchor_wind + 1e-12]
     points = [first] if any(abs(w - anchor_wind) <= 1e-12 for w in winds) else []
@@ -356,13 +411,14 @@ def power_curve(
     points += _walk(below, start, anchor_wind, base_p, index, max_step, retries)
     start.transcription.set_parameters(base_p)
     points.sort(key=lambda pt: pt.wind)
-    return PowerCurve(problem.name, parameter, points, first)
+    return PowerCurve(problem.name, parameter, points, first, tension_bound(problem))
 
 
 def plot_power_curve(curve: PowerCurve, path: str | Path) -> Path:
     """Mean power, period and maximum tension against wind speed; a failed point is a
     dotted vertical line at its wind speed (its figures, those of a failed iterate, are
-    not drawn)."""
+    not drawn). The cut-in and rated wind speeds (module docstring) are dashed lines,
+    the tension bound a horizontal line on the tension panel."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -378,8 +434,19 @@ def plot_power_curve(curve: PowerCurve, path: str | Path) -> Path:
             ax.axvline(pt.wind, color="tab:red", ls=":", lw=1)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
+    marks = [(curve.cut_in, "tab:green", "cut-in"), (curve.rated, "tab:purple", "rated")]
+    for wind, colour, name in marks:
+        if wind is None:
+            continue
+        for ax in axes:
+            ax.axvline(wind, color=colour, ls="--", lw=1)
+        axes[0].plot([], [], color=colour, ls="--", label=f"{name} {wind:g} m/s")
+    if curve.tension_limit is not None:
+        axes[2].axhline(curve.tension_limit, color="0.4", ls="-.", lw=1, label="tension bound")
+        axes[2].legend(loc="lower right")
     if bad:
         axes[0].plot([], [], color="tab:red", ls=":", label="failed")
+    if bad or any(w is not None for w, _, _ in marks):
         axes[0].legend()
     axes[-1].set_xlabel(f"{curve.parameter} [{UNITS['wind'] if curve.parameter == WIND else 'SI'}]")
     axes[0].set_title(f"{curve.problem}: {len(good)} of {len(curve.points)} points converged")

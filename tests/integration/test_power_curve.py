@@ -14,7 +14,16 @@ import laksa_ocp as lk
 from laksa_ocp.checks import ArgumentError
 from laksa_ocp.cli import main
 from laksa_ocp.ocp.collocation import Transcription, guess_from_samples
-from laksa_ocp.ocp.power_curve import WIND, power_curve, wind_values
+from laksa_ocp.ocp.power_curve import (
+    WIND,
+    CurvePoint,
+    PowerCurve,
+    cut_in_wind,
+    power_curve,
+    rated_wind,
+    tension_bound,
+    wind_values,
+)
 from laksa_ocp.ocp.problem_setup import sampled_guess, solve_problem
 from laksa_ocp.ocp.reference import OptimalOrbit, saved_orbit
 from laksa_ocp.ocp.solve import build_solver, load_solution, solve, structured_derivatives
@@ -181,3 +190,35 @@ def test_problem_power_curve_checks_its_arguments():
         prob.power_curve([8.0], retries=-1)
     with pytest.raises(KeyError, match="unknown parameter"):
         prob.power_curve([8.0], parameter="environment.no_such_thing")
+
+
+def test_cut_in_and_rated_winds_of_the_points(tmp_path):
+    """Cut-in: the lowest converged wind with positive power; rated: the lowest converged
+    wind whose maximum tension reaches the bound (to ACTIVE_BOUND_RTOL). Failed points
+    never count; a curve without a tension bound has no rated wind."""
+
+    def pt(wind, power, tension, success=True):
+        return CurvePoint(wind, "ok" if success else "failed", success, mean_power=power, max_tension=tension)
+
+    points = [
+        pt(4.0, -20.0, 400.0),
+        pt(5.0, 50.0, 900.0, success=False),  # failed: its iterate's figures do not count
+        pt(6.0, 80.0, 1500.0),
+        pt(8.0, 900.0, 2999.0),  # within 1e-3 of 3 kN: active
+        pt(10.0, 1500.0, 3000.0),
+    ]
+    assert cut_in_wind(points) == 6.0
+    assert rated_wind(points, 3000.0) == 8.0
+    assert rated_wind(points, 3100.0) is None  # never reached: no rated wind among them
+    assert cut_in_wind(points[:1]) is None
+    curve = PowerCurve("toy", WIND, points, points[0], tension_limit=3000.0)
+    assert (curve.cut_in, curve.rated) == (6.0, 8.0)
+    assert PowerCurve("toy", WIND, points, points[0]).rated is None
+    files = curve.write(tmp_path, solutions=False)
+    info = json.loads((tmp_path / "power_curve.json").read_text())
+    assert (info["cut_in_wind"], info["rated_wind"], info["tension_limit"]) == (6.0, 8.0, 3000.0)
+    assert tmp_path / "power_curve.png" in files
+
+
+def test_tension_bound_of_a_problem():
+    assert tension_bound(lk.load_problem("kite_flex/crosswind_pumping")) == pytest.approx(3000.0)

@@ -63,7 +63,8 @@ def test_mirror_forces_the_swing_and_the_optimum_is_symmetric():
 def test_mirror_needs_a_boundary_at_half_the_horizon():
     with pytest.raises(ValueError, match="half the horizon"):
         Transcription(SPRING, np.zeros(0), spec(N=9, half_period_mirror=("x",)))
-    uneven = replace(spec(N=4, half_period_mirror=("x",)), collocation=Collocation(4, 3, grid=(0.3, 0.3, 0.2, 0.2)))
+    grid = Collocation(4, 3, grid=(0.3, 0.3, 0.2, 0.2))
+    uneven = replace(spec(N=4, half_period_mirror=("x",)), collocation=grid)
     with pytest.raises(ValueError, match="half the horizon"):
         Transcription(SPRING, np.zeros(0), uneven)
 
@@ -71,7 +72,8 @@ def test_mirror_needs_a_boundary_at_half_the_horizon():
 def test_mirror_names_are_checked(tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text('extends = "kite_surf/figure_eight"\n[ocp]\nhalf_period_mirror = ["varphi", "azimuth"]\n')
-    with pytest.raises(ProblemError, match=r"bad\.toml.*ocp\.half_period_mirror\[1\].*unknown state 'azimuth'"):
+    where = r"bad\.toml.*ocp\.half_period_mirror\[1\].*unknown state 'azimuth'"
+    with pytest.raises(ProblemError, match=where):
         lk.load_problem(f)
     f.write_text('extends = "kite_surf/figure_eight"\n[ocp]\nhalf_period_mirror = ["bar_angle_rate"]\n')
     assert lk.load_problem(f).ocp.spec.half_period_mirror == ("bar_angle_rate",)  # a chain state
