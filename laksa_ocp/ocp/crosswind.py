@@ -127,3 +127,38 @@ def mean_elevation(traj: Trajectory, position: str = "position_kite") -> float:
     el = np.arctan2(-r[:, 2], np.hypot(r[:, 0], r[:, 1]))
     t = np.asarray(traj.t, float)
     return float(np.trapezoid(el, t) / (t[-1] - t[0]))
+
+
+def path_crossings(
+    azimuth: np.ndarray, elevation: np.ndarray, samples: int = 400
+) -> list[tuple[float, float]]:
+    """Points where a closed flight path crosses itself in the wind window.
+
+    ``azimuth`` and ``elevation`` (any one angle unit) sample one period, the last sample
+    closing on the first; the path is resampled to at most ``samples`` points and every
+    pair of segments is intersected, each segment taken half-open (its start in, its
+    end out), so a crossing at a sample point counts once. A loop (a circle) has no
+    crossing, a figure-eight one. Parallel segments never cross (a path retraced
+    exactly, which a sweep flown back and forth along one arc comes close to, is not
+    counted as crossing). Returns ``(azimuth, elevation)`` of each crossing, in the
+    path's units, to the resampled path's resolution.
+    """
+    P = np.c_[np.asarray(azimuth, float), np.asarray(elevation, float)]
+    P = P[:: max(1, len(P) // samples)]
+    if not np.allclose(P[-1], P[0]):
+        P = np.vstack([P, P[:1]])
+    a, b = P[:-1], P[1:]
+    eps = 1e-9
+    out = []
+    for i in range(len(a) - 2):
+        c, d = a[i + 2 :], b[i + 2 :]
+        r, s = b[i] - a[i], d - c
+        den = r[0] * s[:, 1] - r[1] * s[:, 0]
+        q = c - a[i]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (q[:, 0] * s[:, 1] - q[:, 1] * s[:, 0]) / den
+            u = (q[:, 0] * r[1] - q[:, 1] * r[0]) / den
+        inside = (t >= -eps) & (t < 1 - eps) & (u >= -eps) & (u < 1 - eps)
+        hit = (np.abs(den) > eps * np.linalg.norm(r) * np.linalg.norm(s, axis=1)) & inside
+        out += [tuple(float(v) for v in a[i] + tt * r) for tt in t[hit]]
+    return out

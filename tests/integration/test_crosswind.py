@@ -12,7 +12,7 @@ import pytest
 
 import laksa_ocp as lk
 from laksa_ocp.exceptions import ProblemError
-from laksa_ocp.ocp.crosswind import loyd_limit, mean_elevation
+from laksa_ocp.ocp.crosswind import loyd_limit, mean_elevation, path_crossings
 from laksa_ocp.ocp.orbit_guess import FigureEightOrbit, orbit_states
 from laksa_ocp.plotting import Panel, reel_out_mask, save_panels, wind_window_angles
 from laksa_ocp.resources import data_dir
@@ -107,6 +107,24 @@ def test_crosswind_problems_declare_the_cycle():
         ):
             assert name in bounds, name
         assert bounds["alpha"][1] < _parameter(prob, "aero.stall_angle")  # below LAKSA's stall
+    # the eight lists the loops' bounds again (a list replaces the base's): the same but
+    # its minimum altitude
+    same = {b.name: (b.lower, b.upper) for b in loops.ocp.spec.bounds}
+    other = {b.name: (b.lower, b.upper) for b in eights.ocp.spec.bounds}
+    assert same.pop("altitude") == (50.0, math.inf) and other.pop("altitude") == (120.0, math.inf)
+    assert same == other
+
+
+def test_path_crossings_tell_an_eight_from_a_loop_and_a_sweep():
+    """A Lissajous figure-eight crosses itself once, at its centre, also when the
+    crossing falls on a sample point or between samples; a circle and a sweep flown back
+    and forth along one arc, the two passes 1 deg apart, never."""
+    t = np.linspace(0.0, 2.0 * np.pi, 1001)
+    for shift in (0.0, 0.1):  # the crossing on a sample, then between two
+        (hit,) = path_crossings(30.0 * np.sin(t + shift), 30.0 + 10.0 * np.sin(2.0 * (t + shift)))
+        assert hit == pytest.approx((0.0, 30.0), abs=1e-6)
+    assert path_crossings(30.0 * np.cos(t), 30.0 + 10.0 * np.sin(t)) == []
+    assert path_crossings(60.0 * np.sin(t), 40.0 + 20.0 * np.cos(2.0 * t) + 0.5 * np.cos(t)) == []
 
 
 def test_figure_eight_guess_errors_name_the_key(tmp_path):
