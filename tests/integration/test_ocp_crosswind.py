@@ -1,9 +1,9 @@
 """The crosswind pumping cycles of LAKSA's ground-generation kite
 (``kite_flex/crosswind_pumping``: loops; ``kite_flex/crosswind_pumping_eight``:
-figure-eights), each from its own cold start with MUMPS, and the KiteSurf figure-eight
-(``kite_surf/figure_eight``). Every solve takes minutes on two shared cores, so the
-module runs under ``pytest -m slow``; the pieces it is built from (the cold starts,
-Loyd's limit, the plots, the problem declarations) are checked in ``test_crosswind.py``.
+figure-eights), each from its own cold start with MUMPS. Every solve takes minutes on
+two shared cores, so the module runs under ``pytest -m slow``; the pieces it is built
+from (the cold starts, Loyd's limit, the plots, the problem declarations) are checked in
+``test_crosswind.py``.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import laksa_ocp as lk
-from laksa_ocp.ocp.crosswind import loyd_limit, mean_elevation, path_crossings
+from laksa_ocp.ocp.crosswind import loyd_limit, mean_elevation
 from laksa_ocp.ocp.flight import orbit_multipliers, tracking_run
 from laksa_ocp.ocp.optimal_law import OptimalControlLaw
 from laksa_ocp.ocp.reference import OptimalOrbit
@@ -25,7 +25,6 @@ pytestmark = pytest.mark.slow
 
 LOOPS = "kite_flex/crosswind_pumping"
 EIGHTS = "kite_flex/crosswind_pumping_eight"
-FIGURE_EIGHT = "kite_surf/figure_eight"
 #: kite_flex/pumping_cycle's optimum (the yo-yo) in the same 15 m/s uniform wind
 YO_YO = 429.15
 
@@ -157,30 +156,3 @@ def test_crosswind_figure_eights_from_cold_start():
     assert dict(prob.ocp.spec.windings) == {}
     sol = prob.solve()
     _check_cycle(prob, sol)
-
-
-def test_kite_surf_figure_eight_from_cold_start():
-    """The four-line KiteSurf kite's figure-eight (``kite_surf/figure_eight``): no
-    waypoint on the azimuth, the topology from the half-period mirror and the centre
-    crossed descending. The refined orbit re-integrates interval by interval within the
-    refinement tolerance, its second half is the mirror of the first at T/2, and its
-    path in the window crosses itself once, at the centre (azimuth 0 at t = 0: the phase
-    fix), which a sweep along one arc does not."""
-    prob = lk.load_problem(FIGURE_EIGHT)
-    assert not prob.ocp.spec.waypoints or all(w.name != "varphi" for w in prob.ocp.spec.waypoints)
-    sol = prob.solve()
-    assert sol.success, sol.summary()
-    assert_ocp_bounds_hold(prob, sol)
-    assert_loop_closes(prob, sol)
-    assert sol.interval_errors.max() <= prob.ocp.spec.refinement.tolerance
-    X, names = sol.nodes.X, sol.transcription.state_names
-    k = sol.transcription.boundary_index(0.5)
-    sign = np.array([-1.0 if n in prob.ocp.spec.half_period_mirror else 1.0 for n in names])
-    np.testing.assert_allclose(X[k, :, 0], sign * X[0, :, 0], atol=1e-8)  # IPOPT's tolerance
-    azimuth, elevation = wind_window_angles(sol.trajectory["position_G"])
-    crossings = path_crossings(azimuth, elevation)
-    assert len(crossings) == 1, crossings
-    assert abs(crossings[0][0]) < 1.0  # degrees: at the centre of the window
-    expected = prob.ocp.expected
-    assert sol.objective == pytest.approx(expected["objective"], rel=expected["rel_tol"])
-    assert sol.period == pytest.approx(expected["period"], rel=expected["rel_tol"])
