@@ -1,9 +1,9 @@
 """The crosswind pumping cycles of LAKSA's ground-generation kite
 (``kite_flex/crosswind_pumping``: loops; ``kite_flex/crosswind_pumping_eight``:
-figure-eights), each from its own cold start with MUMPS, and the KiteSurf figure-eight
-(``kite_surf/optimal_steering``). Every solve takes minutes on two shared cores, so the
-module runs under ``pytest -m slow``; the pieces it is built from (the cold starts,
-Loyd's limit, the plots, the problem declarations) are checked in ``test_crosswind.py``.
+figure-eights), each from its own cold start with MUMPS. Every solve takes minutes on
+two shared cores, so the module runs under ``pytest -m slow``; the pieces it is built
+from (the cold starts, Loyd's limit, the plots, the problem declarations) are checked in
+``test_crosswind.py``.
 """
 
 from __future__ import annotations
@@ -147,10 +147,12 @@ def test_crosswind_loops_under_rounding(tmp_path):
 
 def test_crosswind_figure_eights_from_cold_start():
     """The figure-eight variant from its own cold start; no angle winds over the cycle
-    (``assert_loop_closes`` with ``windings = {}``: the heading returns). Its optimum
-    flies low (mean elevation 16.7 deg) and reaches 0.224 of Loyd's limit there, short
-    of the loop variant's quarter (measured, see the problem file): 0.2 is asserted."""
+    (``assert_loop_closes`` with ``windings = {}``: the heading returns). Held above 120 m
+    the refined cycle reaches 0.251 of Loyd's limit at its mean elevation of 27.2 deg
+    (measured, see the problem file): the quarter is asserted, a 0.4 % margin, less than
+    the spread of this problem's local optima (an optimum 0.4 % lower elsewhere fails
+    here, and should be looked at)."""
     prob = lk.load_problem(EIGHTS)
     assert dict(prob.ocp.spec.windings) == {}
     sol = prob.solve()
-    _check_cycle(prob, sol, loyd_fraction=0.2)
+    _check_cycle(prob, sol)
