@@ -149,10 +149,11 @@ def test_crosswind_figure_eights_from_cold_start():
     """The figure-eight variant from its own cold start; no angle winds over the cycle
     (``assert_loop_closes`` with ``windings = {}``: the heading returns). Held above 120 m
     the refined cycle reaches 0.251 of Loyd's limit at its mean elevation of 27.2 deg
-    (measured, see the problem file): the quarter is asserted, a 0.4 % margin, less than
-    the spread of this problem's local optima (an optimum 0.4 % lower elsewhere fails
-    here, and should be looked at)."""
+    (measured, see the problem file). The band is 0.24: the crosswind cycles' local optima
+    spread by about 4 % under 1e-12 perturbations of the start (5138-5356 W for the loops),
+    and 0.96 x 0.251 = 0.241; the quarter itself is the measured optimum's, not a bound
+    that holds on any machine."""
     prob = lk.load_problem(EIGHTS)
     assert dict(prob.ocp.spec.windings) == {}
     sol = prob.solve()
-    _check_cycle(prob, sol)
+    _check_cycle(prob, sol, loyd_fraction=0.24)
