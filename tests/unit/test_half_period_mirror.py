@@ -71,7 +71,9 @@ def test_mirror_needs_a_boundary_at_half_the_horizon():
 
 def test_mirror_names_are_checked(tmp_path):
     f = tmp_path / "bad.toml"
-    f.write_text('extends = "kite_surf/mirrored_steering"\n[ocp]\nhalf_period_mirror = ["varphi", "azimuth"]\n')
+    f.write_text(
+        'extends = "kite_surf/mirrored_steering"\n[ocp]\nhalf_period_mirror = ["varphi", "azimuth"]\n'
+    )
     where = r"bad\.toml.*ocp\.half_period_mirror\[1\].*unknown state 'azimuth'"
     with pytest.raises(ProblemError, match=where):
         lk.load_problem(f)
