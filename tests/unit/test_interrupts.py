@@ -31,6 +31,7 @@ def _interrupt_after(seconds: float) -> threading.Timer:
 
 def test_sigint_inside_cvodes_is_an_interrupt_not_a_failure():
     F = _stiff_integrator(max_num_steps=10**9)  # runs for many seconds if not interrupted
+    previous = signal.getsignal(signal.SIGINT)
     with interrupts.recorded():
         _interrupt_after(0.3)
         with pytest.raises(RuntimeError) as caught:  # what CasADi raises: no word of Ctrl-C
@@ -38,7 +39,7 @@ def test_sigint_inside_cvodes_is_an_interrupt_not_a_failure():
         assert "KeyboardInterrupt" not in str(caught.value)
         with pytest.raises(KeyboardInterrupt):
             interrupts.failure_text(caught.value)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    assert signal.getsignal(signal.SIGINT) is previous  # restored
 
 
 def test_a_real_failure_is_reported_with_its_last_line():
