@@ -365,8 +365,13 @@ def _blocks(E: np.ndarray) -> list[list[list[np.ndarray]]]:
         for i in range(S):
             seq, cur = [], None
             for j in range(m - 1, -1, -1):
-                cand = E[k, i, j] if cur is None else E[k, i, j] @ cur
-                if cur is not None and np.linalg.norm(cand) > TRANSITION_BOUND:
+                if cur is None:
+                    cur = E[k, i, j]
+                    continue
+                with np.errstate(over="ignore", invalid="ignore"):  # an overflowing product
+                    cand = E[k, i, j] @ cur  # is split off below, not an error
+                    size = np.linalg.norm(cand)
+                if not size <= TRANSITION_BOUND:  # inf or nan too
                     seq.append(cur)
                     cur = E[k, i, j]
                 else:
@@ -423,7 +428,14 @@ def periodic_lqr(orbit: OptimalOrbit, options: LqrOptions | None = None) -> Peri
         while m < o.max_substeps:
             finer = _hamiltonian_transitions((Ac, Bc), orbit.lengths, Q, Rinv, s_out, 2 * m)
             pairs = finer[:, :, 0::2] @ finer[:, :, 1::2]  # the coarse substeps, refined
-            diff = np.linalg.norm(pairs - E, axis=(3, 4)) / np.linalg.norm(pairs, axis=(3, 4))
+            # relative change per transition, each scaled by its largest entry first (the
+            # Hamiltonian transitions of an unstable orbit reach entries whose squares
+            # overflow); a transition that is itself inf or nan counts as not converged
+            scale = np.max(np.abs(pairs), axis=(3, 4), keepdims=True)
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                diff = np.linalg.norm((pairs - E) / scale, axis=(3, 4)) / np.linalg.norm(
+                    pairs / scale, axis=(3, 4)
+                )
             err = float(np.max(diff)) / 63.0  # Richardson: sixth order
             E, m = finer, 2 * m
             if err <= o.rtol:
