@@ -124,23 +124,30 @@ def _instructions(fn: ca.Function) -> int:
 
 
 _BATCH_TEMPLATE = """
+/* the argument, result and work arrays of one {name} call (1 if an allocation failed;
+   the caller frees them) */
+static int {name}_work_arrays(const casadi_real*** a, casadi_real*** r, casadi_int** iw,
+                              casadi_real** w) {{
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  {name}_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  if (sz_arg < {n_in}) sz_arg = {n_in};
+  if (sz_res < 1) sz_res = 1;
+  *a = (const casadi_real**) malloc(sz_arg * sizeof(casadi_real*));
+  *r = (casadi_real**) malloc(sz_res * sizeof(casadi_real*));
+  *iw = (casadi_int*) malloc((sz_iw > 0 ? sz_iw : 1) * sizeof(casadi_int));
+  *w = (casadi_real*) malloc((sz_w > 0 ? sz_w : 1) * sizeof(casadi_real));
+  return !*a || !*r || !*iw || !*w;
+}}
 /* {name} at n points: input i at arg[i] + k * stride[i] (stride 0: shared), output
    k at out + k * {n_out}; one work array for all points */
 CASADI_SYMBOL_EXPORT int {name}_batch(casadi_int n, const casadi_real** arg,
                                        const casadi_int* stride, casadi_real* out) {{
-  casadi_int sz_arg, sz_res, sz_iw, sz_w, k, i, flag = 0;
+  casadi_int k, i;
   const casadi_real** a;
   casadi_real** r;
   casadi_int* iw;
   casadi_real* w;
-  {name}_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  if (sz_arg < {n_in}) sz_arg = {n_in};
-  if (sz_res < 1) sz_res = 1;
-  a = (const casadi_real**) malloc(sz_arg * sizeof(casadi_real*));
-  r = (casadi_real**) malloc(sz_res * sizeof(casadi_real*));
-  iw = (casadi_int*) malloc((sz_iw > 0 ? sz_iw : 1) * sizeof(casadi_int));
-  w = (casadi_real*) malloc((sz_w > 0 ? sz_w : 1) * sizeof(casadi_real));
-  if (!a || !r || !iw || !w) flag = 1;
+  int flag = {name}_work_arrays(&a, &r, &iw, &w);
   for (k = 0; k < n && !flag; ++k) {{
     for (i = 0; i < {n_in}; ++i) a[i] = arg[i] + k * stride[i];
     r[0] = out + k * {n_out};
@@ -156,20 +163,14 @@ CASADI_SYMBOL_EXPORT int {name}_scatter(casadi_int n, const casadi_real** arg,
                                          const casadi_int* stride, casadi_real* out,
                                          const casadi_int* base, const casadi_int* step,
                                          const casadi_real* scale) {{
-  casadi_int sz_arg, sz_res, sz_iw, sz_w, k, i, flag = 0;
+  casadi_int k, i;
   const casadi_real** a;
   casadi_real** r;
   casadi_int* iw;
   casadi_real *w, *tmp;
-  {name}_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  if (sz_arg < {n_in}) sz_arg = {n_in};
-  if (sz_res < 1) sz_res = 1;
-  a = (const casadi_real**) malloc(sz_arg * sizeof(casadi_real*));
-  r = (casadi_real**) malloc(sz_res * sizeof(casadi_real*));
-  iw = (casadi_int*) malloc((sz_iw > 0 ? sz_iw : 1) * sizeof(casadi_int));
-  w = (casadi_real*) malloc((sz_w > 0 ? sz_w : 1) * sizeof(casadi_real));
+  int flag = {name}_work_arrays(&a, &r, &iw, &w);
   tmp = (casadi_real*) malloc(({n_out} > 0 ? {n_out} : 1) * sizeof(casadi_real));
-  if (!a || !r || !iw || !w || !tmp) flag = 1;
+  if (!tmp) flag = 1;
   for (k = 0; k < n && !flag; ++k) {{
     for (i = 0; i < {n_in}; ++i) a[i] = arg[i] + k * stride[i];
     r[0] = tmp;
