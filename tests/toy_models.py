@@ -6,8 +6,13 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import casadi as ca
+import numpy as np
 
 from laksa_ocp.model import Model, Variable
+from laksa_ocp.ocp.chains import ControlChains
+from laksa_ocp.ocp.collocation import Guess
+from laksa_ocp.ocp.reference import OptimalOrbit
+from laksa_ocp.ocp.scheme import collocation_scheme
 
 #: outputs a toy model can declare: name -> (description, expression of (y, u))
 OUTPUTS: dict[str, tuple[str, Callable]] = {
@@ -43,4 +48,20 @@ def one_dof_model(
         nominal_controls={"push": 0.0},
         trim_guess=(0.0, 0.0),
         citation="test model",
+    )
+
+
+def push_orbit(model: Model, X: np.ndarray, V: np.ndarray, T: float, degree: int = 3) -> OptimalOrbit:
+    """An ``OptimalOrbit`` of a :func:`one_dof_model` (free control ``push``) from node
+    arrays ``X`` (intervals x 2 x degree+1) and decisions ``V`` (intervals x 1), Radau
+    collocation on equal intervals; it need not solve the dynamics."""
+    N = len(X)
+    return OptimalOrbit(
+        model=model,
+        p=np.zeros(0),
+        chains=ControlChains.of(model),
+        free_controls=("push",),
+        scheme=collocation_scheme(degree, "radau"),
+        fractions=np.full(N, 1.0 / N),
+        nodes=Guess(X=X, XN=X[0, :, 0].copy(), V=V, T=T),
     )

@@ -16,16 +16,13 @@ import pytest
 
 import laksa_ocp as lk
 from laksa_ocp import native
-from laksa_ocp.ocp.chains import ControlChains
-from laksa_ocp.ocp.collocation import Guess
 from laksa_ocp.ocp.flight import FlightOptions, Flyer
 from laksa_ocp.ocp.optimal_law import OptimalControlLaw
 from laksa_ocp.ocp.reference import OptimalOrbit
-from laksa_ocp.ocp.scheme import collocation_scheme
 from laksa_ocp.ocp.tvlqr import LqrOptions, gains_for_folder, load_gains, periodic_lqr
 from laksa_ocp.system import System
 from tests.conftest import complex_array, load_reference, sort_eigenvalues
-from tests.toy_models import one_dof_model
+from tests.toy_models import one_dof_model, push_orbit
 
 pytestmark = pytest.mark.skipif(native.c_compiler() is None, reason="no C compiler on this machine")
 
@@ -136,16 +133,7 @@ def _oscillator_orbit() -> OptimalOrbit:
     V = 0.3 * np.sin(2 * np.pi * (np.arange(N) + 0.5) / N)[:, None]
     X = np.zeros((N, 2, d + 1))
     X[:, 0, :] = 0.2 * np.cos(2 * np.pi * np.arange(N) / N)[:, None]
-    nodes = Guess(X=X, XN=X[0, :, 0].copy(), V=V, T=T)
-    return OptimalOrbit(
-        model=model,
-        p=np.zeros(0),
-        chains=ControlChains.of(model),
-        free_controls=("push",),
-        scheme=collocation_scheme(d, "radau"),
-        fractions=np.full(N, 1.0 / N),
-        nodes=nodes,
-    )
+    return push_orbit(model, X, V, T, d)
 
 
 def test_segment_form_flies_like_the_global_law():

@@ -19,8 +19,6 @@ import laksa_ocp as lk
 from laksa_ocp.cli import main
 from laksa_ocp.laws import LawContext
 from laksa_ocp.ocp import load_solution, resimulate
-from laksa_ocp.ocp.chains import ControlChains
-from laksa_ocp.ocp.collocation import Guess
 from laksa_ocp.ocp.flight import (
     FlightOptions,
     Flyer,
@@ -31,11 +29,10 @@ from laksa_ocp.ocp.flight import (
 )
 from laksa_ocp.ocp.optimal_law import OptimalControlLaw, decision_limits
 from laksa_ocp.ocp.reference import OptimalOrbit
-from laksa_ocp.ocp.scheme import collocation_scheme
 from laksa_ocp.ocp.solve import state_scales
 from laksa_ocp.ocp.tvlqr import LqrOptions, periodic_lqr
 from laksa_ocp.system import System
-from tests.toy_models import one_dof_model
+from tests.toy_models import one_dof_model, push_orbit
 
 #: monodromy tolerances: ample for multipliers of modulus >~ 1e-3 (closed loop) and for
 #: the dominant open-loop multiplier
@@ -357,16 +354,7 @@ def test_tvlqr_on_an_equilibrium_is_the_steady_state_lqr():
     u_eq = 0.5  # push holding x = 0.5 at rest
     X = np.zeros((N, 2, d + 1))
     X[:, 0, :] = u_eq
-    nodes = Guess(X=X, XN=X[0, :, 0].copy(), V=np.full((N, 1), u_eq), T=T)
-    orbit = OptimalOrbit(
-        model=model,
-        p=np.zeros(0),
-        chains=ControlChains.of(model),
-        free_controls=("push",),
-        scheme=collocation_scheme(d, "radau"),
-        fractions=np.full(N, 1.0 / N),
-        nodes=nodes,
-    )
+    orbit = push_orbit(model, X, np.full((N, 1), u_eq), T, d)
     opts = LqrOptions(
         state_weight=2.0,
         input_weight=0.5,

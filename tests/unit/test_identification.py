@@ -80,23 +80,17 @@ def test_missing_samples_and_coarser_collocation(clean):
     rng = np.random.default_rng(0)
     for k in ("x", "spring_force"):
         noisy.columns[k][rng.choice(len(noisy), 25, replace=False)] = np.nan
-    fine = identify(
-        model,
-        _start(FREE),
-        noisy,
-        FREE,
-        ["x", "spring_force"],
-        noise=NOISE_TOLD,
-        options=IdentificationOptions(samples_per_interval=1),
-    )
-    coarse = identify(
-        model,
-        _start(FREE),
-        noisy,
-        FREE,
-        ["x", "spring_force"],
-        noise=NOISE_TOLD,
-        options=IdentificationOptions(samples_per_interval=4),
+    fine, coarse = (
+        identify(
+            model,
+            _start(FREE),
+            noisy,
+            FREE,
+            ["x", "spring_force"],
+            noise=NOISE_TOLD,
+            options=IdentificationOptions(samples_per_interval=k),
+        )
+        for k in (1, 4)
     )
     assert fine.success and coarse.success
     assert sum(f.measured.size - np.isfinite(f.measured).sum() for f in fine.fits) == 50

@@ -16,16 +16,12 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from laksa_ocp.ocp.chains import ControlChains
-from laksa_ocp.ocp.collocation import Guess
 from laksa_ocp.ocp.flight import FlightOptions
 from laksa_ocp.ocp.mpc import MpcOptions, TrackingMpc
 from laksa_ocp.ocp.mpc_flight import mpc_run
-from laksa_ocp.ocp.reference import OptimalOrbit
-from laksa_ocp.ocp.scheme import collocation_scheme
 from laksa_ocp.ocp.spec import Bound
 from laksa_ocp.ocp.tvlqr import LqrOptions
-from tests.toy_models import one_dof_model
+from tests.toy_models import one_dof_model, push_orbit
 
 U_EQ = 0.5  # push holding x = 0.5 at rest
 A = np.array([[0.0, 1.0], [-1.0, -0.1]])
@@ -48,16 +44,7 @@ def orbit():
     N, d, T = 5, 3, 4.0
     X = np.zeros((N, 2, d + 1))
     X[:, 0, :] = U_EQ
-    nodes = Guess(X=X, XN=X[0, :, 0].copy(), V=np.full((N, 1), U_EQ), T=T)
-    return OptimalOrbit(
-        model=model,
-        p=np.zeros(0),
-        chains=ControlChains.of(model),
-        free_controls=("push",),
-        scheme=collocation_scheme(d, "radau"),
-        fractions=np.full(N, 1.0 / N),
-        nodes=nodes,
-    )
+    return push_orbit(model, X, np.full((N, 1), U_EQ), T, d)
 
 
 def _controller(orbit, bounds=(), limits=None, **kw) -> TrackingMpc:
