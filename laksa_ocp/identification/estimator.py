@@ -207,8 +207,105 @@ def identify(
         Bad request: unknown parameter or signal, missing data column, start outside
         its bounds, ...
     """
-    opts = options or IdentificationOptions()
     t_start = _time.process_time()
+    request = _request(
+        model,
+        parameters,
+        data,
+        free,
+        signals,
+        noise,
+        start,
+        bounds,
+        initial_state,
+        fixed_controls,
+        options,
+        label,
+    )
+    opts, data, meas = request.opts, request.data, request.measurements
+    kernel = None
+    if opts.compile:
+        from ..ocp.native import compile_function
+
+        kernel = compile_function
+    prior_w = None if opts.prior is None else np.full(len(request.free), 1.0 / opts.prior)
+    # the guesses need no precision: looser tolerances than the final check
+    q = opts.samples_per_mesh_interval(data.time)
+    points = OutputErrorTranscription.radau_points(opts.degree)
+    guess_replay = Replay(model, points, q, rtol=opts.rtol, atol=opts.atol)
+    replay = Replay(model, points[-1:], q, rtol=opts.check_rtol, atol=opts.check_atol)
+    kernels: dict[str, ca.Function] = {}
+    theta, Z, w = request.theta0.copy(), None, None
+    stages: list[Stage] = []
+    tr = None
+    windows = _windows(data.time, q, opts)
+    for n_win, k_end in enumerate(windows):
+        sub = slice(0, k_end + 1)
+        tr = OutputErrorTranscription(
+            model,
+            request.p_start,
+            request.idx,
+            request.scale,
+            data.time[sub],
+            request.controls[sub],
+            Measurements(meas.refs, meas.values[sub], meas.sigma[sub], meas.noise),
+            samples_per_interval=q,
+            degree=opts.degree,
+            prior_weight=prior_w,
+            prior_center=request.theta0 / request.scale,
+            kernel=kernel,
+            kernels=kernels,
+        )
+        t0 = _time.process_time()
+        Z, done = _state_guess(tr, guess_replay, theta, request.y0 if Z is None else Z[:, -1], Z)
+        guess = _WindowStart(tr.pack(theta, Z), done, _time.process_time() - t0)
+        w = _solve_window(tr, request, guess, n_win, n_win == len(windows) - 1, stages)
+        theta, Z = tr.split(w)
+        if not np.all(np.isfinite(w)):
+            break
+    assert tr is not None and w is not None
+    return _result(request, tr, w, replay, stages, t_start)
+
+
+@dataclass(frozen=True)
+class _Request:
+    """What :func:`identify` was asked and worked out before the first solve."""
+
+    model: Model
+    parameters: ParameterSet
+    data: FlightData
+    free: list[str]
+    idx: list[int]
+    theta0: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    scale: np.ndarray
+    p_start: np.ndarray
+    measurements: Measurements
+    controls: np.ndarray
+    origin: dict[str, str]
+    y0: np.ndarray
+    y0_how: str
+    opts: IdentificationOptions
+    label: str
+
+
+def _request(
+    model: Model,
+    parameters: ParameterSet,
+    data: FlightData | str | Path,
+    free: Sequence[str],
+    signals: Sequence[str],
+    noise: Mapping[str, float | str] | None,
+    start: Mapping[str, float] | None,
+    bounds: Mapping[str, tuple[float, float]] | None,
+    initial_state: np.ndarray | None,
+    fixed_controls: Mapping[str, float] | None,
+    options: IdentificationOptions | None,
+    label: str,
+) -> _Request:
+    """The checked request of :func:`identify` (its arguments, in its order)."""
+    opts = options or IdentificationOptions()
     if not isinstance(data, FlightData):
         data = read_flight_csv(data, signal_units(model))
     free = list(free)
@@ -236,120 +333,96 @@ def identify(
                 f"initial_state has {y0.size} entries; the model has {model.n_states} states"
             )
         y0_how = "given"
-    kernel = None
-    if opts.compile:
-        from ..ocp.native import compile_function
-
-        kernel = compile_function
-    prior_w = None if opts.prior is None else np.full(len(free), 1.0 / opts.prior)
-    # the guesses need no precision: looser tolerances than the final check
-    q = opts.samples_per_mesh_interval(data.time)
-    points = OutputErrorTranscription.radau_points(opts.degree)
-    guess_replay = Replay(model, points, q, rtol=opts.rtol, atol=opts.atol)
-    replay = Replay(model, points[-1:], q, rtol=opts.check_rtol, atol=opts.check_atol)
-    kernels: dict[str, ca.Function] = {}
-    theta, Z, w = theta0.copy(), None, None
-    stages: list[Stage] = []
-    tr = None
-    windows = _windows(data.time, q, opts)
-    for n_win, k_end in enumerate(windows):
-        last = n_win == len(windows) - 1
-        sub = slice(0, k_end + 1)
-        m_sub = Measurements(meas.refs, meas.values[sub], meas.sigma[sub], meas.noise)
-        tr = OutputErrorTranscription(
-            model,
-            p_start,
-            idx,
-            scale,
-            data.time[sub],
-            U[sub],
-            m_sub,
-            samples_per_interval=q,
-            degree=opts.degree,
-            prior_weight=prior_w,
-            prior_center=theta0 / scale,
-            kernel=kernel,
-            kernels=kernels,
-        )
-        t0 = _time.process_time()
-        Z, done = _state_guess(tr, guess_replay, theta, y0 if Z is None else Z[:, -1], Z)
-        t1 = _time.process_time()
-        lbx = np.full(tr.n_w, -np.inf)
-        ubx = np.full(tr.n_w, np.inf)
-        lbx[: tr.nf], ubx[: tr.nf] = lo / scale, hi / scale
-        x0 = tr.pack(theta, Z)
-        for hessian, max_iter in _hessian_attempts(opts, n_win):
-            t1b = _time.process_time()
-            fns = tr.nlp_functions(hessian)
-            solver = ca.nlpsol(
-                "identification",
-                "ipopt",
-                fns["nlp"],
-                {
-                    "jac_g": fns["jac_g"],
-                    "hess_lag": fns["hess_lag"],
-                    "print_time": False,
-                    "ipopt.print_level": opts.print_level,
-                    "ipopt.tol": opts.tol if last else opts.window_tol,
-                    "ipopt.max_iter": max_iter,
-                    "ipopt.sb": "yes",
-                },
-            )
-            t2 = _time.process_time()
-            sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
-            t3 = _time.process_time()
-            st = solver.stats()
-            stages.append(
-                Stage(
-                    duration=float(tr.time[-1] - tr.time[0]),
-                    samples=int(tr.time.size),
-                    intervals=int(tr.M),
-                    status=str(st["return_status"]),
-                    iterations=int(st["iter_count"]),
-                    objective=float(sol["f"]),
-                    replay_intervals=int(done),
-                    cpu={
-                        "guess": t1 - t0,
-                        "build": t2 - t1b,
-                        "solve": t3 - t2,
-                        "hessian": float(st.get("t_proc_nlp_hess_l", 0.0)),
-                        "jacobian": float(st.get("t_proc_nlp_jac_g", 0.0)),
-                    },
-                    hessian=hessian,
-                )
-            )
-            t0 = t1 = t1b  # a second attempt has no guess of its own
-            if st["return_status"] in CONVERGED:
-                break
-        w = np.asarray(sol["x"]).ravel()
-        theta, Z = tr.split(w)
-        if not np.all(np.isfinite(w)):
-            break
-    assert tr is not None and w is not None
-    request = _Request(
-        model, parameters, data, free, idx, theta0, lo, hi, scale, origin, y0, y0_how, opts, label
+    return _Request(
+        model,
+        parameters,
+        data,
+        free,
+        idx,
+        theta0,
+        lo,
+        hi,
+        scale,
+        p_start,
+        meas,
+        U,
+        origin,
+        y0,
+        y0_how,
+        opts,
+        label,
     )
-    return _result(request, tr, w, replay, stages, t_start)
 
 
 @dataclass(frozen=True)
-class _Request:
-    """What :func:`identify` was asked and worked out before the first solve."""
+class _WindowStart:
+    """The start of one window's solve: NLP vector, replayed intervals, CPU of the guess."""
 
-    model: Model
-    parameters: ParameterSet
-    data: FlightData
-    free: list[str]
-    idx: np.ndarray
-    theta0: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    scale: np.ndarray
-    origin: dict[str, str]
-    y0: np.ndarray
-    y0_how: str
-    opts: IdentificationOptions
-    label: str
+    w: np.ndarray
+    replay_intervals: int
+    guess_cpu: float
+
+
+def _solve_window(
+    tr: OutputErrorTranscription,
+    request: _Request,
+    start: _WindowStart,
+    n_win: int,
+    last: bool,
+    stages: list[Stage],
+) -> np.ndarray:
+    """Solve window ``n_win`` from ``start`` (a second Hessian choice from the same start
+    where the first does not converge); each solve's :class:`Stage` is appended to
+    ``stages``; returns the last iterate."""
+    opts = request.opts
+    lbx = np.full(tr.n_w, -np.inf)
+    ubx = np.full(tr.n_w, np.inf)
+    lbx[: tr.nf], ubx[: tr.nf] = request.lo / request.scale, request.hi / request.scale
+    guess_cpu = start.guess_cpu
+    for hessian, max_iter in _hessian_attempts(opts, n_win):
+        t1 = _time.process_time()
+        fns = tr.nlp_functions(hessian)
+        solver = ca.nlpsol(
+            "identification",
+            "ipopt",
+            fns["nlp"],
+            {
+                "jac_g": fns["jac_g"],
+                "hess_lag": fns["hess_lag"],
+                "print_time": False,
+                "ipopt.print_level": opts.print_level,
+                "ipopt.tol": opts.tol if last else opts.window_tol,
+                "ipopt.max_iter": max_iter,
+                "ipopt.sb": "yes",
+            },
+        )
+        t2 = _time.process_time()
+        sol = solver(x0=start.w, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+        t3 = _time.process_time()
+        st = solver.stats()
+        stages.append(
+            Stage(
+                duration=float(tr.time[-1] - tr.time[0]),
+                samples=int(tr.time.size),
+                intervals=int(tr.M),
+                status=str(st["return_status"]),
+                iterations=int(st["iter_count"]),
+                objective=float(sol["f"]),
+                replay_intervals=int(start.replay_intervals),
+                cpu={
+                    "guess": guess_cpu,
+                    "build": t2 - t1,
+                    "solve": t3 - t2,
+                    "hessian": float(st.get("t_proc_nlp_hess_l", 0.0)),
+                    "jacobian": float(st.get("t_proc_nlp_jac_g", 0.0)),
+                },
+                hessian=hessian,
+            )
+        )
+        guess_cpu = 0.0  # a second attempt has no guess of its own
+        if st["return_status"] in CONVERGED:
+            break
+    return np.asarray(sol["x"]).ravel()
 
 
 def _result(
