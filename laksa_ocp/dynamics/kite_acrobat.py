@@ -40,25 +40,12 @@ from ..mechanics import aero as aero_mod
 from ..mechanics.lagrange import generalized_forces, lagrange_equations, total_derivative
 from ..mechanics.linalg import spd_solve
 from ..mechanics.rotations import body_angular_velocity, rot_x, rot_y, rot_z, unit_vectors
-from ..mechanics.tether import two_line_tensions
 from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
 from ..model_builder import ModelBuilder, build_options, gravity_scales
 from ..options import check, option
 from ..parameters import ParameterSpec
-from .rigid_kite import (
-    drawing_outputs,
-    environment_groups,
-    environment_specs,
-    flight_limit_specs,
-    kite_aerodynamics,
-    kite_groups,
-    newton_euler_error,
-    rigid_kite_outputs,
-    rigid_kite_specs,
-    stability_derivative_specs,
-    wind_field,
-)
+from . import rigid_kite as rk
 
 CITATION = (
     "G. Sanchez-Arriaga, M. Garcia-Villalba, R. Schmehl, Modeling and dynamics of a two-line kite, "
@@ -68,10 +55,10 @@ CITATION = (
 _P = ParameterSpec
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
-    *rigid_kite_specs("kite."),
-    *stability_derivative_specs("aero."),
-    *flight_limit_specs("aero."),
-    *environment_specs(),
+    *rk.rigid_kite_specs("kite."),
+    *rk.stability_derivative_specs("aero."),
+    *rk.flight_limit_specs("aero."),
+    *rk.environment_specs(),
     _P("lines.length", "m", "reference line length L0 (length scale)", 0, positive=True),
     _P("lines.XA", "m", "x_B of attachment A+ (ahead of G)"),
     _P("lines.YA", "m", "y_B of attachment A+ (half the distance A+ A-)", 0, positive=True),
@@ -137,7 +124,7 @@ def nominal_median_length(line_length: float, YA: float) -> float:
 def dimensionless_groups(p: dict[str, ca.SX]) -> dict[str, ca.SX]:
     """LAKSA's dimensionless parameters (``Fun_PND_KA``) from the SI ones."""
     L = p["lines.length"]
-    d: dict[str, ca.SX] = {**kite_groups(p, L), **environment_groups(p, L)}
+    d: dict[str, ca.SX] = {**rk.kite_groups(p, L), **rk.environment_groups(p, L)}
     d["vt"] = p["aero.reference_speed"] / ca.sqrt(p["environment.gravity"] * L)
     for k in ("XA", "YA", "ZA"):
         d[k.lower()] = p[f"lines.{k}"] / L
@@ -216,12 +203,11 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
 
     # --- energies (units m g L0) -----------------------------------------------------
     iota = d["iota"]
-    T_kin = 0.5 * ca.dot(v_G, v_G) + 0.5 * ca.dot(omega, iota @ omega)
-    U_pot = -r_G[2]
+    T_kin, U_pot = rk.rigid_kite_energies(v_G, omega, iota, r_G)
 
     # --- aerodynamics ----------------------------------------------------------------
-    vw_E = wind_field(options.wind, t, p, d)(r_G)
-    aero = kite_aerodynamics(
+    vw_E = rk.wind_field(options.wind, t, p, d)(r_G)
+    aero = rk.kite_aerodynamics(
         _aero_table(p), v_G - RBE @ vw_E, omega, d, full=options.aero_full, atan2_alpha=options.atan2_alpha
     )
 
@@ -241,16 +227,13 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
     omega_dot = total_derivative(omega, chain_vars, chain_rates)
     F_A_E = RBE.T @ aero.force
     W = ca.vertcat(0, 0, 1)
-    len_p, len_m = ca.norm_2(r_Ap), ca.norm_2(r_Am)
-    uAp, uAm = -r_Ap / len_p, -r_Am / len_m  # from A+- towards O_E
-    lam_p, lam_m = two_line_tensions(uAp, uAm, a_G_E - F_A_E - W)
-    F_Ap, F_Am = lam_p * uAp, lam_m * uAm
-    M_Ap = ca.cross(r_Ap - r_G, F_Ap)
-    M_Am = ca.cross(r_Am - r_G, F_Am)
-    error = newton_euler_error(
+    lines = rk.line_pair(r_Ap, r_Am, r_G, a_G_E - F_A_E - W)  # from A+- to O_E
+    lam_p, lam_m, F_Ap, F_Am = lines.tension_plus, lines.tension_minus, lines.force_plus, lines.force_minus
+    M_Ap, M_Am = lines.moment_plus, lines.moment_minus
+    error = rk.newton_euler_error(
         a_G_E, W + F_A_E + F_Ap + F_Am, iota, omega, omega_dot, aero.moment + RBE @ (M_Ap + M_Am)
     )
-    b.outputs(rigid_kite_outputs("O_E", r_G, v_G_E, a_G_E, RBE, omega, omega_dot, aero, vw_E))
+    b.outputs(rk.rigid_kite_outputs("O_E", r_G, v_G_E, a_G_E, RBE, omega, omega_dot, aero, vw_E))
     b.outputs(
         [
             ("tension_A+", "force", "tension of the A+ line (Newton's law; < 0: compression)", lam_p),
@@ -260,16 +243,15 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
             ("line_pull", "force", "pull of both lines on the ground point O_E, Earth axes", -(F_Ap + F_Am)),
             ("moment_A+", "moment", "moment about G of the A+ line force, Earth axes", M_Ap),
             ("moment_A-", "moment", "moment about G of the A- line force, Earth axes", M_Am),
-            ("line_length_A+", "length", "length of the line O_E A+", len_p),
-            ("line_length_A-", "length", "length of the line O_E A-", len_m),
+            ("line_length_A+", "length", "length of the line O_E A+", lines.length_plus),
+            ("line_length_A-", "length", "length of the line O_E A-", lines.length_minus),
             ("median_length", "length", "median length l", ell),
             ("delta", "angle", "median angle delta", delta),
             ("position_O2", "length", "midpoint O_2 of A+ A-, Earth axes", r_O2),
             ("position_A+", "length", "point A+, Earth axes", r_Ap),
             ("position_A-", "length", "point A-, Earth axes", r_Am),
-            *drawing_outputs(r_G, RBE, d, p, p["lines.length"]),
-            ("kinetic_energy", "energy", "kinetic energy", T_kin),
-            ("potential_energy", "energy", "gravitational potential energy", U_pot),
+            *rk.drawing_outputs(r_G, RBE, d, p, p["lines.length"]),
+            *rk.energy_outputs(T_kin, U_pot),
             ("hamiltonian", "energy", "Hamiltonian p . qdot - L (= T + U with fixed lines)", hamiltonian),
             (
                 "momentum",

@@ -48,6 +48,7 @@ from ..model_builder import ModelBuilder, build_options, gravity_scales
 from ..options import check, option
 from ..parameters import ParameterSpec
 from .rigid_kite import (
+    energy_outputs,
     environment_groups,
     environment_specs,
     flight_limit_specs,
@@ -762,8 +763,7 @@ def _outputs(
                 "mechanical winch power |T_ground| x reel speed (positive reel-out)",
                 tension_mag[0] * reel_speed,
             ),
-            ("kinetic_energy", "energy", "kinetic energy T", T_kin),
-            ("potential_energy", "energy", "gravitational potential energy U", U_pot),
+            *energy_outputs(T_kin, U_pot),
             ("jacobi_energy", "energy", "LAKSA's H = u.dT/du - T + U", H),
             (
                 "newton_euler_error",

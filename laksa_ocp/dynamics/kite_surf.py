@@ -24,26 +24,13 @@ import casadi as ca
 from ..mechanics import aero as aero_mod
 from ..mechanics.lagrange import generalized_forces, lagrange_equations
 from ..mechanics.rotations import body_angular_velocity, rot_x, rot_y, rot_z, unit_vectors
-from ..mechanics.tether import SLACK_RULES, spring_damper_tension, two_line_tensions
+from ..mechanics.tether import SLACK_RULES, spring_damper_tension
 from ..mechanics.wind import WIND_TYPES
 from ..model import Model, Variable
 from ..model_builder import ModelBuilder, build_options, gravity_scales
 from ..options import check, option
 from ..parameters import ParameterSpec
-from .rigid_kite import (
-    control_derivative_specs,
-    drawing_outputs,
-    environment_groups,
-    environment_specs,
-    flight_limit_specs,
-    kite_aerodynamics,
-    kite_groups,
-    newton_euler_error,
-    rigid_kite_outputs,
-    rigid_kite_specs,
-    stability_derivative_specs,
-    wind_field,
-)
+from . import rigid_kite as rk
 
 CITATION = (
     "G. Sanchez-Arriaga, A. Pastor-Rodriguez, R. Borobia-Moreno, R. Schmehl, "
@@ -54,12 +41,12 @@ CITATION = (
 _P = ParameterSpec
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
-    *rigid_kite_specs("kite.", "kite mass m_k"),
-    *stability_derivative_specs("aero."),
-    *control_derivative_specs("aero."),
+    *rk.rigid_kite_specs("kite.", "kite mass m_k"),
+    *rk.stability_derivative_specs("aero."),
+    *rk.control_derivative_specs("aero."),
     _P("aero.Cndelta_t", "-", "dCn per unit (m_k g) of trailing-line tension difference"),
-    *flight_limit_specs("aero."),
-    *environment_specs(),
+    *rk.flight_limit_specs("aero."),
+    *rk.environment_specs(),
     _P("lines.leading_length", "m", "leading-line length L_l (line plus bridle)", 0, positive=True),
     _P("lines.trailing_length", "m", "natural length L_t of the trailing lines", 0, positive=True),
     _P("lines.young_modulus", "Pa", "Young modulus E_t of the trailing lines", 0, positive=True),
@@ -119,7 +106,7 @@ def dimensionless_groups(p: dict[str, ca.SX], options: KiteSurfOptions) -> dict[
     m = p["kite.mass"]
     L = p["lines.leading_length"]
     Lt = p["lines.trailing_length"]
-    d: dict[str, ca.SX] = {**kite_groups(p, L), **environment_groups(p, L)}
+    d: dict[str, ca.SX] = {**rk.kite_groups(p, L), **rk.environment_groups(p, L)}
     d["vt"] = p["aero.reference_speed"] / ca.sqrt(g * L)
     for k in ("XA", "YA", "ZA", "XB", "YB", "ZB"):
         d[k.lower()] = p[f"lines.{k}"] / L
@@ -233,8 +220,7 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
 
     # --- energies --------------------------------------------------------------------
     iota = d["iota"]
-    T_kin = 0.5 * ca.dot(v_G, v_G) + 0.5 * ca.dot(omega, iota @ omega)
-    U_pot = -r_G[2]
+    T_kin, U_pot = rk.rigid_kite_energies(v_G, omega, iota, r_G)
 
     # --- elastic trailing lines (forces applied at B+-, bar prescribed) ---------------
     z_all, zd_all = ca.vertcat(q, up, nu), ca.vertcat(qd, up_dot, nu_dot)
@@ -246,8 +232,8 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
     m_m = ca.cross(ca.vertcat(d["xb"], -d["yb"], d["zb"]), f_m)
 
     # --- aerodynamics ----------------------------------------------------------------
-    vw_E = wind_field(options.wind, t, p, d)(r_G)
-    aero = kite_aerodynamics(
+    vw_E = rk.wind_field(options.wind, t, p, d)(r_G)
+    aero = rk.kite_aerodynamics(
         _aero_table(p, options),
         v_G - RBE @ vw_E,
         omega,
@@ -270,13 +256,10 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
     F_A_E = RBE.T @ aero.force
     W = ca.vertcat(0, 0, 1)
     r_OE, r_Ap, r_Am = k["O_E"], k["A+"], k["A-"]
-    uAp = (r_OE - r_Ap) / ca.norm_2(r_OE - r_Ap)
-    uAm = (r_OE - r_Am) / ca.norm_2(r_OE - r_Am)
-    lam_p, lam_m = two_line_tensions(uAp, uAm, a_G_E - F_A_E - f_p_E - f_m_E - W)
-    F_Ap, F_Am = lam_p * uAp, lam_m * uAm
-    M_Ap = ca.cross(r_Ap - r_G, F_Ap)
-    M_Am = ca.cross(r_Am - r_G, F_Am)
-    b.outputs(rigid_kite_outputs("the anchor", r_G, v_G_E, a_G_E, RBE, omega, omega_dot, aero, vw_E))
+    lines = rk.line_pair(r_Ap, r_Am, r_G, a_G_E - F_A_E - f_p_E - f_m_E - W, anchor=r_OE)
+    lam_p, lam_m, F_Ap, F_Am = lines.tension_plus, lines.tension_minus, lines.force_plus, lines.force_minus
+    M_Ap, M_Am = lines.moment_plus, lines.moment_minus
+    b.outputs(rk.rigid_kite_outputs("the anchor", r_G, v_G_E, a_G_E, RBE, omega, omega_dot, aero, vw_E))
     b.outputs(
         [
             ("tension_A+", "force", "tension of the leading line at A+ (Newton's law)", lam_p),
@@ -309,14 +292,13 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
             ("position_B-", "length", "point B-, Earth axes", k["B-"]),
             ("position_C+", "length", "bar end C+, Earth axes", k["C+"]),
             ("position_C-", "length", "bar end C-, Earth axes", k["C-"]),
-            *drawing_outputs(r_G, RBE, d, p, p["lines.leading_length"]),
-            ("kinetic_energy", "energy", "kinetic energy", T_kin),
-            ("potential_energy", "energy", "gravitational potential energy", U_pot),
+            *rk.drawing_outputs(r_G, RBE, d, p, p["lines.leading_length"]),
+            *rk.energy_outputs(T_kin, U_pot),
             (
                 "newton_euler_error",
                 "dimensionless",
                 "max Newton-Euler residual (LAKSA Error0)",
-                newton_euler_error(
+                rk.newton_euler_error(
                     a_G_E,
                     W + F_A_E + F_Ap + F_Am + f_p_E + f_m_E,
                     iota,

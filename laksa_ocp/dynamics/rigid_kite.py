@@ -3,6 +3,7 @@
 * parameter schema entries: mass, geometry and inertia of a kite, LAKSA's twelve
   stability derivatives, the flight limits and the environment;
 * LAKSA's dimensionless groups of a kite and of the environment, and the wind field;
+* the energies of a rigid kite and the tensions of a pair of inextensible lines;
 * the named outputs every rigid kite on lines reports (position, attitude, flow angles,
   aerodynamic force and moment...).
 """
@@ -10,12 +11,14 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 
 import casadi as ca
 
 from ..mechanics import aero as aero_mod
 from ..mechanics.drawing import wing_outline_output
 from ..mechanics.rotations import euler_321
+from ..mechanics.tether import two_line_tensions
 from ..mechanics.wind import wind_velocity
 from ..parameters import ParameterSpec
 
@@ -194,6 +197,55 @@ def kite_aerodynamics(
         deflections=deflections,
         full=full,
         atan2_alpha=atan2_alpha,
+    )
+
+
+def rigid_kite_energies(v_G: ca.SX, omega: ca.SX, iota: ca.SX, r_G: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """Kinetic and gravitational potential energy of a rigid kite (units ``m g L``):
+    velocity of G ``v_G`` and body rates ``omega`` in body axes, dimensionless inertia
+    tensor ``iota``, position of G ``r_G`` in Earth axes (``z`` down)."""
+    kinetic = 0.5 * ca.dot(v_G, v_G) + 0.5 * ca.dot(omega, iota @ omega)
+    return kinetic, -r_G[2]
+
+
+def energy_outputs(kinetic: ca.SX, potential: ca.SX) -> list[tuple[str, str, str, ca.SX]]:
+    """The ``kinetic_energy`` and ``potential_energy`` outputs of a rigid kite."""
+    return [
+        ("kinetic_energy", "energy", "kinetic energy T", kinetic),
+        ("potential_energy", "energy", "gravitational potential energy U", potential),
+    ]
+
+
+@dataclass(frozen=True)
+class LinePair:
+    """Two inextensible lines from the kite points ``+`` and ``-`` to a common point:
+    tensions (``< 0``: compression), forces on the kite and their moments about G (Earth
+    axes), line lengths."""
+
+    tension_plus: ca.SX
+    tension_minus: ca.SX
+    force_plus: ca.SX
+    force_minus: ca.SX
+    moment_plus: ca.SX
+    moment_minus: ca.SX
+    length_plus: ca.SX
+    length_minus: ca.SX
+
+
+def line_pair(
+    r_plus: ca.SX, r_minus: ca.SX, r_G: ca.SX, load: ca.SX, anchor: ca.SX | None = None
+) -> LinePair:
+    """The :class:`LinePair` of lines from ``r_plus``, ``r_minus`` to ``anchor`` (default
+    the origin) balancing ``load`` (Newton's law: mass times acceleration minus the other
+    forces, see :func:`~laksa_ocp.mechanics.tether.two_line_tensions`)."""
+    to_p = -r_plus if anchor is None else anchor - r_plus
+    to_m = -r_minus if anchor is None else anchor - r_minus
+    len_p, len_m = ca.norm_2(to_p), ca.norm_2(to_m)
+    u_p, u_m = to_p / len_p, to_m / len_m
+    lam_p, lam_m = two_line_tensions(u_p, u_m, load)
+    F_p, F_m = lam_p * u_p, lam_m * u_m
+    return LinePair(
+        lam_p, lam_m, F_p, F_m, ca.cross(r_plus - r_G, F_p), ca.cross(r_minus - r_G, F_m), len_p, len_m
     )
 
 
