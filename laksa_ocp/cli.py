@@ -41,6 +41,7 @@ from .cli_common import apply_sets as _apply_sets
 from .cli_common import finish as _finish
 from .cli_common import plots as _plots
 from .cli_common import print_warnings as _print_warnings
+from .cli_common import write_json_result as _write_json_result
 from .cli_equilibria import add_equilibria_parser
 from .cli_identify import add_csv_arguments, add_identify_parser, check_csv_path, write_csv_if_asked
 from .cli_law import add_floquet_parser, add_law_arguments, simulate_law
@@ -49,7 +50,7 @@ from .cli_power_curve import add_power_curve_parser
 from .cli_report import add_report_arguments, add_report_parser, write_run_outputs
 from .exceptions import ConvergenceError, LaksaError, SimulationError
 from .ocp.monitor import progress_lines
-from .output import StagedFolder, check_output_file, check_output_folder, write_json
+from .output import StagedFolder, check_output_file, check_output_folder
 from .periodic import orbit_state_si
 from .problems import load_problem
 from .registry import MODELS
@@ -99,15 +100,6 @@ def _arg_type(check, *args):
 
 
 POSITIVE = _arg_type(checks.positive_number)
-
-
-def _write_json_result(path: Path, data: dict, good: bool) -> None:
-    """Write a ``--json`` result; one that is not good goes beside the file, as
-    ``<name>.failed.json``, and leaves a previous good one as it was."""
-    if not good:
-        path = path.with_name(f"{path.stem}.failed{path.suffix or '.json'}")
-    write_json(path, data)
-    print(f"wrote {path}")
 
 
 def _progress_printer(label: str):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from . import checks
@@ -101,3 +102,12 @@ def finish(
         return EXIT_OK
     print(f"{what} kept in {dest} (not a good result: {staged.target} left as it was)")
     return EXIT_FAILED
+
+
+def write_json_result(path: Path, data: dict, good: bool) -> None:
+    """Write a ``--json`` result; one that is not good goes beside the file, as
+    ``<name>.failed.json``, and leaves a previous good one as it was."""
+    if not good:
+        path = path.with_name(f"{path.stem}.failed{path.suffix or '.json'}")
+    write_json(path, data)
+    print(f"wrote {path}")

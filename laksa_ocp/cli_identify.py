@@ -150,7 +150,7 @@ def default_signals(model) -> list[str]:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from .cli import _apply_sets, _finish, _write_json_result
+    from .cli_common import apply_sets, finish, write_json_result
     from .identification import IdentificationOptions
     from .output import StagedFolder, check_output_file, check_output_folder
     from .problems import load_problem
@@ -160,7 +160,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_identification")
     )
     json_path = check_output_file(args.json) if args.json else None
-    prob = _apply_sets(prob, args.set)
+    prob = apply_sets(prob, args.set)
     free = _names(args.free, "--free")
     signals = _names(args.signals, "--signals") if args.signals else default_signals(prob.model)
     try:
@@ -186,7 +186,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     )
     print(res.summary())
     if json_path is not None:
-        _write_json_result(json_path, res.to_dict(), res.success)
+        write_json_result(json_path, res.to_dict(), res.success)
     with StagedFolder(out) as staged:
         res.save(staged.path)
-        return _finish(staged, res.success, "Results (identification.json, identified.toml, residuals.png)")
+        return finish(staged, res.success, "Results (identification.json, identified.toml, residuals.png)")
