@@ -10,7 +10,8 @@
 * :func:`orbit_multipliers` gives the Floquet multipliers of the orbit flown open loop
   and with a feedback law (monodromy by CVODES sensitivities, :mod:`laksa_ocp.periodic`).
 * :func:`tracking_run` flies the law on a perturbed plant (another wind model, changed
-  parameters) and reports the RMS tracking error and the mean objective.
+  parameters: a :class:`PlantSpec`) and reports the RMS tracking error and the mean
+  objective.
 
 States are the flown ones, ``x = [y; z_free]`` (see :class:`OptimalControlLaw`);
 relative errors divide each state by :meth:`OptimalOrbit.state_scales`.
@@ -29,6 +30,7 @@ import numpy as np
 from ..exceptions import SimulationError
 from ..interrupts import failure_text
 from ..model import Model
+from ..model_builder import build_options
 from ..native import BufferedCall, compilation_enabled
 from ..periodic import Floquet, floquet_from_monodromy
 from ..registry import build_model
@@ -438,6 +440,76 @@ def plant_model(model: Model, wind: str | None = None) -> Model:
     return build_model(model.name, **{**dict(model.options), "wind": wind})
 
 
+@dataclass(frozen=True)
+class PlantSpec:
+    """The plant an optimal law or a controller is flown on: the orbit's model and
+    parameters, perturbed, flown from a start state to an end time.
+
+    :func:`tracking_run` and :func:`~laksa_ocp.ocp.mpc_flight.mpc_run` take one as
+    ``plant=`` or its fields as keywords.
+
+    Attributes
+    ----------
+    wind
+        Plant wind model (e.g. ``"shear_gust"``, LAKSA wind type 1); default the model's.
+    parameters
+        Plant parameter values by name (SI), replacing the orbit's.
+    parameter_factors
+        Plant parameters multiplied by a factor, e.g. ``{"aero.Cnbeta": 1.1}``.
+    options
+        Plant integration settings; default those of the flight.
+    x0
+        Initial flown state; default the orbit's at ``tau = 0``.
+    end
+        End time (tau), overriding the number of periods.
+    """
+
+    wind: str | None = None
+    parameters: Mapping[str, float] | None = None
+    parameter_factors: Mapping[str, float] | None = None
+    options: FlightOptions | None = None
+    x0: np.ndarray | None = None
+    end: float | None = None
+
+    def model(self, orbit: OptimalOrbit) -> Model:
+        """The orbit's model with the plant's wind."""
+        return plant_model(orbit.model, self.wind)
+
+    def parameter_vector(self, orbit: OptimalOrbit) -> np.ndarray:
+        """The orbit's parameter vector with the plant's values replaced (SI), then scaled."""
+        names = orbit.model.parameter_names
+        p = np.array(orbit.p, float)
+        for table, scale in ((self.parameters or {}, False), (self.parameter_factors or {}, True)):
+            for k, v in table.items():
+                if k not in names:
+                    raise KeyError(f"model '{orbit.model.name}' has no parameter '{k}'")
+                p[names.index(k)] = p[names.index(k)] * float(v) if scale else float(v)
+        return p
+
+    def start(self, orbit: OptimalOrbit) -> np.ndarray:
+        """Initial flown state."""
+        return orbit.x0() if self.x0 is None else np.asarray(self.x0, float).ravel()
+
+    def end_time(self, orbit: OptimalOrbit, periods: float) -> float:
+        """End time (tau): :attr:`end`, else ``periods`` periods of the orbit."""
+        return periods * orbit.period if self.end is None else float(self.end)
+
+    def perturbation(self, model: Model, feedback: Any) -> dict[str, Any]:
+        """What differs from the nominal flight, for reports (``model``: the plant's)."""
+        return {
+            "wind": model.options.get("wind"),
+            **dict(self.parameters or {}),
+            **{f"{k} x": f for k, f in (self.parameter_factors or {}).items()},
+            "feedback": feedback,
+        }
+
+
+def plant_spec(plant: PlantSpec | None, keywords: Mapping[str, Any]) -> PlantSpec:
+    """``plant`` (default :class:`PlantSpec`'s defaults) with the fields given as
+    ``keywords`` replaced (an unknown one raises ``TypeError``)."""
+    return build_options(PlantSpec, plant, keywords)
+
+
 def mean_objective(term: Term | None, traj: Trajectory, tau0: float = -np.inf) -> float:
     """Time average of a ``mean_output`` objective term over ``traj`` from ``tau0``
     (trapezoidal rule, SI); ``nan`` for other terms."""
@@ -455,28 +527,27 @@ def mean_objective(term: Term | None, traj: Trajectory, tau0: float = -np.inf) -
 
 
 @dataclass
-class TrackingReport:
-    """A closed-loop run on a (perturbed) plant.
+class TrackingErrors:
+    """How closely a closed-loop flight followed its optimal orbit, from the second period
+    on (the transient from the optimal initial state into the plant's orbit left out); a
+    flight shorter than two periods is taken whole (a cycle average over part of a cycle
+    would mean nothing).
 
     Attributes
     ----------
     rms_error
         RMS over time of the relative deviation ``|x_i - x*_i| / s_i``, all flown states
-        pooled (from the second period on, after the initial transient).
+        pooled, over that window.
     max_error
         Its maximum over the same window.
     rms_by_state
         RMS deviation of each flown state in SI over that window.
     mean_objective
-        Time average of the first objective term over the window (SI).
+        Time average of the orbit's first objective term over the window (SI).
     ocp_objective
         The optimum's value of that term.
     periods
         Periods flown (completed).
-    flight
-        The flight.
-    perturbation
-        What was changed in the plant.
     """
 
     rms_error: float
@@ -485,6 +556,40 @@ class TrackingReport:
     mean_objective: float
     ocp_objective: float
     periods: float
+
+
+def tracking_errors(orbit: OptimalOrbit, traj: Trajectory) -> dict[str, Any]:
+    """The :class:`TrackingErrors` fields of the flight ``traj`` against ``orbit`` (the
+    flown states first in ``traj.y``, other states after them)."""
+    T = orbit.period
+    window = traj.tau >= (T if traj.tau[-1] >= 2 * T - 1e-9 else traj.tau[0])
+    tau = traj.tau[window]
+    n_flown = len(orbit.flown_indices)
+    dev = (traj.y[window, :n_flown] - orbit.x.values(tau)[:, orbit.flown_indices]) / orbit.state_scales()
+    rms_state = np.sqrt(np.mean((dev * orbit.state_scales() * orbit.si_factors()) ** 2, axis=0))
+    return {
+        "rms_error": float(np.sqrt(np.mean(dev**2))),
+        "max_error": float(np.max(np.abs(dev))),
+        "rms_by_state": dict(zip(orbit.flown_names, rms_state.tolist(), strict=True)),
+        "mean_objective": mean_objective(orbit.objective_term, traj, float(tau[0])),
+        "ocp_objective": orbit.objective,
+        "periods": float(traj.tau[-1] / T),
+    }
+
+
+@dataclass
+class TrackingReport(TrackingErrors):
+    """A closed-loop run on a (perturbed) plant: the :class:`TrackingErrors` of its
+    flight, and
+
+    Attributes
+    ----------
+    flight
+        The flight.
+    perturbation
+        What was changed in the plant.
+    """
+
     flight: Flight
     perturbation: dict[str, Any] = field(default_factory=dict)
 
@@ -507,12 +612,8 @@ def tracking_run(
     law: OptimalControlLaw,
     periods: int = 10,
     *,
-    wind: str | None = None,
-    parameters: Mapping[str, float] | None = None,
-    parameter_factors: Mapping[str, float] | None = None,
-    options: FlightOptions | None = None,
-    x0: np.ndarray | None = None,
-    end: float | None = None,
+    plant: PlantSpec | None = None,
+    **plant_keywords: Any,
 ) -> TrackingReport:
     """Fly ``law`` for ``periods`` periods on a perturbed plant.
 
@@ -521,19 +622,13 @@ def tracking_run(
     law
         The optimal law (with or without feedback); its controller keeps the nominal model.
     periods
-        Periods to fly.
-    wind
-        Plant wind model (e.g. ``"shear_gust"``, LAKSA wind type 1); default unchanged.
-    parameters
-        Plant parameter values by name (SI), replacing the orbit's.
-    parameter_factors
-        Plant parameters multiplied by a factor, e.g. ``{"aero.Cnbeta": 1.1}``.
-    options
-        Integration settings.
-    x0
-        Initial state (default the optimal one).
-    end
-        End time (tau), overriding ``periods``.
+        Periods to fly (the plant's ``end`` overrides).
+    plant
+        The plant (:class:`PlantSpec`: wind, parameters, integration settings, start,
+        end); default the nominal one.
+    **plant_keywords
+        Fields of :class:`PlantSpec` (``wind``, ``parameters``, ``parameter_factors``,
+        ``options``, ``x0``, ``end``), replacing those of ``plant``.
 
     Notes
     -----
@@ -543,36 +638,13 @@ def tracking_run(
     part of a cycle would mean nothing).
     """
     o = law.orbit
-    model = plant_model(o.model, wind)
-    names = o.model.parameter_names
-    p = np.array(o.p, float)
-    for k, v in (parameters or {}).items():
-        p[names.index(k)] = float(v)
-    for k, f in (parameter_factors or {}).items():
-        p[names.index(k)] *= float(f)
+    plant = plant_spec(plant, plant_keywords)
+    model = plant.model(o)
+    p = plant.parameter_vector(o)
     system = System(model, law)
-    x_start = o.x0() if x0 is None else np.asarray(x0, float)
-    flight = Flyer(system, options)(x_start, p, 0.0, periods * o.period if end is None else end)
-    tr = flight.trajectory
-    T = o.period
-    window = tr.tau >= (T if tr.tau[-1] >= 2 * T - 1e-9 else tr.tau[0])
-    dev_rel = (tr.y - o.x.values(tr.tau)[:, o.flown_indices]) / o.state_scales()
-    w = dev_rel[window]
-    si = o.si_factors()
-    rms_state = np.sqrt(np.mean((w * o.state_scales() * si) ** 2, axis=0))
-    term = o.objective_term
+    flight = Flyer(system, plant.options)(plant.start(o), p, 0.0, plant.end_time(o, periods))
     return TrackingReport(
-        rms_error=float(np.sqrt(np.mean(w**2))),
-        max_error=float(np.max(np.abs(w))),
-        rms_by_state=dict(zip(o.flown_names, rms_state.tolist(), strict=True)),
-        mean_objective=mean_objective(term, tr, float(tr.tau[window][0])),
-        ocp_objective=o.objective,
-        periods=float(tr.tau[-1] / T),
+        **tracking_errors(o, flight.trajectory),
         flight=flight,
-        perturbation={
-            "wind": model.options.get("wind"),
-            **{k: v for k, v in (parameters or {}).items()},
-            **{f"{k} x": f for k, f in (parameter_factors or {}).items()},
-            "feedback": law.feedback,
-        },
+        perturbation=plant.perturbation(model, law.feedback),
     )

@@ -25,7 +25,7 @@ from ..model import Model
 from ..results import Trajectory
 from ..simulate import trajectory_from_states
 from ..system import System
-from .flight import FlightOptions, mean_objective, plant_model
+from .flight import FlightOptions, PlantSpec, TrackingErrors, plant_spec, tracking_errors
 from .mpc import MpcStep, TrackingMpc
 from .mpc_model import ConstraintSet, orbit_output
 from .reference import OptimalOrbit
@@ -99,8 +99,9 @@ class ConstraintViolation:
 
 
 @dataclass
-class MpcReport:
-    """A closed-loop NMPC flight.
+class MpcReport(TrackingErrors):
+    """A closed-loop NMPC flight: the :class:`~laksa_ocp.ocp.flight.TrackingErrors` of
+    its trajectory, and
 
     Attributes
     ----------
@@ -108,17 +109,6 @@ class MpcReport:
         The plant's trajectory (SI signals; the held decisions are signals too).
     steps
         What the controller did at every sampling instant.
-    rms_error, max_error
-        RMS and largest relative deviation ``|x_i - x*_i| / s_i`` from the orbit, all
-        flown states pooled, from the second period on (the whole flight if it is
-        shorter than two periods).
-    rms_by_state
-        RMS deviation of each flown state (SI) over that window.
-    mean_objective, ocp_objective
-        Time average of the orbit's first objective term over that window, and its
-        optimal value (SI).
-    periods
-        Periods flown.
     wall_s, cpu_s
         Wall and process CPU time of the whole closed loop (plant and controller) [s].
     violations
@@ -129,12 +119,6 @@ class MpcReport:
 
     trajectory: Trajectory
     steps: list[MpcStep]
-    rms_error: float
-    max_error: float
-    rms_by_state: dict[str, float]
-    mean_objective: float
-    ocp_objective: float
-    periods: float
     wall_s: float
     cpu_s: float
     sample_time: float
@@ -212,15 +196,9 @@ def plant_parameters(
     parameters: Mapping[str, float] | None = None,
     parameter_factors: Mapping[str, float] | None = None,
 ) -> np.ndarray:
-    """The orbit's parameter vector with values replaced (SI) or scaled by name."""
-    names = orbit.model.parameter_names
-    p = np.array(orbit.p, float)
-    for table, scale in ((parameters or {}, False), (parameter_factors or {}, True)):
-        for k, v in table.items():
-            if k not in names:
-                raise KeyError(f"model '{orbit.model.name}' has no parameter '{k}'")
-            p[names.index(k)] = p[names.index(k)] * float(v) if scale else float(v)
-    return p
+    """The orbit's parameter vector with values replaced (SI) or scaled by name
+    (:meth:`PlantSpec.parameter_vector <laksa_ocp.ocp.flight.PlantSpec.parameter_vector>`)."""
+    return PlantSpec(parameters=parameters, parameter_factors=parameter_factors).parameter_vector(orbit)
 
 
 def _altitude_function(system: System) -> ca.Function | None:
@@ -239,13 +217,9 @@ def mpc_run(
     controller: TrackingMpc,
     periods: float = 10,
     *,
-    wind: str | None = None,
-    parameters: Mapping[str, float] | None = None,
-    parameter_factors: Mapping[str, float] | None = None,
-    options: FlightOptions | None = None,
-    x0: np.ndarray | None = None,
-    end: float | None = None,
     bounds: Sequence[Any] | None = None,
+    plant: PlantSpec | None = None,
+    **plant_keywords: Any,
 ) -> MpcReport:
     """Fly ``controller`` on a (perturbed) plant for ``periods`` periods.
 
@@ -254,31 +228,28 @@ def mpc_run(
     controller
         The NMPC; it keeps its nominal model whatever the plant.
     periods
-        Periods to fly (``end`` overrides).
-    wind
-        Plant wind model (e.g. ``"shear_gust"``); default the model's.
-    parameters, parameter_factors
-        Plant parameters replaced (SI) or multiplied by name, e.g.
-        ``{"aero.Czalpha": 1.1}``.
-    options
-        Plant integration settings (``samples``: output points per sample).
-    x0
-        Initial flown state (default the orbit's at ``tau = 0``).
-    end
-        End time (tau).
+        Periods to fly (the plant's ``end`` overrides).
+    plant
+        The plant (:class:`~laksa_ocp.ocp.flight.PlantSpec`: wind, parameters,
+        integration settings, start, end); default the nominal one, integrated with
+        ``rtol = 1e-8``, ``atol = 1e-10`` (``samples``: output points per sample).
+    **plant_keywords
+        Fields of the plant (``wind``, ``parameters``, ``parameter_factors``,
+        ``options``, ``x0``, ``end``), replacing those of ``plant``.
     bounds
         Bounds whose violation is measured along the flight (SI); default the
         controller's own (declared bounds and decision limits).
     """
     orbit = controller.orbit
-    o = options or FlightOptions(rtol=1e-8, atol=1e-10)
-    model = plant_model(orbit.model, wind)
-    p = plant_parameters(orbit, parameters, parameter_factors)
+    plant = plant_spec(plant, plant_keywords)
+    o = plant.options or FlightOptions(rtol=1e-8, atol=1e-10)
+    model = plant.model(orbit)
+    p = plant.parameter_vector(orbit)
     law = HeldDecisions(orbit)
     system = System(model, law)
     n_flown = len(orbit.flown_indices)
     h = controller.h
-    tau_end = periods * orbit.period if end is None else float(end)
+    tau_end = plant.end_time(orbit, periods)
     n_steps = max(1, int(np.ceil(tau_end / h - 1e-9)))
     x_s, s = ca.SX.sym("x", system.n_states), ca.SX.sym("s")
     start, pp = ca.SX.sym("start"), ca.SX.sym("p", model.n_parameters)
@@ -293,9 +264,7 @@ def mpc_run(
         {"abstol": o.atol, "reltol": o.rtol, "max_num_steps": o.max_steps, "linear_solver": "csparse"},
     )
     altitude = _altitude_function(system) if o.stop_on_ground else None
-    x = np.concatenate(
-        [orbit.x0() if x0 is None else np.asarray(x0, float).ravel(), orbit.nodes.V[0, orbit.free_decisions]]
-    )
+    x = np.concatenate([plant.start(orbit), orbit.nodes.V[0, orbit.free_decisions]])
     taus, X, steps = [0.0], [x.copy()], []
     status, message = "completed", f"flown to tau = {tau_end:g}"
     controller.reset()
@@ -331,39 +300,22 @@ def mpc_run(
         message=message,
         meta={"integrator": "cvodes", "rtol": o.rtol, "atol": o.atol, "wall_time_s": wall, "feedback": "mpc"},
     )
-    return _report(controller, traj, steps, wall, cpu, model, parameters, parameter_factors, bounds)
+    return _report(controller, traj, steps, wall, cpu, model, plant, bounds)
 
 
-def _report(controller, traj, steps, wall, cpu, model, parameters, parameter_factors, bounds) -> MpcReport:
+def _report(controller, traj, steps, wall, cpu, model, plant, bounds) -> MpcReport:
     orbit = controller.orbit
-    T = orbit.period
-    window = traj.tau >= (T if traj.tau[-1] >= 2 * T - 1e-9 else traj.tau[0])
-    n_flown = len(orbit.flown_indices)
-    ref = np.array([orbit.x(t)[orbit.flown_indices] for t in traj.tau[window]])
-    dev = (traj.y[window, :n_flown] - ref) / orbit.state_scales()
-    si = orbit.si_factors()
-    rms_state = np.sqrt(np.mean((dev * orbit.state_scales() * si) ** 2, axis=0))
     return MpcReport(
+        **tracking_errors(orbit, traj),
         trajectory=traj,
         steps=steps,
-        rms_error=float(np.sqrt(np.mean(dev**2))),
-        max_error=float(np.max(np.abs(dev))),
-        rms_by_state=dict(zip(orbit.flown_names, rms_state.tolist(), strict=True)),
-        mean_objective=mean_objective(orbit.objective_term, traj, float(traj.tau[window][0])),
-        ocp_objective=orbit.objective,
-        periods=float(traj.tau[-1] / T),
         wall_s=wall,
         cpu_s=cpu,
         sample_time=controller.sample_time,
         violations=flight_violations(
             orbit, traj, controller.bounds if bounds is None else bounds, controller.constraints
         ),
-        perturbation={
-            "wind": model.options.get("wind"),
-            **dict(parameters or {}),
-            **{f"{k} x": f for k, f in (parameter_factors or {}).items()},
-            "feedback": "mpc",
-        },
+        perturbation=plant.perturbation(model, "mpc"),
     )
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from laksa_ocp.ocp.flight import FlightOptions
+from laksa_ocp.ocp.flight import FlightOptions, PlantSpec
 from laksa_ocp.ocp.mpc import MpcOptions, TrackingMpc
 from laksa_ocp.ocp.mpc_flight import mpc_run
 from laksa_ocp.ocp.spec import Bound
@@ -147,3 +147,12 @@ def test_failed_step_applies_the_previous_plan_for_this_instant(orbit):
 def test_bound_on_an_unknown_name_is_an_error(orbit):
     with pytest.raises(KeyError, match="no_such_signal"):
         _controller(orbit, [Bound("no_such_signal", upper=1.0)])
+
+
+def test_plant_given_as_record_or_as_keywords_flies_the_same(orbit):
+    """``mpc_run(plant=PlantSpec(...))`` and the plant's fields as keywords are one flight."""
+    x0 = np.array([U_EQ + 0.1, 0.0])
+    by_keywords = mpc_run(_controller(orbit), 0.25, x0=x0, options=PLANT)
+    by_record = mpc_run(_controller(orbit), 0.25, plant=PlantSpec(x0=x0, options=PLANT))
+    np.testing.assert_array_equal(by_record.trajectory.y, by_keywords.trajectory.y)
+    assert by_record.perturbation == by_keywords.perturbation
