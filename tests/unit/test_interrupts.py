@@ -57,3 +57,17 @@ def test_simulate_passes_ctrl_c_on():
         _interrupt_after(0.5)
         with pytest.raises(KeyboardInterrupt):
             prob.simulate(end=1e6)  # minutes of flight without the interrupt
+
+
+def test_casadis_echo_of_the_interrupt_is_held_back(capsys):
+    """CasADi writes "rhs failed: KeyboardInterrupt" to ``sys.stderr`` when the SIGINT lands
+    inside CVODES; inside ``recorded`` nothing written after the SIGINT reaches the stream
+    (the command line ends with its own single line), and before it everything does."""
+    F = _stiff_integrator(max_num_steps=10**9)
+    with interrupts.recorded():
+        print("before", file=__import__("sys").stderr)
+        _interrupt_after(0.3)
+        with pytest.raises(RuntimeError):
+            F(x0=[1.0, 0.0])
+    err = capsys.readouterr().err
+    assert err == "before\n", err
