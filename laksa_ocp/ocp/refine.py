@@ -34,14 +34,17 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from ..interrupts import raise_if_interrupted
 from .collocation import Guess, Transcription
-from .solve import OcpSolution, resimulate, solve
+from .solve import OcpSolution, integrator_options, interval_dae, resimulate, solve
 from .spec import Refinement
 
 log = logging.getLogger(__name__)
@@ -130,6 +133,51 @@ def refined_guess(old: Transcription, nodes: Guess, new: Transcription, grid: Sp
             X[q, :, j] = nodes.X[k] @ old.scheme.basis_at(s)
     V = nodes.V[grid.parent] if old.nv else np.zeros((new.N, 0))
     return Guess(X=X, XN=nodes.XN.copy(), V=V, T=nodes.T)
+
+
+def integrated_guess(
+    old: Transcription,
+    nodes: Guess,
+    new: Transcription,
+    grid: SplitGrid,
+    *,
+    whole_horizon: bool = False,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+) -> Guess:
+    """Node values on ``new`` (a split of ``old``) integrated with CVODES under the
+    parent's decisions, instead of read off the old collocation polynomials.
+
+    Each parent interval is integrated from its own node (``whole_horizon=False``: the
+    new grid's states jump only at the old boundaries, by the old interval mismatch), or
+    the whole horizon from the first node (``True``: continuous, the mismatch gathered
+    at the end, in the periodicity). Either way the new collocation equations start
+    nearly satisfied where an interpolated guess violates them by the old grid's
+    unresolved dynamics. The end node is the integrated end with ``whole_horizon``,
+    else the old end node. Raises ``RuntimeError`` if CVODES fails.
+    """
+    dae = interval_dae(old)
+    opts = integrator_options(rtol, atol)
+    pts = new.scheme.points
+    starts = nodes.T * np.concatenate([[0.0], np.cumsum(old.fractions)[:-1]])
+    X = np.zeros((new.N, new.nx, new.d + 1))
+    xk = nodes.X[0, :, 0].copy()
+    for k in range(old.N):
+        hk = float(nodes.T * old.fractions[k])
+        mine = np.flatnonzero(grid.parent == k)
+        s = grid.start[mine, None] + (grid.end[mine] - grid.start[mine])[:, None] * pts[None, :]
+        x0 = xk if whole_horizon else nodes.X[k, :, 0]
+        times = np.unique(np.concatenate([s.ravel(), [1.0]]))
+        later = times[times > 0.0]
+        f = ca.integrator("refine_guess", "cvodes", dae, 0.0, (hk * later).tolist(), opts)
+        xs = np.asarray(f(x0=x0, p=np.append(nodes.V[k], starts[k]))["xf"]).reshape(old.nx, -1)
+        table = np.column_stack([x0, xs]) if later.size < times.size else xs
+        for row, q in enumerate(mine):
+            X[q] = table[:, np.searchsorted(times, s[row])]
+        xk = table[:, -1]
+    V = nodes.V[grid.parent] if old.nv else np.zeros((new.N, 0))
+    XN = xk if whole_horizon else nodes.XN.copy()
+    return Guess(X=X, XN=XN, V=V, T=nodes.T)
 
 
 def _interp_points(values: np.ndarray, at: np.ndarray, s: float) -> np.ndarray:
@@ -248,7 +296,9 @@ def refine(solution: OcpSolution, refinement: Refinement | None = None) -> OcpSo
             reason = f"the next grid ({counts.sum()} intervals) exceeds max_intervals = {ref.max_intervals}"
             log.warning("refinement stopped: %s", reason)
             break
-        tries = solve_split(sol, counts, hold_controls=ref.hold_controls, graded=graded, whole_horizon=False)
+        tries = solve_split(
+            sol, counts, hold_controls=ref.hold_controls, graded=graded, whole_horizon=False, guess=ref.guess
+        )
         for extra in tries[:-1]:
             history.append(_pass_record(extra, extra.transcription))
             stages += _stages(extra, extra.transcription, n)
@@ -282,6 +332,7 @@ def solve_split(
     hold_controls: bool = False,
     graded: np.ndarray | None = None,
     whole_horizon: bool = True,
+    guess: str = "polynomials",
 ) -> list[OcpSolution]:
     """Solve ``solution``'s problem again with interval ``k`` split into ``counts[k]``
     equal parts, warm-started from the mapped solution and multipliers.
@@ -293,7 +344,9 @@ def solve_split(
     share its decisions (:attr:`~laksa_ocp.ocp.spec.Collocation.control_index`);
     ``graded``: the intervals split into parts graded from their start
     (:func:`split_grid`). ``whole_horizon``: re-simulate the solutions over the whole
-    horizon too, not only interval by interval.
+    horizon too, not only interval by interval. ``guess``: the new grid's start, as
+    :attr:`~laksa_ocp.ocp.spec.Refinement.guess` (if CVODES fails to integrate it, the
+    polynomials, with a warning).
     """
     tr = solution.transcription
     grid = split_grid(tr.fractions, counts, graded)
@@ -303,19 +356,95 @@ def solve_split(
         tr.spec.collocation, intervals=len(grid.fractions), grid=fractions, control_index=controls
     )
     new_tr = tr.on_grid(collocation)
-    guess = refined_guess(tr, solution.nodes, new_tr, grid)
+    start = refined_guess(tr, solution.nodes, new_tr, grid)
+    if guess != "polynomials":
+        try:
+            start = integrated_guess(tr, solution.nodes, new_tr, grid, whole_horizon=guess == "horizon")
+        except RuntimeError as exc:
+            raise_if_interrupted(exc)
+            log.warning(
+                "the %s guess could not be integrated (%s); starting from the polynomials", guess, exc
+            )
     lam = None
     if solution.multipliers is not None:
         lam = refined_multipliers(tr, solution.multipliers, new_tr, grid)
     check = True if whole_horizon else "intervals"
-    out = [solve(new_tr, guess, multipliers=lam, resimulation=check)]
+    out = tightened_solves(new_tr, start, lam, check) if guess != "polynomials" else []
+    if out and out[-1].success:
+        return out
+    out.append(solve(new_tr, start, multipliers=lam, resimulation=check))
     if not out[-1].success and lam is not None:
         log.warning(
             "warm start on %d intervals failed (%s); solving again from the homotopy",
             new_tr.N,
             out[-1].status,
         )
-        out.append(solve(new_tr, guess, resimulation=check))
+        out.append(solve(new_tr, start, resimulation=check))
+    return out
+
+
+#: fractions of an integrated guess's excess over the variable bounds left to the
+#: successive solves of :func:`tightened_solves` (the last: the declared bounds)
+TIGHTENING = (1.0, 0.75, 0.5, 0.25, 0.0)
+
+
+def bound_excess(tr: Transcription, guess: Guess) -> tuple[np.ndarray, np.ndarray]:
+    """How far ``guess`` lies below the lower and above the upper variable bounds of
+    ``tr`` (two arrays over the NLP vector, zero where within)."""
+    w = np.zeros(tr.n_w)
+    if tr.T_index is not None:
+        w[tr.T_index] = guess.T
+    for k in range(tr.N):
+        w[tr.X_index[k]] = guess.X[k]
+        w[tr.V_index[k]] = guess.V[k]
+    w[tr.XN_index] = guess.XN
+    return np.maximum(tr.lbw - w, 0.0), np.maximum(w - tr.ubw, 0.0)
+
+
+@contextmanager
+def widened_bounds(tr: Transcription, below: np.ndarray, above: np.ndarray) -> Iterator[None]:
+    """``tr``'s variable bounds moved out by ``below`` and ``above`` while in the block."""
+    lbw, ubw = tr.lbw, tr.ubw
+    tr.lbw, tr.ubw = lbw - below, ubw + above
+    try:
+        yield
+    finally:
+        tr.lbw, tr.ubw = lbw, ubw
+
+
+def tightened_solves(
+    tr: Transcription,
+    start: Guess,
+    multipliers: tuple[np.ndarray, np.ndarray] | None,
+    resimulation: bool | str,
+) -> list[OcpSolution]:
+    """Solves of ``tr`` from an integrated ``start`` that leaves the variable bounds.
+
+    Clipping such a start into the bounds breaks its consistency with the dynamics: a
+    length ratio moved by 1e-4 slackens a stiff tether segment, whose tension bound then
+    has no gradient, and IPOPT falls into restoration. So the first solve widens each
+    bound to the start, and the next ones pull it back in steps (:data:`TIGHTENING`),
+    each warm-started from the last; the final one has the declared bounds. Returns
+    every solve made (only the last re-simulated); an empty list if ``start`` is within
+    the bounds, and the solves up to the first failure otherwise.
+    """
+    below, above = bound_excess(tr, start)
+    if not (below.any() or above.any()):
+        return []
+    log.info(
+        "the integrated start leaves the bounds by up to %.2e; tightening in %d solves",
+        max(below.max(), above.max()),
+        len(TIGHTENING),
+    )
+    out: list[OcpSolution] = []
+    for a in TIGHTENING:
+        with widened_bounds(tr, a * below, a * above):
+            sol = solve(tr, start, multipliers=multipliers, resimulation=resimulation if a == 0 else False)
+        out.append(sol)
+        if not sol.success:
+            log.warning("solve with the bounds widened by %g of the excess failed (%s)", a, sol.status)
+            break
+        start, multipliers = sol.nodes, sol.multipliers
     return out
 
 

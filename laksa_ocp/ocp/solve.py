@@ -487,6 +487,25 @@ def node_trajectory(tr: Transcription, nodes: Guess) -> Trajectory:
     )
 
 
+def interval_dae(tr: Transcription) -> dict[str, ca.SX]:
+    """The augmented ODE (model states, then control chains) of ``tr`` as a CasADi DAE
+    over one interval: parameters ``[decisions, interval start time]``, time from the
+    interval's start."""
+    x = ca.SX.sym("x", tr.nx)
+    pv = ca.SX.sym("pv", tr.nv + 1)
+    t = ca.SX.sym("t")
+    y, z = x[: tr.ny], x[tr.ny :]
+    v = pv[: tr.nv]
+    u = tr.chains.controls(z, v)
+    ode = ca.vertcat(tr.model.ode(pv[tr.nv] + t, y, u, tr.p), tr.chains.derivatives(z, v))
+    return {"x": x, "p": pv, "t": t, "ode": ode}
+
+
+def integrator_options(rtol: float = 1e-10, atol: float = 1e-12) -> dict[str, Any]:
+    """CVODES options of the re-simulations."""
+    return {"abstol": atol, "reltol": rtol, "max_num_steps": 100000, "linear_solver": "csparse"}
+
+
 def resimulate(
     tr: Transcription, nodes: Guess, rtol: float = 1e-10, atol: float = 1e-12, *, restart: bool = False
 ) -> tuple[float, np.ndarray]:
@@ -500,17 +519,9 @@ def resimulate(
     and so measures the discretisation error alone. The mismatch of each state is
     divided by :func:`state_scales`.
     """
-    m, p = tr.model, tr.p
-    x = ca.SX.sym("x", tr.nx)
-    pv = ca.SX.sym("pv", tr.nv + 1)
-    t = ca.SX.sym("t")
-    y, z = x[: tr.ny], x[tr.ny :]
-    v = pv[: tr.nv]
-    u = tr.chains.controls(z, v)
-    ode = ca.vertcat(m.ode(pv[tr.nv] + t, y, u, p), tr.chains.derivatives(z, v))
-    dae = {"x": x, "p": pv, "t": t, "ode": ode}
+    dae = interval_dae(tr)
     starts = nodes.T * np.concatenate([[0.0], np.cumsum(tr.fractions)[:-1]])
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000, "linear_solver": "csparse"}
+    opts = integrator_options(rtol, atol)
     cache: dict[float, ca.Function] = {}
     ref = np.vstack([nodes.X[:, :, 0], nodes.XN[None, :]])
     xk = nodes.X[0, :, 0].copy()

@@ -152,6 +152,9 @@ class Term:
 
 
 #: MUMPS orderings by name -> IPOPT's ``mumps_pivot_order`` (ICNTL(7))
+#: starts of a refinement pass (:attr:`Refinement.guess`)
+REFINED_GUESSES = ("polynomials", "intervals", "horizon")
+
 MUMPS_ORDERINGS: dict[str, int] = {
     "amd": 0,
     "amf": 2,
@@ -278,6 +281,11 @@ class Refinement:
         Count the parts to bring the mismatch to this fraction of the tolerance (below 1
         where the assumed ``h^2`` decay is optimistic, so that one pass is enough
         instead of several).
+    guess
+        Start of each pass: ``"polynomials"`` (the previous collocation polynomials at
+        the new nodes), ``"intervals"`` (each previous interval integrated from its node
+        with its decisions) or ``"horizon"`` (the whole horizon integrated from the first
+        node), see :func:`~laksa_ocp.ocp.refine.integrated_guess`.
     """
 
     passes: int = option(0, minimum=0, maximum=MAX_REFINE_PASSES)
@@ -286,6 +294,7 @@ class Refinement:
     max_intervals: int = option(1000, minimum=1)
     hold_controls: bool = False
     split_target: float = option(1.0, minimum=0.0, maximum=1.0, positive=True)
+    guess: str = option("polynomials", choices=REFINED_GUESSES)
 
     def __post_init__(self) -> None:
         check(self)

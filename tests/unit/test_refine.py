@@ -28,12 +28,17 @@ from laksa_ocp.ocp import (
 )
 from laksa_ocp.ocp.collocation import guess_from_samples
 from laksa_ocp.ocp.refine import (
+    TIGHTENING,
+    bound_excess,
     control_starts,
     grid_continuation,
+    integrated_guess,
     refined_guess,
     refined_multipliers,
     split_counts,
     split_grid,
+    tightened_solves,
+    widened_bounds,
 )
 from tests.toy_models import one_dof_model
 
@@ -48,6 +53,7 @@ QUIET = SolverOptions(tol=1e-12, acceptable_tol=1e-10, print_level=0)
 
 
 def spec(N: int, **kw) -> OcpSpec:
+    kw.setdefault("bounds", (Bound("push", -50.0, 50.0),))
     return OcpSpec(
         horizon=Horizon(fixed=1.0),
         objective=(Term("mean_output", options={"output": "push_squared"}),),
@@ -55,7 +61,6 @@ def spec(N: int, **kw) -> OcpSpec:
         initial={"x": 1.0, "x_dot": 0.0},
         final={"x": 0.0, "x_dot": 0.0},
         free_controls=("push",),
-        bounds=(Bound("push", -50.0, 50.0),),
         collocation=Collocation(intervals=N, degree=3),
         solver=QUIET,
         **kw,
@@ -131,6 +136,87 @@ def test_refined_guess_is_the_old_polynomial(coarse):
             parent = coarse.nodes.X[k] @ old.scheme.basis_at(s)
             assert np.allclose(child, parent, rtol=0, atol=1e-12)
         assert np.array_equal(g.V[q], coarse.nodes.V[k])
+
+
+def _flown(x0: np.ndarray, t0: float, push: float, times: np.ndarray) -> np.ndarray:
+    """The chirp oscillator integrated by SciPy (independent of CVODES) from ``x0`` at
+    ``t0`` under a constant push, at ``times``."""
+    from scipy.integrate import solve_ivp
+
+    def f(t, y):
+        w = 1.0 + 12.0 * np.exp(-(((t - 0.5) / 0.08) ** 2))
+        return [y[1], -(w**2) * y[0] + push]
+
+    out = solve_ivp(
+        f, (min(t0, times[0]), times[-1]), x0, t_eval=times, rtol=1e-11, atol=1e-13, method="DOP853"
+    )
+    return out.y.T
+
+
+@pytest.mark.parametrize("whole_horizon", [False, True])
+def test_integrated_guess_flies_the_parent_decisions(coarse, whole_horizon):
+    old, nodes = coarse.transcription, coarse.nodes
+    grid = split_grid(old.fractions, np.where(np.arange(old.N) % 3 == 0, 3, 2))
+    coll = replace(old.spec.collocation, intervals=len(grid.fractions), grid=tuple(grid.fractions))
+    new = Transcription(CHIRP, np.zeros(0), replace(old.spec, collocation=coll))
+    g = integrated_guess(old, nodes, new, grid, whole_horizon=whole_horizon)
+    assert np.array_equal(g.V, nodes.V[grid.parent]) and g.T == nodes.T
+    times = new.node_times(g.T)
+    starts = np.concatenate([[0.0], np.cumsum(old.fractions)[:-1]]) * nodes.T
+    for k in range(old.N):
+        mine = np.flatnonzero(grid.parent == k)
+        x0 = nodes.X[k, :, 0] if not whole_horizon or k == 0 else g.X[mine[0], :, 0]
+        # from the parent's own node (or carried on from the previous parent)
+        np.testing.assert_allclose(g.X[mine[0], :, 0], nodes.X[k, :, 0] if not whole_horizon else x0)
+        t = np.concatenate([times[q] for q in mine])
+        at, where = np.unique(t, return_inverse=True)
+        ref = _flown(x0, starts[k], float(nodes.V[k, 0]), at)[where]
+        got = np.concatenate([g.X[q].T for q in mine])
+        # two integrators at relative tolerances 1e-10 and 1e-11: their global errors
+        # over a parent interval of the chirp, with rates up to 13 rad/s, stay ~1e-8
+        np.testing.assert_allclose(got, ref, rtol=1e-7, atol=1e-9)
+        # the parts of a parent join without a jump
+        for a, b in zip(mine[:-1], mine[1:], strict=True):
+            np.testing.assert_array_equal(g.X[a, :, -1], g.X[b, :, 0])
+    if whole_horizon:  # continuous across the old boundaries too, the end integrated
+        for q in range(new.N - 1):
+            np.testing.assert_array_equal(g.X[q, :, -1], g.X[q + 1, :, 0])
+        np.testing.assert_array_equal(g.XN, g.X[-1, :, -1])
+        np.testing.assert_allclose(g.X[0, :, 0], nodes.X[0, :, 0])
+    else:
+        np.testing.assert_array_equal(g.XN, nodes.XN)
+
+
+def test_integrated_start_outside_the_bounds_is_tightened_back():
+    """A rate bound active at the coarse nodes is crossed between them: the integrated
+    start on the split grid leaves it, and the tightening solves end within it at the
+    optimum reached from the polynomials."""
+    bounds = (Bound("push", -50.0, 50.0), Bound("x_dot", -2.0, 10.0))
+    coarse = solved(10, bounds=bounds)
+    old = coarse.transcription
+    grid = split_grid(old.fractions, np.full(old.N, 3))
+    coll = replace(old.spec.collocation, intervals=len(grid.fractions), grid=tuple(grid.fractions))
+    new = old.on_grid(coll)
+    start = integrated_guess(old, coarse.nodes, new, grid)
+    below, above = bound_excess(new, start)
+    assert below.max() > 1e-4 and not above.any()  # measured 6e-4 below x_dot >= -2
+    lbw = new.lbw.copy()
+    with pytest.raises(RuntimeError), widened_bounds(new, below, above):
+        assert np.array_equal(new.lbw, lbw - below)
+        raise RuntimeError
+    assert np.array_equal(new.lbw, lbw)  # restored, also on an exception
+    lam = refined_multipliers(old, coarse.multipliers, new, grid)
+    tries = tightened_solves(new, start, lam, "intervals")
+    assert len(tries) == len(TIGHTENING) and all(t.success for t in tries), [t.status for t in tries]
+    last = tries[-1]
+    # IPOPT's default bound relaxation: 1e-8 relative
+    assert last.nodes.X[:, 1, :].min() >= -2.0 * (1 + 2e-8)
+    assert np.isfinite(last.interval_error) and np.isnan(tries[0].interval_error)
+    direct = solve(new, refined_guess(old, coarse.nodes, new, grid))
+    # one convex problem: the same optimum to the solver's tolerance
+    assert last.objective == pytest.approx(direct.objective, rel=1e-7)
+    within = refined_guess(old, coarse.nodes, new, grid)
+    assert tightened_solves(new, replace(within, X=np.clip(within.X, -1.0, 1.0)), lam, False) == []
 
 
 def test_mapped_multipliers_without_a_split_are_the_same(coarse):
