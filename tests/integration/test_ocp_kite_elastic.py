@@ -5,11 +5,13 @@ tethers) for maximum mean tension at the ground.
 The fast tests check the model's winch outputs against their definition, the measurement
 behind the choice of cycle (symmetric reeling of the ground tethers without depower
 consumes power), that the bundled problem loads with its declared limits and that its NLP
-builds on a small grid. (No test solves it: it does not yet converge from its cold start,
-see the problem file.)
+builds on a small grid. The slow test (about 200 s of CPU) solves it from its cold start
+and refines it.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -18,6 +20,9 @@ import pytest
 import laksa_ocp as lk
 from laksa_ocp.ocp.collocation import Transcription, guess_from_samples
 from laksa_ocp.ocp.problem_setup import sampled_guess
+from laksa_ocp.ocp.refine import integrated_guess, split_grid
+from laksa_ocp.ocp.solve import MAX_INTERVAL_ERROR, node_trajectory
+from tests.conftest import assert_loop_closes, assert_ocp_bounds_hold
 
 MANOEUVRE = "kite_elastic/train_2_upper_manoeuvre"
 
@@ -126,3 +131,33 @@ def test_nlp_builds_and_is_finite_at_the_cold_start(problem):
     fg = ca.Function("fg", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"], tr.nlp["g"]])
     f, gg = (np.asarray(v).ravel() for v in fg(w, P))
     assert np.all(np.isfinite(f)) and np.all(np.isfinite(gg))
+
+
+@pytest.mark.slow
+def test_refined_manoeuvre_from_its_cold_start():
+    """The declared solve from the cold start and its refinement pass (the file's
+    settings): the refined orbit converges within the file's band, holds every declared
+    bound and closes; its collocation polynomials describe a trajectory of the model (the
+    interval re-integration below MAX_INTERVAL_ERROR, which the declared grid's is not:
+    the solution is ``good``), and that trajectory, flown by CVODES from every node, keeps
+    every lumped segment taut between the collocation points too (the bounds hold at the
+    points only). The aim of 1e-4 is not asserted: one pass does not reach it (see the
+    problem file)."""
+    prob = lk.load_problem(MANOEUVRE)
+    sol = prob.solve()
+    assert sol.success, sol.summary()
+    declared, *passes = sol.stats["refinement"]["passes"]
+    assert declared["intervals"] == 20 and declared["status"] == "Solve_Succeeded"
+    assert passes and sol.transcription.N > 20, sol.stats["refinement"]
+    expected = prob.ocp.expected
+    assert expected["objective_lower"] <= sol.objective <= expected["objective_upper"]
+    assert sol.interval_errors.max() < MAX_INTERVAL_ERROR, sol.stats["refinement"]
+    assert sol.good, sol.summary()
+    assert_ocp_bounds_hold(prob, sol)
+    assert_loop_closes(prob, sol)
+    tr = sol.transcription
+    grid = split_grid(tr.fractions, np.full(tr.N, 3))
+    fine = tr.on_grid(replace(tr.spec.collocation, intervals=len(grid.fractions), grid=tuple(grid.fractions)))
+    flown = node_trajectory(fine, integrated_guess(tr, sol.nodes, fine, grid))
+    for j in (1, 2, 3, 4):
+        assert np.min(flown.signals[f"tether{j}_tensions"]) > 0.0, j

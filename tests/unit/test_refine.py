@@ -300,6 +300,11 @@ def test_refinement_section_is_checked(tmp_path):
         f.write_text(f'extends = "kite_flex/pumping_cycle"\n[ocp.refinement]\nsplit_target = {bad}\n')
         with pytest.raises(ProblemError, match=r"bad\.toml.*ocp\.refinement\.split_target.*outside"):
             lk.load_problem(f)
+    f.write_text('extends = "kite_flex/pumping_cycle"\n[ocp.refinement]\nguess = "splines"\n')
+    with pytest.raises(ProblemError, match=r"bad\.toml.*ocp\.refinement\.guess.*horizon"):
+        lk.load_problem(f)
+    f.write_text('extends = "kite_flex/pumping_cycle"\n[ocp.refinement]\nguess = "horizon"\n')
+    assert lk.load_problem(f).ocp.spec.refinement.guess == "horizon"
 
 
 def test_split_target_counts_more_parts_in_one_pass(coarse):
