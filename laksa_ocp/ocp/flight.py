@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import casadi as ca
@@ -33,7 +33,7 @@ from ..model import Model
 from ..model_builder import build_options
 from ..native import BufferedCall, compilation_enabled
 from ..periodic import Floquet, floquet_from_monodromy
-from ..registry import build_model
+from ..registry import MODELS, build_model
 from ..results import Trajectory
 from ..simulate import trajectory_from_states
 from ..system import System, SystemKernels, build_kernels
@@ -437,7 +437,11 @@ def plant_model(model: Model, wind: str | None = None) -> Model:
         return model
     if "wind" not in model.options:
         raise ValueError(f"model '{model.name}' has no wind option")
-    return build_model(model.name, **{**dict(model.options), "wind": wind})
+    # only the build options: a model may record what they imply too (KiteElastic: its
+    # topology), which its builder does not take
+    accepted = {f.name for f in fields(MODELS[model.name][1])}
+    options = {k: v for k, v in model.options.items() if k in accepted}
+    return build_model(model.name, **{**options, "wind": wind})
 
 
 @dataclass(frozen=True)

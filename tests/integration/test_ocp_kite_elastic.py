@@ -161,3 +161,19 @@ def test_refined_manoeuvre_from_its_cold_start():
     flown = node_trajectory(fine, integrated_guess(tr, sol.nodes, fine, grid))
     for j in (1, 2, 3, 4):
         assert np.min(flown.signals[f"tether{j}_tensions"]) > 0.0, j
+
+
+def test_the_train_is_rebuilt_with_the_gust_wind_for_a_flight(problem):
+    """A flight under another wind rebuilds the model from its build options alone (the
+    KiteElastic model also records its topology, which its builder does not take): same
+    states, the wind changed, and the gust changes the dynamics."""
+    from laksa_ocp.ocp.flight import plant_model
+
+    m = problem.model
+    sheared = plant_model(m, "shear_gust")
+    assert sheared.options["wind"] == "shear_gust" and m.options["wind"] == "uniform"
+    assert sheared.state_names == m.state_names and sheared.options["n_kites"] == 2
+    x, u = problem.initial_state(), problem.equilibrium_controls()
+    calm = np.asarray(m.ode(3.0, x, u, problem.p)).ravel()
+    gusty = np.asarray(sheared.ode(3.0, x, u, problem.p)).ravel()
+    assert np.all(np.isfinite(gusty)) and np.max(np.abs(gusty - calm)) > 0.0
