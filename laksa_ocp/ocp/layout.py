@@ -114,7 +114,9 @@ def unpack_symbolic(tr: CollocationNlp, w: ca.MX) -> dict[str, ca.MX]:
     return {"X": ca.horzcat(*Xs), "V": ca.horzcat(*Vs)}
 
 
-def pack(tr: CollocationNlp, guess: Guess) -> np.ndarray:
+def pack(tr: CollocationNlp, guess: Guess, clip: bool = True) -> np.ndarray:
+    """The NLP vector of ``guess``, clipped to the variable bounds unless ``clip`` is
+    false."""
     w = np.zeros(tr.n_w)
     if tr.T_index is not None:
         w[0] = guess.T
@@ -122,7 +124,7 @@ def pack(tr: CollocationNlp, guess: Guess) -> np.ndarray:
         w[tr.X_index[k]] = guess.X[k]
         w[tr.V_index[k]] = guess.V[k]
     w[tr.XN_index] = guess.XN
-    return np.clip(w, tr.lbw, tr.ubw)
+    return np.clip(w, tr.lbw, tr.ubw) if clip else w
 
 
 def unpack(tr: CollocationNlp, w: np.ndarray) -> Guess:

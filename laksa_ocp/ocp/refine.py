@@ -44,6 +44,7 @@ import numpy as np
 
 from ..interrupts import raise_if_interrupted
 from .collocation import Guess, Transcription
+from .layout import pack
 from .solve import OcpSolution, integrator_options, interval_dae, resimulate, solve
 from .spec import Refinement
 
@@ -391,13 +392,7 @@ TIGHTENING = (1.0, 0.75, 0.5, 0.25, 0.0)
 def bound_excess(tr: Transcription, guess: Guess) -> tuple[np.ndarray, np.ndarray]:
     """How far ``guess`` lies below the lower and above the upper variable bounds of
     ``tr`` (two arrays over the NLP vector, zero where within)."""
-    w = np.zeros(tr.n_w)
-    if tr.T_index is not None:
-        w[tr.T_index] = guess.T
-    for k in range(tr.N):
-        w[tr.X_index[k]] = guess.X[k]
-        w[tr.V_index[k]] = guess.V[k]
-    w[tr.XN_index] = guess.XN
+    w = pack(tr, guess, clip=False)
     return np.maximum(tr.lbw - w, 0.0), np.maximum(w - tr.ubw, 0.0)
 
 
