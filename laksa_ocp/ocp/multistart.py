@@ -12,11 +12,15 @@ draws from a generator seeded with ``seed + k``; start 0 is the declared cold st
 ``horizon_factors`` repeats that set of starts with the horizon guess scaled (a
 crosswind path is then flown slower or faster, the same path): a deliberate search over
 the period, whose local optima differ most.
+
+With ``select_on_coarse`` and a coarse grid (``[ocp.homotopy] coarse_intervals``) the
+starts are compared on the coarse grid: each runs the homotopy there, and only the best
+coarse optimum is carried to the declared grid (one fine solve instead of one per start).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,12 +48,16 @@ class Multistart:
         Seed of the first perturbed start (start ``k`` uses ``seed + k``).
     horizon_factors
         The horizon guess is scaled by each factor in turn, ``starts`` starts each.
+    select_on_coarse
+        Compare the starts on the coarse grid and continue the best one alone to the
+        declared grid (needs ``[ocp.homotopy] coarse_intervals``).
     """
 
     starts: int = option(1, minimum=1, maximum=MAX_STARTS)
     perturbation: float = option(0.0, minimum=0.0, maximum=0.5)
     seed: int = option(0, minimum=0, maximum=2**31 - 1)
     horizon_factors: tuple[float, ...] = option((1.0,), minimum=0.1, maximum=10.0)
+    select_on_coarse: bool = option(False)
 
     def __post_init__(self) -> None:
         if not 1 <= self.starts <= MAX_STARTS:
@@ -82,9 +90,12 @@ class Multistart:
         return [(f, k) for f in self.horizon_factors for k in self.start_seeds()]
 
 
-def perturbed_sampler(sample: Sampler, x_start: np.ndarray, relative: float, seed: int | None) -> Sampler:
+def perturbed_sampler(
+    sample: Sampler, x_start: np.ndarray, relative: float, seed: int | Sequence[int] | None
+) -> Sampler:
     """``sample`` with every returned value multiplied by a fixed ``1 + relative * n``
-    (``n`` standard normal, one draw per component, from ``default_rng(seed)``);
+    (``n`` standard normal, one draw per component, from ``default_rng(seed)``; a
+    sequence of integers seeds one stream per start of a multistart);
     ``sample`` itself when ``seed`` is ``None`` or ``relative`` is 0."""
     if seed is None or relative == 0.0:
         return sample

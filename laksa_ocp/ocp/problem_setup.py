@@ -154,23 +154,6 @@ def sampled_guess(problem: OcpProblem, setup: OcpSetup) -> tuple[Sampler, np.nda
     return sample, sample(0.0)[0]
 
 
-def _solve_coarse_to_fine(
-    setup: OcpSetup, tr: Transcription, coarse: int, sample: Sampler, guess: Guess
-) -> OcpSolution:
-    """The homotopy on ``coarse`` uniform intervals, then the declared grid warm-started
-    from it (``[ocp.homotopy] coarse_intervals``); if the coarse solve fails, the
-    declared grid is solved from the cold start as if no coarse grid were declared."""
-    spec = tr.spec
-    coarse_tr = tr.on_grid(replace(spec.collocation, intervals=coarse))
-    first = solve(coarse_tr, guess_from_samples(coarse_tr, setup.horizon_guess_tau, sample))
-    if first.success:
-        return grid_continuation(first, tr.N // coarse)
-    log.warning("the coarse grid (%d intervals) failed (%s); solving the declared grid", coarse, first.status)
-    sol = solve(tr, guess)
-    sol.stats["coarse_start"] = {"intervals": coarse, "status": first.status, "used": False}
-    return sol
-
-
 def solve_problem(
     problem: OcpProblem,
     setup: OcpSetup | None = None,
@@ -227,31 +210,14 @@ def solve_problem(
         spec = replace(spec, solver=replace(spec.solver, print_level=print_level))
         setup = replace(setup, spec=spec)
     ms = setup.multistart
-    if seed is not None or ms.total == 1:
+    roundoff = (perturbation, seed) if seed is not None and perturbation > 0 else None
+    if ms.total == 1:
         # one start: the first horizon factor's (a problem may declare its start's factor
-        # alone, ``horizon_factors = [f]``; a perturbed solve perturbs that start)
+        # alone, ``horizon_factors = [f]``); a perturbed solve perturbs that start
         first = replace(setup, horizon_guess_tau=setup.horizon_guess_tau * ms.horizon_factors[0])
         sol = _solve_from_start(problem, first, perturbation, seed, parametric)
     else:
-        plan = ms.plan()
-        sols = [
-            _solve_from_start(
-                problem,
-                replace(setup, horizon_guess_tau=setup.horizon_guess_tau * f),
-                ms.perturbation,
-                k,
-                parametric,
-            )
-            for f, k in plan
-        ]
-        records = [start_record(f, k, s) for (f, k), s in zip(plan, sols, strict=True)]
-        sol = sols[best_start(sols)]
-        sol.stats["multistart"] = {
-            "starts": records,
-            "perturbation": ms.perturbation,
-            "kept": best_start(sols),
-            **spread(records),
-        }
+        sol = _solve_multistart(problem, setup, parametric, roundoff)
     sol.problem = problem.name
     passes = spec.refinement.passes if refine is None else int(refine)
     if passes > 0 and sol.success:
@@ -262,15 +228,100 @@ def solve_problem(
     return sol
 
 
-def _solve_from_start(
-    problem: OcpProblem, setup: OcpSetup, perturbation: float, seed: int | None, parametric: bool = False
+def _solve_multistart(
+    problem: OcpProblem,
+    setup: OcpSetup,
+    parametric: bool,
+    roundoff: tuple[float, int] | None,
 ) -> OcpSolution:
-    """One solve on the declared grid from the cold start perturbed with ``seed``
-    (``None``: as declared)."""
+    """Every start of ``[ocp.multistart]``, the best kept (compared on the coarse grid
+    with ``select_on_coarse``); ``roundoff = (relative, seed)`` perturbs every start
+    further, each with its own stream (another machine's rounding; the first start's is
+    ``seed``'s, as a single start's would be)."""
+    ms = setup.multistart
+    plan = ms.plan()
+    starts = []
+    for index, (f, k) in enumerate(plan):
+        start = _start(
+            problem,
+            replace(setup, horizon_guess_tau=setup.horizon_guess_tau * f),
+            ms.perturbation,
+            k,
+            parametric,
+            None if roundoff is None else (roundoff[0], roundoff[1] if index == 0 else [roundoff[1], index]),
+        )
+        starts.append(start)
+    on_coarse = starts[0].coarse_intervals if ms.select_on_coarse else 0
+    sols = [s.solve_coarse() if on_coarse else s.solve() for s in starts]
+    records = [start_record(f, k, s) for (f, k), s in zip(plan, sols, strict=True)]
+    kept = best_start(sols)
+    sol = starts[kept].continue_to_declared(sols[kept]) if on_coarse else sols[kept]
+    sol.stats["multistart"] = {
+        "starts": records,
+        "perturbation": ms.perturbation,
+        "kept": kept,
+        "compared_on_intervals": on_coarse or sol.transcription.N,
+        **spread(records),
+    }
+    if roundoff is not None:
+        sol.stats["perturbation"] = {"relative": roundoff[0], "seed": roundoff[1]}
+    return sol
+
+
+@dataclass
+class _Start:
+    """One cold start built on the declared grid: its sampler, transcription and guess."""
+
+    setup: OcpSetup
+    tr: Transcription
+    sample: Sampler
+    guess: Guess
+
+    @property
+    def coarse_intervals(self) -> int:
+        """The coarse grid of the homotopy (0: the declared grid directly)."""
+        coarse = self.tr.spec.homotopy.coarse_intervals
+        uniform = self.tr.spec.collocation.grid is None
+        return coarse if coarse and coarse < self.tr.N and self.tr.N % coarse == 0 and uniform else 0
+
+    def solve(self) -> OcpSolution:
+        """The homotopy (on the coarse grid first if declared), then the declared grid."""
+        if self.coarse_intervals:
+            return self.continue_to_declared(self.solve_coarse())
+        return solve(self.tr, self.guess)
+
+    def solve_coarse(self) -> OcpSolution:
+        """The homotopy on the coarse grid alone."""
+        coarse_tr = self.tr.on_grid(replace(self.tr.spec.collocation, intervals=self.coarse_intervals))
+        return solve(coarse_tr, guess_from_samples(coarse_tr, self.setup.horizon_guess_tau, self.sample))
+
+    def continue_to_declared(self, coarse: OcpSolution) -> OcpSolution:
+        """The declared grid warm-started from ``coarse``; if the coarse solve failed, the
+        declared grid solved from this cold start as if no coarse grid were declared."""
+        n = self.coarse_intervals
+        if coarse.success:
+            return grid_continuation(coarse, self.tr.N // n)
+        log.warning("the coarse grid (%d intervals) failed (%s); solving the declared grid", n, coarse.status)
+        sol = solve(self.tr, self.guess)
+        sol.stats["coarse_start"] = {"intervals": n, "status": coarse.status, "used": False}
+        return sol
+
+
+def _start(
+    problem: OcpProblem,
+    setup: OcpSetup,
+    perturbation: float,
+    seed: int | None,
+    parametric: bool,
+    roundoff: tuple[float, int | list[int]] | None = None,
+) -> _Start:
+    """The cold start perturbed with ``seed`` (``None``: as declared), then by
+    ``roundoff``, on the declared grid."""
     spec = setup.spec
     sample, x_start = sampled_guess(problem, setup)
     sample = perturbed_sampler(sample, x_start, perturbation, seed)
-    tr = Transcription(problem.model, problem.p, spec)
+    if roundoff is not None:
+        sample = perturbed_sampler(sample, x_start, *roundoff)
     tr = Transcription(problem.model, problem.p, spec, parametric=parametric)
     if setup.phase_from_guess and spec.phase_fix is not None:
         name = spec.phase_fix[0]
@@ -279,11 +330,15 @@ def _solve_from_start(
         spec = replace(spec, phase_fix=(name, value))
         tr = Transcription(problem.model, problem.p, spec, parametric=parametric)
     guess = guess_from_samples(tr, setup.horizon_guess_tau, sample)
-    coarse = spec.homotopy.coarse_intervals
-    if coarse and coarse < tr.N and tr.N % coarse == 0 and spec.collocation.grid is None:
-        sol = _solve_coarse_to_fine(setup, tr, coarse, sample, guess)
-    else:
-        sol = solve(tr, guess)
+    return _Start(setup, tr, sample, guess)
+
+
+def _solve_from_start(
+    problem: OcpProblem, setup: OcpSetup, perturbation: float, seed: int | None, parametric: bool = False
+) -> OcpSolution:
+    """One solve on the declared grid from the cold start perturbed with ``seed``
+    (``None``: as declared)."""
+    sol = _start(problem, setup, perturbation, seed, parametric).solve()
     if seed is not None:
         sol.stats["perturbation"] = {"relative": perturbation, "seed": seed}
     return sol

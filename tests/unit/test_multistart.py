@@ -117,3 +117,67 @@ def test_one_start_is_scaled_by_its_horizon_factor(tmp_path, monkeypatch):
     tau = prob.ocp.horizon_guess_tau
     assert seen[:2] == [(pytest.approx(1.6 * tau, rel=1e-15), None), (pytest.approx(1.6 * tau, rel=1e-15), 3)]
     assert seen[2] == (base.ocp.horizon_guess_tau, None)  # factor 1: unchanged
+
+
+def test_select_on_coarse_reads_and_defaults_off(tmp_path):
+    on = _read(tmp_path, "[ocp.multistart]\nstarts = 2\nperturbation = 1e-3\nselect_on_coarse = true\n")
+    assert on.ocp.multistart.select_on_coarse is True
+    assert Multistart().select_on_coarse is False
+    with pytest.raises(ProblemError, match=r"ocp\.multistart\.select_on_coarse"):
+        _read(tmp_path, '[ocp.multistart]\nselect_on_coarse = "yes"\n')
+
+
+POINT_MASS = 'extends = "point_mass/traction_loop"\n'
+
+
+def _point_mass(tmp_path, text: str):
+    f = tmp_path / "pm.toml"
+    f.write_text(POINT_MASS + text)
+    return lk.load_problem(f)
+
+
+def test_a_perturbed_multistart_perturbs_every_start(tmp_path):
+    """A round-off perturbation (``perturbation``/``seed`` of ``solve_problem``) of a
+    problem with several starts runs every start, each perturbed further (another
+    machine rounds every start differently), instead of the first start alone. The
+    small point-mass loop: a few seconds."""
+    from laksa_ocp.ocp.problem_setup import solve_problem
+
+    prob = _point_mass(tmp_path, "[ocp.multistart]\nstarts = 2\nperturbation = 1e-3\nseed = 1\n")
+    plain = solve_problem(prob, refine=0)
+    rounded = solve_problem(prob, refine=0, perturbation=1e-12, seed=5)
+    for sol in (plain, rounded):
+        assert [(r["horizon_factor"], r["seed"]) for r in sol.stats["multistart"]["starts"]] == [
+            (1.0, None),
+            (1.0, 2),
+        ]
+    assert rounded.stats["perturbation"] == {"relative": 1e-12, "seed": 5}
+    assert "perturbation" not in plain.stats
+    # the first start is perturbed as a single start would be: the same solve, on the
+    # same machine the same path (the same arithmetic: equal to round-off)
+    single = solve_problem(lk.load_problem("point_mass/traction_loop"), refine=0, perturbation=1e-12, seed=5)
+    first = rounded.stats["multistart"]["starts"][0]
+    assert first["objective"] == pytest.approx(single.objective, rel=1e-9)
+    assert first["iterations"] == single.stats["iterations"]
+
+
+def test_select_on_coarse_continues_only_the_best_coarse_start(tmp_path):
+    """With ``select_on_coarse`` the starts are solved on the coarse grid, compared there
+    (the records carry the coarse optima), and the best one alone is continued to the
+    declared grid; the kept record is the start of least coarse cost."""
+    from laksa_ocp.ocp.problem_setup import solve_problem
+
+    prob = _point_mass(
+        tmp_path,
+        "[ocp.homotopy]\nstages = [0.0, 1.0]\ntracking_weight = 1.0\ncoarse_intervals = 10\n"
+        "[ocp.multistart]\nstarts = 3\nperturbation = 1e-2\nseed = 1\nselect_on_coarse = true\n",
+    )
+    sol = solve_problem(prob, refine=0)
+    ms = sol.stats["multistart"]
+    assert ms["compared_on_intervals"] == 10 and sol.transcription.N == 20
+    assert len(ms["starts"]) == 3
+    kept = ms["starts"][ms["kept"]]
+    assert kept["cost"] == min(r["cost"] for r in ms["starts"] if r["success"])
+    assert sol.stats["coarse_start"]["intervals"] == 10
+    # the fine solve is the kept coarse optimum continued: the coarse record is that start's
+    assert sol.stats["coarse_start"]["objective"] == pytest.approx(kept["objective"], rel=1e-12)
