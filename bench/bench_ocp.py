@@ -21,7 +21,9 @@ correction (a regularised KKT matrix: the non-convexity met on the way).
 Reproducibility: ``--perturb EPS --seeds 1 2 3`` solves each problem once from the
 declared cold start and once per seed from the start perturbed by ``EPS`` (relative,
 :mod:`laksa_ocp.ocp.multistart`), and prints the spread of the optima; run it under
-``OPENBLAS_NUM_THREADS``/``--blas-threads`` 1 and 2 to see the BLAS's share.
+``OPENBLAS_NUM_THREADS``/``--blas-threads`` 1 and 2 to see the BLAS's share. The
+problems run smallest first (collocation states of the declared grid), and with several
+problems a last table says which ones stay within the 0.5 % band.
 
 Run: ``python bench/bench_ocp.py [problem ...] [--intervals N] [--refine N]
 [--perturb EPS --seeds S ...] [--blas-threads N]``
@@ -31,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import resource
+import sys
 import time
 from dataclasses import replace
 
@@ -39,9 +42,25 @@ from laksa_ocp.ocp import refine as refine_solution
 from laksa_ocp.ocp.problem_setup import solve_problem
 from laksa_ocp.resources import bundled_problems
 
+#: the reproducibility band of a bundled problem's optimum (relative objective spread)
+SAME_OPTIMUM = 5e-3
+
 
 def ocp_problems() -> list[str]:
-    return [name for name in bundled_problems() if lk.load_problem(name).ocp is not None]
+    """Every bundled problem with an ``[ocp]`` section, the smallest NLPs first."""
+    sized = []
+    for name in bundled_problems():
+        prob = lk.load_problem(name)
+        if prob.ocp is not None:
+            sized.append((nlp_size(prob), name))
+    return [name for _, name in sorted(sized)]
+
+
+def nlp_size(prob) -> int:
+    """Collocation states of the declared grid (states x intervals x degree): the cheap
+    ordering key of the problems, known before any NLP is built."""
+    col = prob.ocp.spec.collocation
+    return prob.model.n_states * col.intervals * col.degree
 
 
 def children_cpu() -> float:
@@ -154,21 +173,30 @@ def main() -> None:
         f"{'interval':>9s} {'horizon':>9s} {'RSS MB':>7s}  grid"
     )
     seeds: list[int | None] = [None] + list(args.seeds) if args.perturb > 0 else [None]
+    spreads = []
     for name in names:
         declared = []
         for seed in seeds:
             rows = bench(name, args.intervals, args.refine, args.perturb, seed, args.blas_threads)
             for n, r in enumerate(rows):
                 print_row(r, refined=n > 0)
+                sys.stdout.flush()
                 if n == 0 and r["success"]:
                     declared.append(r["objective"])
         if len(seeds) > 1:
             lo, hi = min(declared, default=float("nan")), max(declared, default=float("nan"))
-            print(
-                f"  {name}: {len(declared)} of {len(seeds)} starts converged "
+            line = (
+                f"{name}: {len(declared)} of {len(seeds)} starts converged "
                 f"(perturbation {args.perturb:g}); declared-grid objective {lo:.6g} ... {hi:.6g}, "
                 f"spread {(hi - lo) / abs(hi):.2%}"
             )
+            print("  " + line, flush=True)
+            same = len(declared) == len(seeds) and (hi - lo) <= SAME_OPTIMUM * abs(hi)
+            band = "within" if same else "OUTSIDE"
+            spreads.append(f"  {band:7s} {line}")
+    if len(spreads) > 1:
+        print(f"spread of the optima (same optimum: every start converged, within {SAME_OPTIMUM:.1%}):")
+        print("\n".join(spreads))
     print(
         "interval: max relative mismatch re-integrating each interval from its node; "
         "horizon: flying the whole period open loop"
