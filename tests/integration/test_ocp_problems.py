@@ -220,6 +220,21 @@ def test_pumping_power_is_positive_and_below_loyd_limit(pumping):
     assert P < loyd
 
 
+@pytest.mark.slow  # two more solves of the 100 x 3 cycle
+@pytest.mark.parametrize("seed", [1, 2])
+def test_pumping_cycle_optimum_survives_round_off_in_its_start(pumping, seed):
+    """Reproducibility on any machine: the cold start perturbed by 1e-12 (relative, the
+    size of another BLAS kernel's or CPU's rounding) reaches the declared start's optimum
+    within 0.5 % (the band a bundled problem's optimum must hold; this problem's spread
+    measured 0.00 %, bench/ap2_reproducibility.md)."""
+    from laksa_ocp.ocp.problem_setup import solve_problem
+
+    prob, sol = pumping
+    perturbed = solve_problem(prob, refine=0, perturbation=1e-12, seed=seed)
+    assert perturbed.success, perturbed.summary()
+    assert perturbed.objective == pytest.approx(sol.objective, rel=5e-3)
+
+
 @pytest.mark.slow  # two solves with their builds: 74 s on a loaded 2-core machine
 def test_multistart_keeps_the_best_start_and_reports_the_spread(tmp_path):
     """Two cold starts of the steering problem (on 12 intervals, to stay quick), the
