@@ -7,6 +7,11 @@ writes ``power_curve.csv``, ``power_curve.json``, ``power_curve.png`` and each p
 solution (``points/wind_XXX.XX``, flown with ``laksa-ocp simulate PROBLEM --law ...
 --set environment.wind_speed=...``). Exit code 3 when a point failed (it is in the
 table with its status; the folder goes to ``DIR.failed``).
+
+``--branches K`` splits the wind speeds into K continuation branches, each from its own
+start (:mod:`laksa_ocp.ocp.power_curve_branches`); ``--workers N`` runs them on a Dask
+LocalCluster of N processes (K defaults to N), ``--scheduler ADDRESS`` on an existing
+cluster.
 """
 
 from __future__ import annotations
@@ -15,10 +20,12 @@ import argparse
 from pathlib import Path
 
 from . import checks
-from .cli_common import apply_sets, finish
+from .cli_common import apply_sets, finish, parse_sets
+from .cli_montecarlo import _count
 from .exceptions import LaksaError
 from .ocp.monitor import progress_lines
-from .ocp.power_curve import WIND, power_curve, wind_values
+from .ocp.power_curve import WIND, power_curve, tension_at_bound, wind_values
+from .ocp.power_curve_branches import branched_power_curve
 from .output import StagedFolder, check_output_folder
 from .problems import load_problem
 
@@ -55,6 +62,18 @@ def add_power_curve_parser(sub) -> None:
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)"
     )
+    p.add_argument(
+        "--branches",
+        type=_count("--branches", 1),
+        help="continuation branches, each from its own start (default 1, or the number of workers)",
+    )
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=_count("--workers", 1),
+        help="run the branches on a Dask LocalCluster of N processes",
+    )
+    where.add_argument("--scheduler", metavar="ADDRESS", help="run the branches on an existing Dask cluster")
     p.add_argument("--no-plots", action="store_true")
     p.set_defaults(func=cmd_power_curve)
 
@@ -76,34 +95,29 @@ def cmd_power_curve(args: argparse.Namespace) -> int:
         f"Power curve of {prob.name} (model {prob.model.name}): "
         f"{args.param} {', '.join(f'{w:g}' for w in winds)}"
     )
+    options = dict(
+        max_step=args.max_step, retries=args.retries, intervals=intervals, refine=refine, print_level=0
+    )
+    branches = args.branches or args.workers or 1
     try:
         with progress_lines(PROGRESS_EVERY):
-            curve = power_curve(
-                prob,
-                winds,
-                parameter=args.param,
-                max_step=args.max_step,
-                retries=args.retries,
-                intervals=intervals,
-                refine=refine,
-                print_level=0,
-            )
+            if branches == 1 and args.scheduler is None:
+                curve = power_curve(prob, winds, parameter=args.param, **options)
+                results = []
+            else:
+                curve, results = branched_power_curve(
+                    args.target,
+                    winds,
+                    branches=branches,
+                    sets=parse_sets(args.set),
+                    parameter=args.param,
+                    workers=args.workers,
+                    scheduler=args.scheduler,
+                    **options,
+                )
     except (KeyError, ValueError) as exc:
         raise LaksaError(str(exc).strip("\"'")) from None
-    s = curve.start
-    print(
-        f"  start at {s.wind:g}: {s.status}, {s.iterations} iterations, {s.cpu_s:.2f} s CPU "
-        f"(NLP and solver build {s.build_s:.2f} s)"
-    )
-    print(
-        f"  {'wind':>6} {'power [W]':>11} {'period [s]':>10} {'T max [N]':>10} "
-        f"{'iter':>5} {'CPU [s]':>8}  status"
-    )
-    for pt in curve.points:
-        print(
-            f"  {pt.wind:6.2f} {pt.mean_power:11.5g} {pt.period:10.4g} {pt.max_tension:10.5g} "
-            f"{pt.iterations:5d} {pt.cpu_s:8.2f}  {pt.status}"
-        )
+    _print_curve(curve, results)
     bound = "no tension bound" if curve.tension_limit is None else f"tension bound {curve.tension_limit:g} N"
     print(
         f"  cut-in (lowest wind with positive power): {_wind_or_none(curve.cut_in)}; "
@@ -114,6 +128,34 @@ def cmd_power_curve(args: argparse.Namespace) -> int:
         files = curve.write(staged.path, plots=not args.no_plots, final=out)
         plots = [f.name for f in files if f.suffix == ".png"]
         return finish(staged, good, "Power curve (power_curve.csv, power_curve.json, points/)", plots)
+
+
+def _print_curve(curve, results) -> None:
+    """The start(s), one line per point, and the branches."""
+    s = curve.start
+    print(
+        f"  start at {s.wind:g} (the optimize path): {s.status}, {s.iterations} iterations, "
+        f"{s.cpu_s:.2f} s CPU (NLP and solver build {s.build_s:.2f} s), mean power {s.mean_power:.6g} W"
+    )
+    r = curve.resolve
+    if r is not None:
+        print(
+            f"  re-solved on the parametric NLP: {r.status}, {r.iterations} iterations, {r.cpu_s:.2f} s CPU, "
+            f"mean power {r.mean_power:.6g} W"
+        )
+    for b in results:
+        winds = f"{b.branch.winds[0]:g}..{b.branch.winds[-1]:g}"
+        print(f"  branch {winds} from its start at {b.branch.anchor:g}: {b.cpu_s:.1f} s CPU on its worker")
+    print(
+        f"  {'wind':>6} {'power [W]':>11} {'period [s]':>10} {'T max [N]':>10} {'bound':>5} "
+        f"{'iter':>5} {'CPU [s]':>8}  status"
+    )
+    for pt in curve.points:
+        active = "yes" if tension_at_bound(pt, curve.tension_limit) else "-"
+        print(
+            f"  {pt.wind:6.2f} {pt.mean_power:11.5g} {pt.period:10.4g} {pt.max_tension:10.5g} {active:>5} "
+            f"{pt.iterations:5d} {pt.cpu_s:8.2f}  {pt.status}"
+        )
 
 
 def _wind_or_none(wind: float | None) -> str:

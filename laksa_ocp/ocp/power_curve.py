@@ -1,10 +1,17 @@
 """Power curves: an optimal cycle per wind speed by continuation of one parametric NLP.
 
-The problem is first solved as ``laksa-ocp optimize`` solves it (its own cold start, at
-its own wind speed), with the model parameters as NLP parameters
-(:class:`~laksa_ocp.ocp.collocation.Transcription` ``parametric=True``). The NLP and its
-IPOPT solvers are then reused at every other wind speed: each point is a warm start
-from its neighbour's primal and dual solution (:func:`~laksa_ocp.ocp.solve.solve` with
+The problem is first solved exactly as ``laksa-ocp optimize`` solves it
+(:meth:`Problem.solve <laksa_ocp.problems.Problem.solve>`'s declared path: its own cold
+start at its own wind speed, homotopy, coarse-to-fine, refinement), so the first point is
+``optimize``'s optimum. That solution is then carried onto an NLP of the same grid with
+the model parameters as NLP parameters (:func:`parametric_start`:
+:class:`~laksa_ocp.ocp.collocation.Transcription` ``parametric=True``, one IPOPT warm
+start from its nodes and multipliers at the same parameters). The cold start is not
+solved on the parametric NLP itself: its expressions round differently from the numbers
+folded into a non-parametric NLP, and on problems with many local optima (AP2) or long
+homotopies (the crosswind cycle) round-off alone moves the path. The parametric NLP and
+its IPOPT solvers are reused at every other wind speed: each point is a warm start from
+its neighbour's primal and dual solution (:func:`~laksa_ocp.ocp.solve.solve` with
 ``multipliers``), so the build time of every point after the first is close to zero.
 
 From the start the continuation walks up to the requested wind speeds above it and down
@@ -36,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from ..output import json_text
+from .collocation import Transcription
 from .solve import OcpSolution, solve
 
 #: the continued parameter by default
@@ -102,6 +110,9 @@ class CurvePoint:
     interval_error: float = float("nan")
     tried: list[tuple[float, str]] = field(default_factory=list)
     solution: OcpSolution | None = field(default=None, repr=False)
+    #: the saved solution as file contents when it was solved elsewhere (a Dask worker:
+    #: :class:`~laksa_ocp.ocp.power_curve_branches.PackedSolution`), else ``None``
+    packed: Any = field(default=None, repr=False)
 
     def row(self) -> dict[str, Any]:
         """The table row (the :data:`COLUMNS`)."""
@@ -113,7 +124,9 @@ class PowerCurve:
     """The points of a power curve, in increasing wind speed, and how they were got.
 
     ``start`` is the cold-started solve at the problem's own wind speed (the anchor of
-    the continuation; listed among ``points`` only if that wind speed was asked for).
+    the continuation; listed among ``points`` only if that wind speed was asked for);
+    ``resolve`` its re-solve on the parametric NLP (:func:`parametric_start`; ``None``
+    when the start was given already parametric).
     """
 
     problem: str
@@ -122,6 +135,7 @@ class PowerCurve:
     start: CurvePoint
     #: the problem's upper bound on its tension output (N), ``None`` if it has none
     tension_limit: float | None = None
+    resolve: CurvePoint | None = None
 
     @property
     def converged(self) -> list[CurvePoint]:
@@ -168,6 +182,7 @@ class PowerCurve:
             "parameter": self.parameter,
             "units": UNITS,
             "start": {**self.start.row(), "tried": self.start.tried},
+            "parametric_resolve": None if self.resolve is None else self.resolve.row(),
             "tension_limit": self.tension_limit,
             "cut_in_wind": self.cut_in,
             "rated_wind": self.rated,
@@ -178,9 +193,14 @@ class PowerCurve:
             written.append(plot_power_curve(self, folder / "power_curve.png"))
         if solutions:
             for pt in self.points:
-                if pt.solution is None:
+                name = point_folder_name(pt.wind)
+                if pt.solution is not None:
+                    where = pt.solution.save(folder / "points" / name)
+                elif pt.packed is not None:
+                    failed = pt.packed.name.endswith(".failed")
+                    where = pt.packed.unpack(folder / "points", name + (".failed" if failed else ""))
+                else:
                     continue
-                where = pt.solution.save(folder / "points" / point_folder_name(pt.wind))
                 law = final / "points" / where.name
                 fly = {
                     "problem": self.problem,
@@ -287,6 +307,27 @@ def fill_point(pt: CurvePoint, sol: OcpSolution) -> None:
         pt.max_reel_in_speed = float(max(-np.min(reel), 0.0)) + 0.0
 
 
+def tension_at_bound(pt: CurvePoint, tension_limit: float | None) -> bool:
+    """Whether the point's maximum tension reaches ``tension_limit`` within
+    :data:`ACTIVE_BOUND_RTOL` (the bound active: the rated region)."""
+    if tension_limit is None or not pt.success:
+        return False
+    return bool(pt.max_tension >= (1.0 - ACTIVE_BOUND_RTOL) * tension_limit)
+
+
+def parametric_start(declared: OcpSolution) -> OcpSolution:
+    """``declared`` (a solution of a non-parametric NLP) on a parametric NLP of the same
+    grid and parameters: one IPOPT warm start from its nodes and multipliers (it
+    converges back to the same optimum, to IPOPT's tolerance, in a few iterations)."""
+    tr = declared.transcription
+    if tr is None or declared.multipliers is None:
+        raise ValueError("the declared solution keeps no transcription and multipliers to start from")
+    twin = Transcription(tr.model, tr.p, tr.spec, parametric=True)
+    sol = solve(twin, declared.nodes, multipliers=declared.multipliers, resimulation="intervals")
+    sol.problem = declared.problem
+    return sol
+
+
 def _parameters_at(base: np.ndarray, index: int, value: float) -> np.ndarray:
     p = base.copy()
     p[index] = value
@@ -366,7 +407,8 @@ def power_curve(
         point before it is reported failed.
     start
         A solution of a parametric transcription of ``problem`` at its own parameters
-        to start from (default: solved here from the problem's cold start).
+        to start from (default: the problem solved here as ``optimize`` solves it, then
+        carried onto a parametric NLP by :func:`parametric_start`).
     **solve_options
         ``intervals``, ``degree``, ``refine``, ``print_level`` of the first solve
         (:func:`~laksa_ocp.ocp.problem_setup.solve_problem`).
@@ -388,22 +430,39 @@ def power_curve(
         max_step = float(min(1.0, gaps.min())) if gaps.size else 1.0
     base_p = np.asarray(problem.p, float)
     anchor_wind = float(base_p[index])
+    limit = tension_bound(problem)
     c0 = time.process_time()
-    if start is None:
-        start = solve_problem(problem, parametric=True, **solve_options)
-    first = CurvePoint(wind=anchor_wind, status=start.status, success=bool(start.success))
-    fill_point(first, start)
-    first.iterations = int(start.stats.get("iterations", 0))
-    first.build_s = float(start.stats.get("build_s", 0.0))
+    declared = start if start is not None else solve_problem(problem, **solve_options)
+    first = CurvePoint(wind=anchor_wind, status=declared.status, success=bool(declared.success))
+    fill_point(first, declared)
+    first.iterations = int(declared.stats.get("iterations", 0))
+    first.build_s = float(declared.stats.get("build_s", 0.0))
+    first.tried.append((anchor_wind, declared.status))
     first.cpu_s = time.process_time() - c0
-    first.tried.append((anchor_wind, start.status))
-    if start.transcription is None or not start.transcription.parametric:
+    if start is not None and (start.transcription is None or not start.transcription.parametric):
         raise ValueError("the start solution must come from a parametric transcription")
-    if not start.success:
+    if not declared.success:
         failed = [
-            CurvePoint(wind=w, status=f"cold start failed: {start.status}", success=False) for w in winds
+            CurvePoint(wind=w, status=f"cold start failed: {declared.status}", success=False) for w in winds
         ]
-        return PowerCurve(problem.name, parameter, failed, first, tension_bound(problem))
+        return PowerCurve(problem.name, parameter, failed, first, limit)
+    resolve = None
+    if start is None:
+        c1 = time.process_time()
+        start = parametric_start(declared)
+        resolve = CurvePoint(wind=anchor_wind, status=start.status, success=bool(start.success))
+        fill_point(resolve, start)
+        resolve.iterations = int(start.stats.get("iterations", 0))
+        resolve.build_s = float(start.stats.get("build_s", 0.0))
+        resolve.cpu_s = time.process_time() - c1
+        first.tried.append((anchor_wind, f"re-solved on the parametric NLP: {start.status}"))
+        if not start.success:
+            status = f"the start's parametric re-solve failed: {start.status}"
+            others = [CurvePoint(wind=w, status=status, success=False) for w in winds]
+            points = [
+                first if abs(w - anchor_wind) <= 1e-12 else pt for w, pt in zip(winds, others, strict=True)
+            ]
+            return PowerCurve(problem.name, parameter, points, first, limit, resolve)
     below = [w for w in winds if w < anchor_wind - 1e-12][::-1]
     above = [w for w in winds if w > anchor_wind + 1e-12]
     points = [first] if any(abs(w - anchor_wind) <= 1e-12 for w in winds) else []
@@ -411,7 +470,7 @@ def power_curve(
     points += _walk(below, start, anchor_wind, base_p, index, max_step, retries)
     start.transcription.set_parameters(base_p)
     points.sort(key=lambda pt: pt.wind)
-    return PowerCurve(problem.name, parameter, points, first, tension_bound(problem))
+    return PowerCurve(problem.name, parameter, points, first, limit, resolve)
 
 
 def plot_power_curve(curve: PowerCurve, path: str | Path) -> Path:

@@ -1,0 +1,94 @@
+"""Power curves: the first point is ``optimize``'s optimum, continuation branches each
+from its own start, serially and on a 2-worker Dask LocalCluster (point-mass traction
+loop, 20 intervals: a solve takes about a second)."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import laksa_ocp as lk
+from laksa_ocp.cli import main
+from laksa_ocp.ocp.power_curve import power_curve
+from laksa_ocp.ocp.power_curve_branches import Branch, branched_power_curve, split_branches
+from laksa_ocp.parallel import dask_available
+
+PROBLEM = "point_mass/traction_loop"
+WINDS = [9.0, 10.0, 11.0]
+#: the figures compared between two runs of the same start and steps
+FIGURES = ("wind", "status", "success", "mean_power", "period", "max_tension", "iterations")
+
+
+@pytest.fixture(scope="module")
+def serial():
+    return power_curve(lk.load_problem(PROBLEM), WINDS)
+
+
+def _figures(curve):
+    return [tuple(getattr(pt, k) for k in FIGURES) for pt in curve.points]
+
+
+def test_first_point_is_the_optimize_optimum(serial):
+    """The first point is the problem solved by Problem.solve's declared path (the same
+    NLP and IPOPT run, so the same numbers); its re-solve on the parametric NLP, warm
+    from its nodes and multipliers, converges back to it (IPOPT tol 1e-8 on the scaled
+    problem: 1e-6 relative on the mean power leaves room for the barrier's last step)."""
+    declared = lk.load_problem(PROBLEM).solve()
+    first = next(pt for pt in serial.points if pt.wind == 10.0)
+    assert first is serial.start and first.success
+    assert first.solution.objective == declared.objective and first.period == declared.period
+    assert serial.resolve is not None and serial.resolve.success
+    assert serial.resolve.solution.objective == pytest.approx(declared.objective, rel=1e-6)
+    assert all(pt.success for pt in serial.points), [pt.status for pt in serial.points]
+
+
+def test_split_branches():
+    assert split_branches([4, 5, 6], 5.0, 1) == [Branch(5.0, (4.0, 5.0, 6.0))]
+    assert split_branches([4, 5, 6], 5.0, 2) == [Branch(5.0, (4.0, 5.0)), Branch(5.0, (6.0,))]
+    # all above the design wind: one branch, a second one split off with its own anchor
+    assert split_branches([11, 12, 13, 14], 10.0, 2) == [
+        Branch(10.0, (11.0, 12.0)),
+        Branch(13.0, (13.0, 14.0)),
+    ]
+    # three branches: the longest (4..10 below the design wind 10) split, its far half
+    # anchored at its wind nearest the design wind
+    winds = list(np.arange(4.0, 17.0))
+    got = split_branches(winds, 10.0, 3)
+    assert got == [
+        Branch(6.0, (4.0, 5.0, 6.0)),
+        Branch(10.0, (7.0, 8.0, 9.0, 10.0)),
+        Branch(10.0, (11.0, 12.0, 13.0, 14.0, 15.0, 16.0)),
+    ]
+    assert sorted(w for b in got for w in b.winds) == winds
+    assert split_branches([4.0], 10.0, 4) == [Branch(10.0, (4.0,))]
+
+
+def test_two_branches_in_this_process_give_the_serial_numbers(serial):
+    """Both branches start at the problem's own wind (one walks down, one up), as the
+    serial curve's two walks do: the same NLP, starts and steps, so the same numbers."""
+    curve, results = branched_power_curve(PROBLEM, WINDS, branches=2)
+    assert [r.branch for r in results] == [Branch(10.0, (9.0, 10.0)), Branch(10.0, (11.0,))]
+    assert _figures(curve) == _figures(serial)
+
+
+@pytest.mark.skipif(not dask_available(), reason='needs Dask: pip install "laksa-ocp[distributed]"')
+def test_two_branches_on_a_two_worker_local_cluster(serial, tmp_path):
+    """The command on a 2-worker LocalCluster: the serial numbers, each point's solution
+    sent back and written where the serial command writes it."""
+    out = tmp_path / "curve"
+    args = ["power-curve", PROBLEM, "--wind", "9:11:1", "--workers", "2", "--out", str(out), "--no-plots"]
+    assert main(args) == 0
+    with (out / "power_curve.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["wind [m/s]"]) for r in rows] == WINDS
+    for r, pt in zip(rows, serial.points, strict=True):
+        assert r["success"] == "True"
+        assert float(r["mean_power [W]"]) == pt.mean_power  # written with repr: exact
+        assert int(r["iterations"]) == pt.iterations
+        folder = out / "points" / f"wind_{pt.wind:06.2f}"
+        assert (folder / "nodes.npz").is_file() and (folder / "point.json").is_file()
+    info = json.loads((out / "power_curve.json").read_text())
+    assert info["start"]["mean_power"] == serial.start.mean_power
