@@ -24,7 +24,7 @@ from .cli_common import apply_sets, finish, parse_sets
 from .cli_montecarlo import _count
 from .exceptions import LaksaError
 from .ocp.monitor import progress_lines
-from .ocp.power_curve import WIND, power_curve, tension_at_bound, wind_values
+from .ocp.power_curve import PREDICTORS, WIND, power_curve, tension_at_bound, wind_values
 from .ocp.power_curve_branches import branched_power_curve
 from .output import StagedFolder, check_output_folder
 from .problems import load_problem
@@ -57,6 +57,12 @@ def add_power_curve_parser(sub) -> None:
     )
     p.add_argument(
         "--max-step", type=float, help="largest continuation step (default: the grid's spacing, <= 1)"
+    )
+    p.add_argument(
+        "--predictor",
+        choices=PREDICTORS,
+        default="secant",
+        help="start of each step: the walk's last two points extrapolated (secant) or the last one (none)",
     )
     p.add_argument("--retries", type=int, default=2, help="step halvings before a point is reported failed")
     p.add_argument(
@@ -95,14 +101,27 @@ def cmd_power_curve(args: argparse.Namespace) -> int:
         f"Power curve of {prob.name} (model {prob.model.name}): "
         f"{args.param} {', '.join(f'{w:g}' for w in winds)}"
     )
+
+    def landed(pt) -> None:
+        print(
+            f"    {pt.wind:g} m/s: {pt.status}, {pt.iterations} iterations, {pt.cpu_s:.2f} s CPU, "
+            f"mean power {pt.mean_power:.6g} W, max tension {pt.max_tension:.5g} N",
+            flush=True,
+        )
+
     options = dict(
-        max_step=args.max_step, retries=args.retries, intervals=intervals, refine=refine, print_level=0
+        max_step=args.max_step,
+        retries=args.retries,
+        predictor=args.predictor,
+        intervals=intervals,
+        refine=refine,
+        print_level=0,
     )
     branches = args.branches or args.workers or 1
     try:
         with progress_lines(PROGRESS_EVERY):
             if branches == 1 and args.scheduler is None:
-                curve = power_curve(prob, winds, parameter=args.param, **options)
+                curve = power_curve(prob, winds, parameter=args.param, on_point=landed, **options)
                 results = []
             else:
                 curve, results = branched_power_curve(

@@ -35,7 +35,7 @@ from __future__ import annotations
 import csv
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -44,6 +44,7 @@ import numpy as np
 
 from ..output import json_text
 from .collocation import Transcription
+from .layout import Guess
 from .solve import OcpSolution, solve
 
 #: the continued parameter by default
@@ -334,6 +335,23 @@ def _parameters_at(base: np.ndarray, index: int, value: float) -> np.ndarray:
     return p
 
 
+def secant_guess(before: Guess, last: Guess, ratio: float) -> Guess:
+    """The secant predictor: ``last + ratio * (last - before)`` node by node (``ratio``:
+    the next step over the last one; the horizon extrapolated alike)."""
+    return Guess(
+        X=last.X + ratio * (last.X - before.X),
+        XN=last.XN + ratio * (last.XN - before.XN),
+        V=last.V + ratio * (last.V - before.V),
+        T=float(last.T + ratio * (last.T - before.T)),
+    )
+
+
+#: the continuation's predictors: ``"secant"`` extrapolates the last two converged points
+#: of the walk (the first step of a walk starts from the anchor as it is), ``"none"``
+#: starts every step from the last converged point
+PREDICTORS = ("secant", "none")
+
+
 def _walk(
     targets: Sequence[float],
     anchor: OcpSolution,
@@ -342,11 +360,14 @@ def _walk(
     index: int,
     max_step: float,
     retries: int,
+    predictor: str = "secant",
+    on_point: Callable[[CurvePoint], None] | None = None,
 ) -> list[CurvePoint]:
     """Continue from ``anchor`` through ``targets`` (ordered away from the anchor)."""
     tr = anchor.transcription
     points = []
     last, last_wind = anchor, anchor_wind
+    before: tuple[OcpSolution, float] | None = None
     for target in targets:
         pt = CurvePoint(wind=float(target), status="not reached", success=False)
         c0 = time.process_time()
@@ -354,14 +375,17 @@ def _walk(
         while abs(target - last_wind) > 1e-12:
             step = math.copysign(min(max_step, abs(target - last_wind)), target - last_wind)
             wind = last_wind + step
+            guess = last.nodes
+            if predictor == "secant" and before is not None:
+                guess = secant_guess(before[0].nodes, last.nodes, step / (last_wind - before[1]))
             tr.set_parameters(_parameters_at(base_p, index, wind))
-            sol = solve(tr, last.nodes, multipliers=last.multipliers, resimulation="intervals")
+            sol = solve(tr, guess, multipliers=last.multipliers, resimulation="intervals")
             sol.problem = anchor.problem
             pt.iterations += int(sol.stats.get("iterations", 0))
             pt.build_s += float(sol.stats.get("build_s", 0.0))
             pt.tried.append((float(wind), sol.status))
             if sol.success:
-                last, last_wind = sol, wind
+                before, (last, last_wind) = (last, last_wind), (sol, wind)
                 continue
             failures += 1
             if failures > retries:  # keep the last attempt's iterate and status
@@ -375,6 +399,8 @@ def _walk(
             fill_point(pt, last)
         pt.cpu_s = time.process_time() - c0
         points.append(pt)
+        if on_point is not None:
+            on_point(pt)
     return points
 
 
@@ -386,6 +412,8 @@ def power_curve(
     max_step: float | None = None,
     retries: int = 2,
     start: OcpSolution | None = None,
+    predictor: str = "secant",
+    on_point: Callable[[CurvePoint], None] | None = None,
     **solve_options,
 ) -> PowerCurve:
     """Optimal cycles of ``problem`` at the wind speeds ``winds`` (m/s).
@@ -409,6 +437,13 @@ def power_curve(
         A solution of a parametric transcription of ``problem`` at its own parameters
         to start from (default: the problem solved here as ``optimize`` solves it, then
         carried onto a parametric NLP by :func:`parametric_start`).
+    predictor
+        How a step's start is predicted (:data:`PREDICTORS`): ``"secant"`` (default)
+        extrapolates the walk's last two converged points, ``"none"`` starts from the
+        last one; the multipliers are always the last converged point's.
+    on_point
+        Called with each point as soon as it is done (the start first), e.g. to print
+        progress.
     **solve_options
         ``intervals``, ``degree``, ``refine``, ``print_level`` of the first solve
         (:func:`~laksa_ocp.ocp.problem_setup.solve_problem`).
@@ -424,6 +459,8 @@ def power_curve(
     if parameter not in names:
         raise KeyError(f"unknown parameter '{parameter}'; allowed: {', '.join(names)}")
     index = names.index(parameter)
+    if predictor not in PREDICTORS:
+        raise ValueError(f"unknown predictor '{predictor}'; allowed: {', '.join(PREDICTORS)}")
     winds = sorted(float(w) for w in winds)
     if max_step is None:
         gaps = np.diff(winds)
@@ -439,6 +476,8 @@ def power_curve(
     first.build_s = float(declared.stats.get("build_s", 0.0))
     first.tried.append((anchor_wind, declared.status))
     first.cpu_s = time.process_time() - c0
+    if on_point is not None:
+        on_point(first)
     if start is not None and (start.transcription is None or not start.transcription.parametric):
         raise ValueError("the start solution must come from a parametric transcription")
     if not declared.success:
@@ -466,8 +505,8 @@ def power_curve(
     below = [w for w in winds if w < anchor_wind - 1e-12][::-1]
     above = [w for w in winds if w > anchor_wind + 1e-12]
     points = [first] if any(abs(w - anchor_wind) <= 1e-12 for w in winds) else []
-    points += _walk(above, start, anchor_wind, base_p, index, max_step, retries)
-    points += _walk(below, start, anchor_wind, base_p, index, max_step, retries)
+    for targets in (above, below):
+        points += _walk(targets, start, anchor_wind, base_p, index, max_step, retries, predictor, on_point)
     start.transcription.set_parameters(base_p)
     points.sort(key=lambda pt: pt.wind)
     return PowerCurve(problem.name, parameter, points, first, limit, resolve)

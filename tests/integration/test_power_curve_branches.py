@@ -92,3 +92,21 @@ def test_two_branches_on_a_two_worker_local_cluster(serial, tmp_path):
         assert (folder / "nodes.npz").is_file() and (folder / "point.json").is_file()
     info = json.loads((out / "power_curve.json").read_text())
     assert info["start"]["mean_power"] == serial.start.mean_power
+
+
+def test_secant_predictor_extrapolates_every_node():
+    """The secant guess is the straight line through the last two converged points,
+    continued by the next step over the last one (exact in floating point for these
+    dyadic values)."""
+    from laksa_ocp.ocp.layout import Guess
+    from laksa_ocp.ocp.power_curve import secant_guess
+
+    before = Guess(X=np.zeros((2, 3, 4)), XN=np.zeros(3), V=np.zeros((2, 1)), T=1.0)
+    last = Guess(X=np.ones((2, 3, 4)), XN=np.full(3, 2.0), V=np.full((2, 1), -1.0), T=1.5)
+    got = secant_guess(before, last, 0.5)
+    np.testing.assert_array_equal(got.X, np.full((2, 3, 4), 1.5))
+    np.testing.assert_array_equal(got.XN, np.full(3, 3.0))
+    np.testing.assert_array_equal(got.V, np.full((2, 1), -1.5))
+    assert got.T == 1.75
+    with pytest.raises(ValueError, match="unknown predictor"):
+        power_curve(lk.load_problem(PROBLEM), WINDS, predictor="tangent")
