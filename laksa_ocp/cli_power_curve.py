@@ -105,6 +105,7 @@ def cmd_power_curve(args: argparse.Namespace) -> int:
     def landed(pt) -> None:
         print(
             f"    {pt.wind:g} m/s: {pt.status}, {pt.iterations} iterations, {pt.cpu_s:.2f} s CPU, "
+            f"steps from {'/'.join(pt.starts) or 'the cold start'}, "
             f"mean power {pt.mean_power:.6g} W, max tension {pt.max_tension:.5g} N",
             flush=True,
         )

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from ..output import json_text
@@ -110,6 +111,8 @@ class CurvePoint:
     build_s: float = 0.0
     interval_error: float = float("nan")
     tried: list[tuple[float, str]] = field(default_factory=list)
+    #: each tried step's start: ``"secant"`` (predicted) or ``"last"`` (the last point)
+    starts: list[str] = field(default_factory=list)
     solution: OcpSolution | None = field(default=None, repr=False)
     #: the saved solution as file contents when it was solved elsewhere (a Dask worker:
     #: :class:`~laksa_ocp.ocp.power_curve_branches.PackedSolution`), else ``None``
@@ -187,7 +190,7 @@ class PowerCurve:
             "tension_limit": self.tension_limit,
             "cut_in_wind": self.cut_in,
             "rated_wind": self.rated,
-            "points": [{**pt.row(), "tried": pt.tried} for pt in self.points],
+            "points": [{**pt.row(), "tried": pt.tried, "starts": pt.starts} for pt in self.points],
         }
         written[1].write_text(json_text(info))
         if plots:
@@ -347,9 +350,22 @@ def secant_guess(before: Guess, last: Guess, ratio: float) -> Guess:
 
 
 #: the continuation's predictors: ``"secant"`` extrapolates the last two converged points
-#: of the walk (the first step of a walk starts from the anchor as it is), ``"none"``
-#: starts every step from the last converged point
+#: of the walk when that start violates the constraints at the new parameters less than
+#: the last converged point does (the first step of a walk starts from the anchor as it
+#: is), ``"none"`` starts every step from the last converged point
 PREDICTORS = ("secant", "none")
+
+
+def start_violation(tr: Transcription, guess: Guess) -> float:
+    """The largest constraint violation of ``guess`` (clipped to the variable bounds, as
+    IPOPT starts) at the transcription's current parameters."""
+    cache = tr.solver_cache if tr.solver_cache is not None else {}
+    if "constraints" not in cache:
+        nlp = tr.nlp
+        cache["constraints"] = ca.Function("constraints", [nlp["x"], nlp["p"]], [nlp["g"]])
+    w = np.clip(tr.pack(guess), tr.lbw, tr.ubw)
+    g = np.asarray(cache["constraints"](w, tr.parameters())).ravel()
+    return float(np.max(np.maximum(np.maximum(tr.lbg - g, g - tr.ubg), 0.0), initial=0.0))
 
 
 def _walk(
@@ -375,10 +391,13 @@ def _walk(
         while abs(target - last_wind) > 1e-12:
             step = math.copysign(min(max_step, abs(target - last_wind)), target - last_wind)
             wind = last_wind + step
-            guess = last.nodes
-            if predictor == "secant" and before is not None:
-                guess = secant_guess(before[0].nodes, last.nodes, step / (last_wind - before[1]))
             tr.set_parameters(_parameters_at(base_p, index, wind))
+            guess, how = last.nodes, "last"
+            if predictor == "secant" and before is not None:
+                secant = secant_guess(before[0].nodes, last.nodes, step / (last_wind - before[1]))
+                if start_violation(tr, secant) < start_violation(tr, guess):
+                    guess, how = secant, "secant"
+            pt.starts.append(how)
             sol = solve(tr, guess, multipliers=last.multipliers, resimulation="intervals")
             sol.problem = anchor.problem
             pt.iterations += int(sol.stats.get("iterations", 0))

@@ -12,7 +12,7 @@ import pytest
 
 import laksa_ocp as lk
 from laksa_ocp.cli import main
-from laksa_ocp.ocp.power_curve import power_curve
+from laksa_ocp.ocp.power_curve import power_curve, tension_at_bound
 from laksa_ocp.ocp.power_curve_branches import Branch, branched_power_curve, split_branches
 from laksa_ocp.parallel import dask_available
 
@@ -110,3 +110,42 @@ def test_secant_predictor_extrapolates_every_node():
     assert got.T == 1.75
     with pytest.raises(ValueError, match="unknown predictor"):
         power_curve(lk.load_problem(PROBLEM), WINDS, predictor="tangent")
+
+
+def _expected(prob, key: str) -> tuple[float, float]:
+    band = prob.ocp.expected
+    return float(band[key]), float(band["rel_tol"])
+
+
+@pytest.mark.slow
+def test_ap2_curve_above_the_design_wind_on_the_declared_grid():
+    """AP2 on its declared 40 x 4 grid (refine 0; about 70 s of CPU): the 10 m/s start is
+    optimize's optimum, inside the problem's [ocp.expected] band (the measured spread of
+    its local optima); at 10 and 11 m/s the 1800 N tension bound is active (the rated
+    region: the optimum at 10 m/s already pulls at the cap), and the power still rises
+    with the wind by more than the 2.9 % spread of the local optima (a cycle tension
+    capped gains reel speed with the wind: measured +11.5 %)."""
+    prob = lk.load_problem("kite_flex/ap2_pumping")
+    curve = power_curve(prob, [10.0, 11.0], refine=0)
+    assert [pt.success for pt in curve.points] == [True, True], [pt.status for pt in curve.points]
+    at10, at11 = curve.points
+    value, tol = _expected(prob, "objective")
+    assert at10 is curve.start and at10.mean_power == pytest.approx(value, rel=tol)
+    assert curve.tension_limit == 1800.0
+    assert all(tension_at_bound(pt, curve.tension_limit) for pt in curve.points)
+    assert at11.mean_power > 1.029 * at10.mean_power
+    assert curve.rated == 10.0 and curve.cut_in == 10.0
+
+
+@pytest.mark.slow
+def test_crosswind_curve_first_point_takes_the_declared_path():
+    """The crosswind cycle's first point follows optimize's declared path (the coarse
+    15-interval homotopy, then the 30 x 3 grid; refine 0, about 80 s of CPU): converged,
+    inside the problem's band for the declared grid."""
+    prob = lk.load_problem("kite_flex/crosswind_pumping")
+    curve = power_curve(prob, [15.0], refine=0)
+    (pt,) = curve.points
+    assert pt.success, pt.status
+    value, tol = _expected(prob, "objective_declared")
+    assert pt.mean_power == pytest.approx(value, rel=tol)
+    assert curve.resolve is not None and curve.resolve.success
