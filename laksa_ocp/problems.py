@@ -208,9 +208,10 @@ class Problem:
         refine: int | None = None,
     ):
         """Optimal cycles of the ``[ocp]`` problem at the wind speeds ``winds`` [m/s]: the
-        problem's cold start at its own wind speed, then continuation on one parametric
-        NLP (each point warm-started from its neighbour; a failed step retried with half
-        the step, a point still failing reported with its status).
+        problem solved at its own wind speed as :meth:`solve` solves it, then
+        continuation on one parametric NLP (each point warm-started from its neighbour;
+        a failed step retried with half the step, a point still failing reported with
+        its status).
 
         Returns a :class:`~laksa_ocp.ocp.power_curve.PowerCurve` (``write(folder)``
         writes its table, plot and solutions), see :mod:`laksa_ocp.ocp.power_curve`.
