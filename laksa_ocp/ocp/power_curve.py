@@ -1,10 +1,17 @@
 """Power curves: an optimal cycle per wind speed by continuation of one parametric NLP.
 
-The problem is first solved as ``laksa-ocp optimize`` solves it (its own cold start, at
-its own wind speed), with the model parameters as NLP parameters
-(:class:`~laksa_ocp.ocp.collocation.Transcription` ``parametric=True``). The NLP and its
-IPOPT solvers are then reused at every other wind speed: each point is a warm start
-from its neighbour's primal and dual solution (:func:`~laksa_ocp.ocp.solve.solve` with
+The problem is first solved exactly as ``laksa-ocp optimize`` solves it
+(:meth:`Problem.solve <laksa_ocp.problems.Problem.solve>`'s declared path: its own cold
+start at its own wind speed, homotopy, coarse-to-fine, refinement), so the first point is
+``optimize``'s optimum. That solution is then carried onto an NLP of the same grid with
+the model parameters as NLP parameters (:func:`parametric_start`:
+:class:`~laksa_ocp.ocp.collocation.Transcription` ``parametric=True``, one IPOPT warm
+start from its nodes and multipliers at the same parameters). The cold start is not
+solved on the parametric NLP itself: its expressions round differently from the numbers
+folded into a non-parametric NLP, and on problems with many local optima (AP2) or long
+homotopies (the crosswind cycle) round-off alone moves the path. The parametric NLP and
+its IPOPT solvers are reused at every other wind speed: each point is a warm start from
+its neighbour's primal and dual solution (:func:`~laksa_ocp.ocp.solve.solve` with
 ``multipliers``), so the build time of every point after the first is close to zero.
 
 From the start the continuation walks up to the requested wind speeds above it and down
@@ -28,14 +35,17 @@ from __future__ import annotations
 import csv
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from ..output import json_text
+from .collocation import Transcription
+from .layout import Guess
 from .solve import OcpSolution, solve
 
 #: the continued parameter by default
@@ -101,7 +111,12 @@ class CurvePoint:
     build_s: float = 0.0
     interval_error: float = float("nan")
     tried: list[tuple[float, str]] = field(default_factory=list)
+    #: each tried step's start: ``"secant"`` (predicted) or ``"last"`` (the last point)
+    starts: list[str] = field(default_factory=list)
     solution: OcpSolution | None = field(default=None, repr=False)
+    #: the saved solution as file contents when it was solved elsewhere (a Dask worker:
+    #: :class:`~laksa_ocp.ocp.power_curve_branches.PackedSolution`), else ``None``
+    packed: Any = field(default=None, repr=False)
 
     def row(self) -> dict[str, Any]:
         """The table row (the :data:`COLUMNS`)."""
@@ -113,7 +128,9 @@ class PowerCurve:
     """The points of a power curve, in increasing wind speed, and how they were got.
 
     ``start`` is the cold-started solve at the problem's own wind speed (the anchor of
-    the continuation; listed among ``points`` only if that wind speed was asked for).
+    the continuation; listed among ``points`` only if that wind speed was asked for);
+    ``resolve`` its re-solve on the parametric NLP (:func:`parametric_start`; ``None``
+    when the start was given already parametric).
     """
 
     problem: str
@@ -122,6 +139,7 @@ class PowerCurve:
     start: CurvePoint
     #: the problem's upper bound on its tension output (N), ``None`` if it has none
     tension_limit: float | None = None
+    resolve: CurvePoint | None = None
 
     @property
     def converged(self) -> list[CurvePoint]:
@@ -168,19 +186,25 @@ class PowerCurve:
             "parameter": self.parameter,
             "units": UNITS,
             "start": {**self.start.row(), "tried": self.start.tried},
+            "parametric_resolve": None if self.resolve is None else self.resolve.row(),
             "tension_limit": self.tension_limit,
             "cut_in_wind": self.cut_in,
             "rated_wind": self.rated,
-            "points": [{**pt.row(), "tried": pt.tried} for pt in self.points],
+            "points": [{**pt.row(), "tried": pt.tried, "starts": pt.starts} for pt in self.points],
         }
         written[1].write_text(json_text(info))
         if plots:
             written.append(plot_power_curve(self, folder / "power_curve.png"))
         if solutions:
             for pt in self.points:
-                if pt.solution is None:
+                name = point_folder_name(pt.wind)
+                if pt.solution is not None:
+                    where = pt.solution.save(folder / "points" / name)
+                elif pt.packed is not None:
+                    failed = pt.packed.name.endswith(".failed")
+                    where = pt.packed.unpack(folder / "points", name + (".failed" if failed else ""))
+                else:
                     continue
-                where = pt.solution.save(folder / "points" / point_folder_name(pt.wind))
                 law = final / "points" / where.name
                 fly = {
                     "problem": self.problem,
@@ -287,10 +311,61 @@ def fill_point(pt: CurvePoint, sol: OcpSolution) -> None:
         pt.max_reel_in_speed = float(max(-np.min(reel), 0.0)) + 0.0
 
 
+def tension_at_bound(pt: CurvePoint, tension_limit: float | None) -> bool:
+    """Whether the point's maximum tension reaches ``tension_limit`` within
+    :data:`ACTIVE_BOUND_RTOL` (the bound active: the rated region)."""
+    if tension_limit is None or not pt.success:
+        return False
+    return bool(pt.max_tension >= (1.0 - ACTIVE_BOUND_RTOL) * tension_limit)
+
+
+def parametric_start(declared: OcpSolution) -> OcpSolution:
+    """``declared`` (a solution of a non-parametric NLP) on a parametric NLP of the same
+    grid and parameters: one IPOPT warm start from its nodes and multipliers (it
+    converges back to the same optimum, to IPOPT's tolerance, in a few iterations)."""
+    tr = declared.transcription
+    if tr is None or declared.multipliers is None:
+        raise ValueError("the declared solution keeps no transcription and multipliers to start from")
+    twin = Transcription(tr.model, tr.p, tr.spec, parametric=True)
+    sol = solve(twin, declared.nodes, multipliers=declared.multipliers, resimulation="intervals")
+    sol.problem = declared.problem
+    return sol
+
+
 def _parameters_at(base: np.ndarray, index: int, value: float) -> np.ndarray:
     p = base.copy()
     p[index] = value
     return p
+
+
+def secant_guess(before: Guess, last: Guess, ratio: float) -> Guess:
+    """The secant predictor: ``last + ratio * (last - before)`` node by node (``ratio``:
+    the next step over the last one; the horizon extrapolated alike)."""
+    return Guess(
+        X=last.X + ratio * (last.X - before.X),
+        XN=last.XN + ratio * (last.XN - before.XN),
+        V=last.V + ratio * (last.V - before.V),
+        T=float(last.T + ratio * (last.T - before.T)),
+    )
+
+
+#: the continuation's predictors: ``"secant"`` extrapolates the last two converged points
+#: of the walk when that start violates the constraints at the new parameters less than
+#: the last converged point does (the first step of a walk starts from the anchor as it
+#: is), ``"none"`` starts every step from the last converged point
+PREDICTORS = ("secant", "none")
+
+
+def start_violation(tr: Transcription, guess: Guess) -> float:
+    """The largest constraint violation of ``guess`` (clipped to the variable bounds, as
+    IPOPT starts) at the transcription's current parameters."""
+    cache = tr.solver_cache if tr.solver_cache is not None else {}
+    if "constraints" not in cache:
+        nlp = tr.nlp
+        cache["constraints"] = ca.Function("constraints", [nlp["x"], nlp["p"]], [nlp["g"]])
+    w = np.clip(tr.pack(guess), tr.lbw, tr.ubw)
+    g = np.asarray(cache["constraints"](w, tr.parameters())).ravel()
+    return float(np.max(np.maximum(np.maximum(tr.lbg - g, g - tr.ubg), 0.0), initial=0.0))
 
 
 def _walk(
@@ -301,11 +376,14 @@ def _walk(
     index: int,
     max_step: float,
     retries: int,
+    predictor: str = "secant",
+    on_point: Callable[[CurvePoint], None] | None = None,
 ) -> list[CurvePoint]:
     """Continue from ``anchor`` through ``targets`` (ordered away from the anchor)."""
     tr = anchor.transcription
     points = []
     last, last_wind = anchor, anchor_wind
+    before: tuple[OcpSolution, float] | None = None
     for target in targets:
         pt = CurvePoint(wind=float(target), status="not reached", success=False)
         c0 = time.process_time()
@@ -314,13 +392,19 @@ def _walk(
             step = math.copysign(min(max_step, abs(target - last_wind)), target - last_wind)
             wind = last_wind + step
             tr.set_parameters(_parameters_at(base_p, index, wind))
-            sol = solve(tr, last.nodes, multipliers=last.multipliers, resimulation="intervals")
+            guess, how = last.nodes, "last"
+            if predictor == "secant" and before is not None:
+                secant = secant_guess(before[0].nodes, last.nodes, step / (last_wind - before[1]))
+                if start_violation(tr, secant) < start_violation(tr, guess):
+                    guess, how = secant, "secant"
+            pt.starts.append(how)
+            sol = solve(tr, guess, multipliers=last.multipliers, resimulation="intervals")
             sol.problem = anchor.problem
             pt.iterations += int(sol.stats.get("iterations", 0))
             pt.build_s += float(sol.stats.get("build_s", 0.0))
             pt.tried.append((float(wind), sol.status))
             if sol.success:
-                last, last_wind = sol, wind
+                before, (last, last_wind) = (last, last_wind), (sol, wind)
                 continue
             failures += 1
             if failures > retries:  # keep the last attempt's iterate and status
@@ -334,6 +418,8 @@ def _walk(
             fill_point(pt, last)
         pt.cpu_s = time.process_time() - c0
         points.append(pt)
+        if on_point is not None:
+            on_point(pt)
     return points
 
 
@@ -345,6 +431,8 @@ def power_curve(
     max_step: float | None = None,
     retries: int = 2,
     start: OcpSolution | None = None,
+    predictor: str = "secant",
+    on_point: Callable[[CurvePoint], None] | None = None,
     **solve_options,
 ) -> PowerCurve:
     """Optimal cycles of ``problem`` at the wind speeds ``winds`` (m/s).
@@ -366,7 +454,15 @@ def power_curve(
         point before it is reported failed.
     start
         A solution of a parametric transcription of ``problem`` at its own parameters
-        to start from (default: solved here from the problem's cold start).
+        to start from (default: the problem solved here as ``optimize`` solves it, then
+        carried onto a parametric NLP by :func:`parametric_start`).
+    predictor
+        How a step's start is predicted (:data:`PREDICTORS`): ``"secant"`` (default)
+        extrapolates the walk's last two converged points, ``"none"`` starts from the
+        last one; the multipliers are always the last converged point's.
+    on_point
+        Called with each point as soon as it is done (the start first), e.g. to print
+        progress.
     **solve_options
         ``intervals``, ``degree``, ``refine``, ``print_level`` of the first solve
         (:func:`~laksa_ocp.ocp.problem_setup.solve_problem`).
@@ -382,36 +478,57 @@ def power_curve(
     if parameter not in names:
         raise KeyError(f"unknown parameter '{parameter}'; allowed: {', '.join(names)}")
     index = names.index(parameter)
+    if predictor not in PREDICTORS:
+        raise ValueError(f"unknown predictor '{predictor}'; allowed: {', '.join(PREDICTORS)}")
     winds = sorted(float(w) for w in winds)
     if max_step is None:
         gaps = np.diff(winds)
         max_step = float(min(1.0, gaps.min())) if gaps.size else 1.0
     base_p = np.asarray(problem.p, float)
     anchor_wind = float(base_p[index])
+    limit = tension_bound(problem)
     c0 = time.process_time()
-    if start is None:
-        start = solve_problem(problem, parametric=True, **solve_options)
-    first = CurvePoint(wind=anchor_wind, status=start.status, success=bool(start.success))
-    fill_point(first, start)
-    first.iterations = int(start.stats.get("iterations", 0))
-    first.build_s = float(start.stats.get("build_s", 0.0))
+    declared = start if start is not None else solve_problem(problem, **solve_options)
+    first = CurvePoint(wind=anchor_wind, status=declared.status, success=bool(declared.success))
+    fill_point(first, declared)
+    first.iterations = int(declared.stats.get("iterations", 0))
+    first.build_s = float(declared.stats.get("build_s", 0.0))
+    first.tried.append((anchor_wind, declared.status))
     first.cpu_s = time.process_time() - c0
-    first.tried.append((anchor_wind, start.status))
-    if start.transcription is None or not start.transcription.parametric:
+    if on_point is not None:
+        on_point(first)
+    if start is not None and (start.transcription is None or not start.transcription.parametric):
         raise ValueError("the start solution must come from a parametric transcription")
-    if not start.success:
+    if not declared.success:
         failed = [
-            CurvePoint(wind=w, status=f"cold start failed: {start.status}", success=False) for w in winds
+            CurvePoint(wind=w, status=f"cold start failed: {declared.status}", success=False) for w in winds
         ]
-        return PowerCurve(problem.name, parameter, failed, first, tension_bound(problem))
+        return PowerCurve(problem.name, parameter, failed, first, limit)
+    resolve = None
+    if start is None:
+        c1 = time.process_time()
+        start = parametric_start(declared)
+        resolve = CurvePoint(wind=anchor_wind, status=start.status, success=bool(start.success))
+        fill_point(resolve, start)
+        resolve.iterations = int(start.stats.get("iterations", 0))
+        resolve.build_s = float(start.stats.get("build_s", 0.0))
+        resolve.cpu_s = time.process_time() - c1
+        first.tried.append((anchor_wind, f"re-solved on the parametric NLP: {start.status}"))
+        if not start.success:
+            status = f"the start's parametric re-solve failed: {start.status}"
+            others = [CurvePoint(wind=w, status=status, success=False) for w in winds]
+            points = [
+                first if abs(w - anchor_wind) <= 1e-12 else pt for w, pt in zip(winds, others, strict=True)
+            ]
+            return PowerCurve(problem.name, parameter, points, first, limit, resolve)
     below = [w for w in winds if w < anchor_wind - 1e-12][::-1]
     above = [w for w in winds if w > anchor_wind + 1e-12]
     points = [first] if any(abs(w - anchor_wind) <= 1e-12 for w in winds) else []
-    points += _walk(above, start, anchor_wind, base_p, index, max_step, retries)
-    points += _walk(below, start, anchor_wind, base_p, index, max_step, retries)
+    for targets in (above, below):
+        points += _walk(targets, start, anchor_wind, base_p, index, max_step, retries, predictor, on_point)
     start.transcription.set_parameters(base_p)
     points.sort(key=lambda pt: pt.wind)
-    return PowerCurve(problem.name, parameter, points, first, tension_bound(problem))
+    return PowerCurve(problem.name, parameter, points, first, limit, resolve)
 
 
 def plot_power_curve(curve: PowerCurve, path: str | Path) -> Path:
