@@ -106,7 +106,8 @@ def cmd_power_curve(args: argparse.Namespace) -> int:
         print(
             f"    {pt.wind:g} m/s: {pt.status}, {pt.iterations} iterations, {pt.cpu_s:.2f} s CPU, "
             f"steps from {'/'.join(pt.starts) or 'the cold start'}, "
-            f"mean power {pt.mean_power:.6g} W, max tension {pt.max_tension:.5g} N",
+            f"mean power {pt.mean_power:.6g} W, max tension {pt.max_tension:.5g} N"
+            + (f"; fails its checks: {pt.checks}" if pt.checks else ""),
             flush=True,
         )
 
@@ -143,7 +144,11 @@ def cmd_power_curve(args: argparse.Namespace) -> int:
         f"  cut-in (lowest wind with positive power): {_wind_or_none(curve.cut_in)}; "
         f"rated ({bound} active): {_wind_or_none(curve.rated)}"
     )
-    good = len(curve.converged) == len(curve.points)
+    for pt in curve.failed_checks:
+        print(f"  WARNING: {pt.wind:g} m/s converged but fails its checks: {pt.checks}")
+    # a converged point that fails its checks (under-resolved, compressive lines, ...) is
+    # not a plain success: the folder is kept as failed and the exit code says so
+    good = len(curve.converged) == len(curve.points) and not curve.failed_checks
     with StagedFolder(out) as staged:
         files = curve.write(staged.path, plots=not args.no_plots, final=out)
         plots = [f.name for f in files if f.suffix == ".png"]

@@ -65,6 +65,7 @@ COLUMNS = (
     "cpu_s",
     "build_s",
     "interval_error",
+    "checks",
 )
 
 #: units of the table's columns (the CSV header and the JSON file name them)
@@ -110,6 +111,9 @@ class CurvePoint:
     cpu_s: float = 0.0
     build_s: float = 0.0
     interval_error: float = float("nan")
+    #: the solution's failed physical checks (:attr:`OcpSolution.warnings`, joined by
+    #: "; "): empty when the converged point is also physically meaningful
+    checks: str = ""
     tried: list[tuple[float, str]] = field(default_factory=list)
     #: each tried step's start: ``"secant"`` (predicted) or ``"last"`` (the last point)
     starts: list[str] = field(default_factory=list)
@@ -144,6 +148,11 @@ class PowerCurve:
     @property
     def converged(self) -> list[CurvePoint]:
         return [pt for pt in self.points if pt.success]
+
+    @property
+    def failed_checks(self) -> list[CurvePoint]:
+        """Converged points whose solution fails a physical check (``checks``)."""
+        return [pt for pt in self.points if pt.success and pt.checks]
 
     @property
     def cut_in(self) -> float | None:
@@ -300,6 +309,7 @@ def fill_point(pt: CurvePoint, sol: OcpSolution) -> None:
     pt.mean_power = mean_power(sol)
     pt.period = float(sol.period)
     pt.interval_error = float(sol.interval_error)
+    pt.checks = "; ".join(sol.warnings) if sol.success else ""
     for name in TENSION_OUTPUTS:
         tension = _signal(sol, name)
         if tension is not None:

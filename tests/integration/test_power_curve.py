@@ -222,3 +222,23 @@ def test_cut_in_and_rated_winds_of_the_points(tmp_path):
 
 def test_tension_bound_of_a_problem():
     assert tension_bound(lk.load_problem("kite_flex/crosswind_pumping")) == pytest.approx(3000.0)
+
+
+def test_a_converged_point_that_fails_its_checks_is_not_a_plain_success(tmp_path):
+    """A point whose solver converged but whose solution fails a physical check (e.g. the
+    grid does not resolve it) keeps ``success`` (the solver's verdict) and names the check
+    in the ``checks`` column of the CSV and JSON; ``failed_checks`` lists it, so the
+    command line keeps the folder as failed."""
+    bad = "interval re-simulation mismatch 1.20e-01 > 0.001"
+    points = [
+        CurvePoint(8.0, "Solve_Succeeded", True, mean_power=900.0, max_tension=2000.0),
+        CurvePoint(9.0, "Solve_Succeeded", True, mean_power=1000.0, max_tension=2100.0, checks=bad),
+    ]
+    curve = PowerCurve("toy", WIND, points, points[0], tension_limit=3000.0)
+    assert curve.failed_checks == [points[1]]
+    assert len(curve.converged) == 2
+    curve.write(tmp_path, solutions=False)
+    rows = (tmp_path / "power_curve.csv").read_text().splitlines()
+    assert rows[0].split(",")[-1] == "checks" and rows[2].endswith(bad)
+    info = json.loads((tmp_path / "power_curve.json").read_text())
+    assert [p["checks"] for p in info["points"]] == ["", bad]
