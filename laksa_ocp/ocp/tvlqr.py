@@ -345,7 +345,11 @@ def _hamiltonian_transitions(
     H[..., n:, n:] = -A.transpose(0, 1, 3, 2)
     H = H.reshape(N, len(widths), 3, 2 * n, 2 * n)
     h = lengths[:, None, None, None] * widths[None, :, None, None]  # substeps in tau
-    E = scipy.linalg.expm(-_magnus_exponent(H[:, :, 0], H[:, :, 1], H[:, :, 2], h))  # backward
+    # on a coarse level the exponential of a long substep may overflow (the re-planned
+    # crosswind loops at 2 substeps): non-finite entries, which the refinement counts as
+    # not converged, rather than a warning printed to every user building the gains
+    with np.errstate(over="ignore", invalid="ignore"):
+        E = scipy.linalg.expm(-_magnus_exponent(H[:, :, 0], H[:, :, 1], H[:, :, 2], h))  # backward
     return E.reshape(N, len(s_out) - 1, m, 2 * n, 2 * n)
 
 
@@ -440,6 +444,11 @@ def periodic_lqr(orbit: OptimalOrbit, options: LqrOptions | None = None) -> Peri
             E, m = finer, 2 * m
             if err <= o.rtol:
                 break
+        if not np.all(np.isfinite(E)):
+            raise FloatingPointError(
+                f"TV-LQR: the Hamiltonian transitions overflow even with {m} Magnus substeps per "
+                "gain sample interval: raise max_substeps or samples"
+            )
         blocks = _blocks(E)
         P = Q.copy()
         P_prev0 = None

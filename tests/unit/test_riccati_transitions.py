@@ -55,3 +55,20 @@ def test_riccati_step_is_the_ratio_of_the_transported_pair():
     expected = Y @ np.linalg.inv(X)
     got = tvlqr._riccati_step(Psi, Pb, n)
     np.testing.assert_allclose(got, (expected + expected.T) / 2, rtol=1e-12, atol=1e-12)
+
+
+def test_an_overflowing_substep_is_non_finite_not_a_warning():
+    """A coarse substep whose exponential overflows (a fast mode over a long interval,
+    here A = -1000 I over tau = 1: e^1000 backward) gives non-finite transitions, which
+    the substep refinement counts as not converged, and no RuntimeWarning (which the
+    test run turns into an error); a finer level of the same dynamics stays finite."""
+    n, nv, q1 = 2, 1, 4
+    Ac = np.zeros((1, n * n, q1))
+    Ac[0, [0, 3], 0] = -1000.0
+    Bc = np.zeros((1, n * nv, q1))
+    Q, Rinv = np.eye(n), np.eye(nv)
+    s_out = np.linspace(0.0, 1.0, 2)
+    coarse = tvlqr._hamiltonian_transitions((Ac, Bc), np.array([1.0]), Q, Rinv, s_out, 1)
+    assert not np.all(np.isfinite(coarse))
+    fine = tvlqr._hamiltonian_transitions((Ac, Bc), np.array([1.0]), Q, Rinv, s_out, 64)
+    assert np.all(np.isfinite(fine))
