@@ -14,6 +14,7 @@ import pytest
 import laksa_ocp as lk
 from laksa_ocp.ocp.crosswind import loyd_limit, mean_elevation
 from laksa_ocp.ocp.flight import orbit_multipliers, tracking_run
+from laksa_ocp.ocp.mpc_replan import GUST, replan_in_shear
 from laksa_ocp.ocp.optimal_law import OptimalControlLaw
 from laksa_ocp.ocp.reference import OptimalOrbit
 from laksa_ocp.ocp.tvlqr import periodic_lqr
@@ -27,6 +28,13 @@ LOOPS = "kite_flex/crosswind_pumping"
 EIGHTS = "kite_flex/crosswind_pumping_eight"
 #: kite_flex/pumping_cycle's optimum (the yo-yo) in the same 15 m/s uniform wind
 YO_YO = 429.15
+#: the plant's aerodynamic error of the disturbed flights (unknown to the controller)
+LIFT_ERROR = {"aero.Czalpha": 1.1}
+REFERENCE_HEIGHT = "environment.reference_height"
+
+
+def _mean_altitude(traj) -> float:
+    return float(np.trapezoid(traj["altitude"], traj.t) / (traj.t[-1] - traj.t[0]))
 
 
 def _alpha_range(prob) -> tuple[float, float]:
@@ -99,25 +107,70 @@ def test_crosswind_loops_fly_closed_loop(loops, tracked):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured: under LAKSA's sheared, gusty wind the TV-LQR-tracked cycle ends in an "
-    "integrator failure after about 0.2 periods, with the shear's reference height at LAKSA's "
-    "10 m (1.5 times the design wind at 190 m) and with it at the cycle's mean altitude",
+    reason="measured (declared grid): the nominal orbit's TV-LQR in the gusty shear (reference "
+    "height at the cycle's mean altitude) ends in an integrator failure after 0.2 periods: low "
+    "in the loop the shear (0.90) and the gust trough (0.905) together take 19 % off the design "
+    "wind, the tracked reel keeps paying out (10.8 m/s against the orbit's 6.1), the tension "
+    "falls from 445 to 81 N and the kite rolls over; each disturbance alone, shear with the "
+    "lift-slope error and gust with it complete two periods. Tracking the orbit re-planned in "
+    "the measured shear flies (test below)",
 )
 def test_crosswind_loops_fly_ten_cycles_in_gusty_shear(loops, tracked):
-    """Ten cycles under LAKSA's sheared, gusty wind (10 % gust) with a 10 % larger lift
-    slope, the shear's reference height at the cycle's mean altitude (the design 15 m/s
-    there), completing."""
-    traj = loops[1].trajectory
-    altitude = float(np.trapezoid(traj["altitude"], traj.t) / (traj.t[-1] - traj.t[0]))
+    """Ten cycles of the nominal orbit under LAKSA's sheared, gusty wind (10 % gust) with a
+    10 % larger lift slope, the shear's reference height at the cycle's mean altitude (the
+    design 15 m/s there), completing."""
     gusty = tracking_run(
         tracked,
         periods=10,
         wind="shear_gust",
-        parameters={"environment.reference_height": altitude},
-        parameter_factors={"aero.Czalpha": 1.1},
+        parameters={REFERENCE_HEIGHT: _mean_altitude(loops[1].trajectory)},
+        parameter_factors=LIFT_ERROR,
     )
     assert gusty.flight.trajectory.completed, gusty.summary()
     assert gusty.periods == pytest.approx(10.0)
+
+
+@pytest.fixture(scope="module")
+def replanned_loops():
+    """The declared-grid optimum re-planned in the plant's measured wind profile (the
+    shear with its reference height at the cycle's mean altitude; the gust, which no
+    controller can predict, and the lift-slope error left out) and its TV-LQR."""
+    prob = lk.load_problem(LOOPS)
+    sol = prob.solve(refine=0)
+    assert sol.success, sol.summary()
+    rp = replan_in_shear(prob, sol, parameters={REFERENCE_HEIGHT: _mean_altitude(sol.trajectory)})
+    assert rp.success, rp.steps
+    orbit = OptimalOrbit.from_solution(rp.solution)
+    gains = periodic_lqr(orbit)
+    assert gains.converged, gains.history
+    return prob, OptimalControlLaw(orbit, gains)
+
+
+def test_crosswind_loops_replanned_fly_ten_cycles_in_gusty_shear(replanned_loops):
+    """The re-planned orbit tracked by its TV-LQR: ten cycles in the shear it was planned
+    for at its optimum's power (5 %, as the nominal flight above: held decisions under
+    CVODES against the collocation polynomials), then ten cycles with LAKSA's 10 % gust
+    and a 10 % larger lift slope on the plant, completing and staying near the orbit: RMS
+    relative deviation below 0.1, a tenth of the orbit's own magnitudes (measured 0.023).
+    The power is at least the re-planned optimum's less 5 % (measured +15.0 %): neither
+    part of the disturbance costs power on average, the larger lift slope pulls harder
+    and the cube of the gust averages to 1 + 3 eps^2 / 2 = +1.5 %. No limits: the ground
+    tension exceeds the OCP's 3 kN cap (6.4 kN measured) and the altitude its 50 m floor
+    (31 m)."""
+    prob, law = replanned_loops
+    orbit = law.orbit
+    closed = orbit_multipliers(law).multipliers
+    assert np.max(np.abs(closed)) < 1.0
+    planned = tracking_run(law, periods=10)
+    assert planned.flight.trajectory.completed, planned.summary()
+    assert planned.mean_objective == pytest.approx(orbit.objective, rel=0.05), planned.summary()
+    gusty = tracking_run(
+        law, periods=10, parameters={GUST: prob.parameters[GUST]}, parameter_factors=LIFT_ERROR
+    )
+    assert gusty.flight.trajectory.completed, gusty.summary()
+    assert gusty.periods == pytest.approx(10.0)
+    assert gusty.rms_error < 0.1, gusty.summary()
+    assert gusty.mean_objective >= 0.95 * orbit.objective, gusty.summary()
 
 
 def test_crosswind_loops_under_rounding(tmp_path):
