@@ -435,6 +435,21 @@ class BufferedCall:
         for n, a in self._res.items():
             self._buf.set_res(fn.index_out(n), memoryview(a))
 
+    def input_buffer(self, name: str) -> np.ndarray:
+        """The array the function reads input ``name`` from (write into it, then
+        :meth:`evaluate`)."""
+        return self._args[name]
+
+    def output_buffer(self, name: str) -> np.ndarray:
+        """The array the function writes output ``name`` to (overwritten by the next
+        :meth:`evaluate`: copy what is kept)."""
+        return self._res[name]
+
+    def evaluate(self) -> None:
+        """Evaluate on the inputs as they are (no conversion, no copy). Raises what the
+        function raises (``RuntimeError``)."""
+        self._eval()
+
     def set_inputs(self, **inputs: np.ndarray | float) -> None:
         """Set inputs kept for the following calls (without evaluating)."""
         for n, v in inputs.items():

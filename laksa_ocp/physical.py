@@ -83,11 +83,7 @@ def physical_warnings(
     out: list[str] = []
     arrays = {k: np.asarray(v, dtype=float) for k, v in outputs.items()}
     bad = []
-    # one check over everything first (a sum is finite when every term is, and
-    # overflows only where values near 1e308 are summed): per-output checks only then
-    with np.errstate(over="ignore", invalid="ignore"):
-        total = sum(float(np.add.reduce(a, axis=None)) for a in arrays.values())
-    if arrays and not np.isfinite(total):
+    if arrays and not _all_finite(arrays.values()):
         bad = [k for k, a in arrays.items() if not np.all(np.isfinite(a))]
     if state is not None and not np.all(np.isfinite(state)):
         bad.insert(0, "state")
@@ -96,20 +92,54 @@ def physical_warnings(
     tensions = {k: a for k, a in arrays.items() if "tension" in k and a.size}
     tensions.update(axial_joint_forces(outputs))
     if tensions:
-        peak = max(float(np.nanmax(np.abs(v))) for v in tensions.values())
+        peak = max(_nanmax(np.abs(v)) for v in tensions.values())
         for name, v in tensions.items():
-            if np.any(v < 0):
+            if (v < 0).any():
                 out.append(
-                    f"{name} is compressive (minimum {np.nanmin(v):.4g} N < 0): a line cannot push"
+                    f"{name} is compressive (minimum {_nanmin(v):.4g} N < 0): a line cannot push"
                     + _first(v < 0, times)
                 )
-            elif slack and np.any(v <= SLACK_FRACTION * peak):
-                out.append(f"{name} is slack (minimum {np.nanmin(v):.4g} N)")
-    if "altitude" in outputs:
-        alt = np.asarray(outputs["altitude"], dtype=float)
-        if np.any(alt <= 0):
+            elif slack and (v <= SLACK_FRACTION * peak).any():
+                out.append(f"{name} is slack (minimum {_nanmin(v):.4g} N)")
+    if "altitude" in arrays:
+        alt = arrays["altitude"]
+        if (alt <= 0).any():
             out.append(
-                f"the vehicle is at or below the ground (altitude {np.nanmin(alt):.4g} m)"
+                f"the vehicle is at or below the ground (altitude {_nanmin(alt):.4g} m)"
                 + _first(alt <= 0, times)
             )
     return out
+
+
+#: arrays up to this size are checked for finiteness together (one concatenation);
+#: larger ones by their sums
+_SMALL = 64
+
+
+def _all_finite(arrays) -> bool:
+    """Whether every value of ``arrays`` is finite. Small arrays are joined and checked
+    at once; a large one by its sum (finite when every term is: it overflows only where
+    values near 1e308 are summed, and then each value is checked)."""
+    small, large = [], []
+    for a in arrays:
+        (small if a.size <= _SMALL else large).append(a)
+    if small and not np.isfinite(np.concatenate([a.ravel() for a in small])).all():
+        return False
+    with np.errstate(over="ignore", invalid="ignore"):
+        for a in large:
+            if not np.isfinite(np.add.reduce(a, axis=None)) and not np.isfinite(a).all():
+                return False
+    return True
+
+
+def _nanmax(v: np.ndarray) -> float:
+    """``np.nanmax(v)`` as a float (``np.max`` where ``v`` has no ``nan``: the same
+    value, without NumPy's ``nan`` bookkeeping)."""
+    m = float(v.max())
+    return float(np.nanmax(v)) if m != m else m
+
+
+def _nanmin(v: np.ndarray) -> float:
+    """``np.nanmin(v)`` as a float (see :func:`_nanmax`)."""
+    m = float(v.min())
+    return float(np.nanmin(v)) if m != m else m

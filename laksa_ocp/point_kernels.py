@@ -58,20 +58,39 @@ class PointKernels:
         self, y: np.ndarray, u: np.ndarray, p: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(A, B)`` at a point as dense NumPy arrays (one zero-copy call)."""
-        values = self.buffered("linearisation")(y=y, u=u, p=p)
-        return tuple(_dense(self.linearisation.sparsity_out(k), values[n]) for k, n in enumerate(("A", "B")))
+        call = self.buffered("linearisation")
+        call.set_inputs(y=y, u=u, p=p)
+        call.evaluate()
+        layouts = self.__dict__.get("_dense_layouts")
+        if layouts is None:
+            layouts = [_DenseLayout(self.linearisation.sparsity_out(k)) for k in range(2)]
+            self.__dict__["_dense_layouts"] = layouts
+        return tuple(lay.dense(call.output_buffer(n)) for lay, n in zip(layouts, ("A", "B"), strict=True))
 
     def output_values(self, model: Model, y: np.ndarray, u: np.ndarray, p: np.ndarray) -> dict[str, Any]:
         """Every output at ``(y, u)`` in SI, as :meth:`Model.evaluate_outputs` gives them
         (one call of the stacked output function)."""
-        flat = self.buffered("outputs")(y=y, u=u, p=p)["h"]
-        L, T, F = model.reference_scales(p)
+        call = self.buffered("outputs")
+        call.set_inputs(y=y, u=u, p=p)
+        call.evaluate()
+        scaled = call.output_buffer("h") * self._output_scales(model, p)
         out, at = {}, 0
         for v in model.outputs:
-            a = flat[at : at + v.size] * quantity(v.quantity).scale(L, T, F)
+            out[v.name] = scaled[at : at + v.size] if v.size > 1 else scaled[at]
             at += v.size
-            out[v.name] = a if v.size > 1 else a[0]
         return out
+
+    def _output_scales(self, model: Model, p: np.ndarray) -> np.ndarray:
+        """SI factor of every component of the stacked outputs (kept for the last
+        ``p``)."""
+        scales = model.reference_scales(p)
+        last = self.__dict__.get("_last_output_scales")
+        if last is None or last[0] != scales:
+            factors = [quantity(v.quantity).scale(*scales) for v in model.outputs]
+            sizes = [v.size for v in model.outputs]
+            last = (scales, np.repeat(np.asarray(factors, dtype=float), sizes))
+            self.__dict__["_last_output_scales"] = last
+        return last[1]
 
 
 def point_kernels(model: Model, tau0: float = 0.0, compiled: bool | None = None) -> PointKernels:
@@ -121,9 +140,15 @@ def _first(fn: ca.Function) -> ca.Function:
     return ca.Function("trim_jacobian", args, [fn(*args)[0]], fn.name_in(), ["A"])
 
 
-def _dense(pattern: ca.Sparsity, nonzeros: np.ndarray) -> np.ndarray:
-    """The dense matrix of ``pattern`` with the (column-major) ``nonzeros``."""
-    out = np.zeros((pattern.size1(), pattern.size2()))
-    cols = np.repeat(np.arange(pattern.size2()), np.diff(pattern.colind()))
-    out[np.asarray(pattern.row(), dtype=int), cols] = nonzeros
-    return out
+class _DenseLayout:
+    """Where the (column-major) nonzeros of a sparsity pattern go in its dense matrix."""
+
+    def __init__(self, pattern: ca.Sparsity):
+        self.shape = (pattern.size1(), pattern.size2())
+        self.rows = np.asarray(pattern.row(), dtype=int)
+        self.cols = np.repeat(np.arange(pattern.size2()), np.diff(pattern.colind()))
+
+    def dense(self, nonzeros: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.shape)
+        out[self.rows, self.cols] = nonzeros
+        return out

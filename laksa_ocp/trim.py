@@ -16,6 +16,7 @@ generalised momenta, equations ``dp_gamma/dt = dp_theta/dt = 0``).
 
 from __future__ import annotations
 
+import math
 import threading
 import warnings
 from collections.abc import Sequence
@@ -163,22 +164,63 @@ def subset_residual_functions(
     return res, jac
 
 
+class _NewtonCalls:
+    """Zero-copy calls of a residual/Jacobian pair and what the Newton loop reads of
+    them: the Jacobian's pattern as index arrays, the input and output buffers."""
+
+    def __init__(self, residual: ca.Function, jacobian: ca.Function):
+        self.residual, self.jacobian = residual, jacobian
+        self.res_call = BufferedCall(residual, residual.name_in(), [residual.name_out(0)])
+        self.jac_call = BufferedCall(jacobian, jacobian.name_in(), [jacobian.name_out(0)])
+        self.res_fixed, self.jac_fixed = residual.name_in()[1:], jacobian.name_in()[1:]
+        self.res_y = self.res_call.input_buffer(residual.name_in(0))
+        self.jac_y = self.jac_call.input_buffer(jacobian.name_in(0))
+        self.res_out = self.res_call.output_buffer(residual.name_out(0))
+        self.jac_out = self.jac_call.output_buffer(jacobian.name_out(0))
+        pattern = jacobian.sparsity_out(0)
+        self.shape = (pattern.size1(), pattern.size2())
+        self.colind, self.rows = np.asarray(pattern.colind()), np.asarray(pattern.row())
+        self.cols = np.repeat(np.arange(pattern.size2()), np.diff(self.colind))
+
+    def set_fixed(self, args: tuple) -> None:
+        """The inputs after the unknowns, kept for the following calls."""
+        self.res_call.set_inputs(**dict(zip(self.res_fixed, args, strict=True)))
+        self.jac_call.set_inputs(**dict(zip(self.jac_fixed, args, strict=True)))
+
+    def residual_at(self, y: np.ndarray) -> np.ndarray:
+        self.res_y[:] = y
+        self.res_call.evaluate()
+        return self.res_out.copy()
+
+    def jacobian_nonzeros_at(self, y: np.ndarray) -> np.ndarray:
+        """The Jacobian's nonzeros (column-major; the buffer itself, valid until the
+        next call)."""
+        self.jac_y[:] = y
+        self.jac_call.evaluate()
+        return self.jac_out
+
+
 #: zero-copy calls of the residual/Jacobian pairs solved last (building them costs
 #: about as much as a Newton step); keyed by identity (the functions kept alive) and
 #: by thread (a call's buffers are not shared between threads)
-_CALLS: dict[tuple[int, int, int], tuple[ca.Function, ca.Function, BufferedCall, BufferedCall]] = {}
+_CALLS: dict[tuple[int, int, int], _NewtonCalls] = {}
 
 
-def _buffered_pair(residual: ca.Function, jacobian: ca.Function) -> tuple[BufferedCall, BufferedCall]:
+def _newton_calls(residual: ca.Function, jacobian: ca.Function) -> _NewtonCalls:
     key = (id(residual), id(jacobian), threading.get_ident())
     hit = _CALLS.get(key)
-    if hit is None or hit[0] is not residual or hit[1] is not jacobian:
+    if hit is None or hit.residual is not residual or hit.jacobian is not jacobian:
         if len(_CALLS) >= 16:
             _CALLS.pop(next(iter(_CALLS)))
-        res_call = BufferedCall(residual, residual.name_in(), [residual.name_out(0)])
-        jac_call = BufferedCall(jacobian, jacobian.name_in(), [jacobian.name_out(0)])
-        hit = _CALLS[key] = (residual, jacobian, res_call, jac_call)
-    return hit[2], hit[3]
+        hit = _CALLS[key] = _NewtonCalls(residual, jacobian)
+    return hit
+
+
+def _max_abs(f: np.ndarray) -> float:
+    """``|f|_inf``, ``inf`` when ``f`` has a non-finite entry (``np.max`` propagates
+    ``nan``)."""
+    m = float(np.abs(f).max())
+    return m if math.isfinite(m) else math.inf
 
 
 def newton(
@@ -199,37 +241,27 @@ def newton(
     y = np.asarray(y0, dtype=float).copy()
     # zero-copy calls: the conversions of CasADi's Python interface cost more than a
     # compiled residual
-    names = residual.name_in()
-    fixed = dict(zip(names[1:], args, strict=True))
-    res_call, jac_call = _buffered_pair(residual, jacobian)
-    pattern = jacobian.sparsity_out(0)
-    colind, rows = np.asarray(pattern.colind()), np.asarray(pattern.row())
-    cols = np.repeat(np.arange(pattern.size2()), np.diff(colind))
-    jac_names = jacobian.name_in()
-    res_call.set_inputs(**fixed)
-    jac_call.set_inputs(**dict(zip(jac_names[1:], args, strict=True)))
-    res_out, jac_out = residual.name_out(0), jacobian.name_out(0)
-
-    def F(v):
-        return res_call(**{names[0]: v})[res_out]
-
+    calls = _newton_calls(residual, jacobian)
+    calls.set_fixed(args)
+    F = calls.residual_at
+    shape, rows, cols, colind = calls.shape, calls.rows, calls.cols, calls.colind
     f = F(y)
-    nrm = float(np.max(np.abs(f)))
+    nrm = float(np.abs(f).max())
     history = [nrm]
     for it in range(o.max_iter + 1):
         if nrm <= o.tol:
             return TrimResult(y, nrm, it, history)
         if it == o.max_iter:
             break
-        data = jac_call(**{jac_names[0]: y})[jac_out]
+        data = calls.jacobian_nonzeros_at(y)
         try:
-            if pattern.size1() > 50:
+            if shape[0] > 50:
                 with warnings.catch_warnings():
                     warnings.simplefilter("error", spla.MatrixRankWarning)
-                    Js = sp.csc_matrix((data, rows, colind), shape=(pattern.size1(), pattern.size2()))
+                    Js = sp.csc_matrix((data.copy(), rows, colind), shape=shape)
                     step = spla.spsolve(Js, -f)
             else:
-                Jd = np.zeros((pattern.size1(), pattern.size2()))
+                Jd = np.zeros(shape)
                 Jd[rows, cols] = data
                 step = np.linalg.solve(Jd, -f)
         except (np.linalg.LinAlgError, RuntimeError, spla.MatrixRankWarning) as exc:
@@ -238,7 +270,7 @@ def newton(
                 last_iterate=y,
                 stats={"history": history},
             ) from None
-        if not np.all(np.isfinite(step)):
+        if not np.isfinite(step).all():
             raise ConvergenceError(
                 f"singular Jacobian at Newton step {it} (|g|_inf = {nrm:.3e})",
                 last_iterate=y,
@@ -248,11 +280,11 @@ def newton(
         while True:
             y_new = y + a * step
             f_new = F(y_new)
-            nrm_new = float(np.max(np.abs(f_new))) if np.all(np.isfinite(f_new)) else np.inf
+            nrm_new = _max_abs(f_new)
             if not o.line_search or nrm_new < nrm or a <= o.min_step:
                 break
             a *= 0.5
-        small = np.max(np.abs(a * step)) <= o.stall_tol * (1 + np.max(np.abs(y)))
+        small = np.abs(a * step).max() <= o.stall_tol * (1 + np.abs(y).max())
         y, f, nrm = y_new, f_new, nrm_new
         history.append(nrm)
         if small:
@@ -409,10 +441,29 @@ def equilibrium_result(
         eigenvalues=lam,
         modes=mode_list,
         outputs=point_kernels(model, tau0, compiled).output_values(model, y, u, p),
-        units={v.name: v.unit for v in model.outputs},
+        units=dict(_output_units(model)),
         jacobian=A,
         statespace=state_space(model, A, B),
         time_scale=T,
         history=list(history),
-        state_si=[(quantity(v.quantity).scale(L, T, F), v.unit) for v in model.states],
+        state_si=list(_state_si(model, (L, T, F))),
     )
+
+
+def _output_units(model: Model) -> dict[str, str]:
+    """The unit of every output by name (kept with the model)."""
+    units = model.__dict__.get("_output_units")
+    if units is None:
+        units = model.__dict__["_output_units"] = {v.name: v.unit for v in model.outputs}
+    return units
+
+
+def _state_si(model: Model, scales: tuple[float, float, float]) -> list[tuple[float, str]]:
+    """``(SI factor, unit)`` of every state for the reference ``scales`` (kept with the
+    model for the last scales)."""
+    last = model.__dict__.get("_last_state_si")
+    if last is None or last[0] != scales:
+        L, T, F = scales
+        last = (scales, [(quantity(v.quantity).scale(L, T, F), v.unit) for v in model.states])
+        model.__dict__["_last_state_si"] = last
+    return last[1]

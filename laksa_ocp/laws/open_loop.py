@@ -66,8 +66,13 @@ class OpenLoop(ControlLaw):
         return 2 * np.pi / omegas.pop() / model.reference_scales(p)[1]
 
     def frozen_controls(self, model: Model) -> dict[str, float]:
-        # controls at t = 0 (SI): evaluate each signal numerically
-        out = dict(model.nominal_controls)
-        for k, s in self.signals.items():
-            out[k] = float(ca.evalf(s(ca.SX(0.0))))
-        return out
+        # controls at t = 0 (SI): each signal evaluated numerically, kept with the law
+        # for the signals it holds (a CasADi evaluation costs more than a trim step)
+        key = tuple((k, id(s)) for k, s in self.signals.items())
+        kept = self.__dict__.get("_signals_at_zero")
+        if kept is None or kept[0] != key:
+            values = {k: float(ca.evalf(s(ca.SX(0.0)))) for k, s in self.signals.items()}
+            # the signals kept alive with their values, so their ids stay theirs
+            kept = (key, values, tuple(self.signals.values()))
+            self.__dict__["_signals_at_zero"] = kept
+        return {**model.nominal_controls, **kept[1]}

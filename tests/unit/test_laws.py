@@ -46,6 +46,22 @@ def test_tanh_ramp_and_constant_controls(point_mass):
     assert u[m.control_index("roll_angle")] == pytest.approx(0.1) and u[m.control_index("reel_out_rate")] == 0
 
 
+def test_open_loop_frozen_controls_follow_its_signals(point_mass):
+    """The controls at t = 0 are kept with the law for the signals it holds: a call
+    returns its own dict, and a signal replaced is evaluated anew."""
+    m = point_mass.model
+    law = lk.OpenLoop({"roll_angle": lk.TanhRamp(initial=0.2, final=1.0, start=2.0, rise=0.5)})
+    first = law.frozen_controls(m)
+    # 0.2 + 0.8 (1 + tanh(-4)) / 2, to round-off
+    assert first["roll_angle"] == pytest.approx(0.2 + 0.4 * (1 + np.tanh(-4.0)), rel=1e-14)
+    first["roll_angle"] = 99.0
+    assert law.frozen_controls(m)["roll_angle"] == pytest.approx(0.2 + 0.4 * (1 + np.tanh(-4.0)), rel=1e-14)
+    law.signals["roll_angle"] = lk.Sinusoid(amplitude=0.5, omega=1.0, offset=0.05, phase=np.pi / 2)
+    assert law.frozen_controls(m)["roll_angle"] == pytest.approx(0.55, rel=1e-14)
+    frozen = law.frozen_controls(m)
+    assert frozen == {**m.nominal_controls, "roll_angle": frozen["roll_angle"]}
+
+
 def test_rate_pid_owns_one_state_per_controlled_input():
     law = lk.RatePID(control="bar_angle", target=lk.Sinusoid(1.0, 1.0), g_i=1, g_p=1, g_d=1)
     assert law.state_names == ("nu",) and law.initial_states() == [0.0]

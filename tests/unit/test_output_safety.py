@@ -193,6 +193,24 @@ def test_physical_warnings_name_every_non_finite_output():
     assert physical_warnings({"a": np.full(3, 1e308), "b": 1e308}) == []
 
 
+def test_physical_warnings_of_long_series_as_of_short_ones():
+    """Long series are checked by their sums, short ones joined: the same findings."""
+    with_nan = np.ones(1000)
+    with_nan[700] = math.nan
+    (w,) = physical_warnings({"a": np.ones(1000), "b": with_nan, "c": 2.0, "d": np.ones(3)})
+    assert w == "non-finite values in b"
+    assert physical_warnings({"a": np.full(1000, 1e308), "b": np.ones(5)}) == []  # sum overflows
+    # a nan in a tension: named, and its minimum and peak taken over the other values
+    tension = np.linspace(5.0, -1.0, 1000)
+    tension[3] = math.nan
+    non_finite, compressive = physical_warnings({"tension_A": tension}, times=np.arange(1000.0))
+    assert non_finite == "non-finite values in tension_A"
+    assert "tension_A is compressive (minimum -1 N < 0)" in compressive
+    # the peak of the tensions ignores the nan: 1e-12 N is slack beside 2 N
+    found = physical_warnings({"tension_A": np.array([math.nan, 2.0]), "tension_B": np.array([1e-12, 1.0])})
+    assert found == ["non-finite values in tension_A", "tension_B is slack (minimum 1e-12 N)"]
+
+
 def test_axial_forces_of_a_rod_tether_have_the_sign_of_the_load():
     # two rods straight up from the anchor; pulled up at every joint: tension
     nodes = np.array([0, 0, 0, 0, 0, 1, 0, 0, 2], float)
