@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -67,31 +68,38 @@ def modes(
         lam, V = np.linalg.eig(A)
     order = np.lexsort((-lam.imag, -lam.real))
     lam, V = lam[order], V[:, order]
+    groups, members = _state_groups(tuple(state_names))
+    W = np.abs(V) ** 2
+    GW = np.array([W[m, :].sum(axis=0) for m in members])  # (groups, modes)
+    totals = GW.sum(axis=0)
+    GW = np.divide(GW, totals, out=GW.copy(), where=totals > 0)
+    tops = np.argsort(-GW, axis=0, kind="stable")[:n_dominant]
+    # plain Python numbers from here (the same values, without NumPy's per-item cost)
+    weights, ranked = GW.T.tolist(), tops.T.tolist()
+    out = []
+    for lam_k, ls_k, gw, top in zip(lam.tolist(), (lam / time_scale).tolist(), weights, ranked, strict=True):
+        ls = complex(ls_k)  # eig's values are real when every eigenvalue is
+        mag = abs(ls)
+        out.append(
+            Mode(
+                eigenvalue=complex(lam_k),
+                eigenvalue_si=ls,
+                frequency=float(mag),
+                damping=float(-ls.real / mag) if mag > 0 else 0.0,
+                time_constant=float(-1.0 / ls.real) if ls.real != 0 else float("inf"),
+                dominant_states=[(groups[i], gw[i]) for i in top if gw[i] > 0.05],
+            )
+        )
+    return lam, out
+
+
+@functools.lru_cache(maxsize=64)
+def _state_groups(state_names: tuple[str, ...]) -> tuple[list[str], list[list[int]]]:
+    """The variables of ``state_names`` (a coordinate and its ``*_dot`` rate merged) and
+    the state indices of each."""
     base = [n[:-4] if n.endswith("_dot") else n for n in state_names]
     groups = list(dict.fromkeys(base))
     members: dict[str, list[int]] = {g: [] for g in groups}
     for i, b in enumerate(base):
         members[b].append(i)
-    W = np.abs(V) ** 2
-    GW = np.array([W[members[g], :].sum(axis=0) for g in groups])  # (groups, modes)
-    totals = GW.sum(axis=0)
-    GW = np.divide(GW, totals, out=GW.copy(), where=totals > 0)
-    tops = np.argsort(-GW, axis=0, kind="stable")[:n_dominant]
-    ls_all = lam / time_scale
-    out = []
-    for k in range(len(lam)):
-        gw = GW[:, k]
-        dom = [(groups[i], float(gw[i])) for i in tops[:, k] if gw[i] > 0.05]
-        ls = complex(ls_all[k])
-        mag = abs(ls)
-        out.append(
-            Mode(
-                eigenvalue=complex(lam[k]),
-                eigenvalue_si=ls,
-                frequency=float(mag),
-                damping=float(-ls.real / mag) if mag > 0 else 0.0,
-                time_constant=float(-1.0 / ls.real) if ls.real != 0 else float("inf"),
-                dominant_states=dom,
-            )
-        )
-    return lam, out
+    return groups, [members[g] for g in groups]
