@@ -147,6 +147,25 @@ def test_buffered_call_equals_a_plain_call():
     assert not np.array_equal(first, second)  # a copy, not the reused buffer
 
 
+def test_buffered_call_evaluates_on_its_own_buffers():
+    """Writing into an input buffer and evaluating gives the function's value in the
+    output buffer, which the next evaluation overwrites."""
+    fn = _point()
+    call = native.BufferedCall(fn, ["i0", "i1", "i2"], ["o0"])
+    x, p = np.array([0.1, 0.2, 0.3]), np.array([2.0, -1.0])
+    call.set_inputs(i1=x, i2=p)
+    call.input_buffer("i0")[:] = 0.5
+    call.evaluate()
+    out = call.output_buffer("o0")
+    first = out.copy()
+    np.testing.assert_array_equal(first, np.asarray(fn(0.5, x, p)).ravel())
+    call.input_buffer("i0")[:] = 1.5
+    call.evaluate()
+    assert call.output_buffer("o0") is out
+    np.testing.assert_array_equal(out, np.asarray(fn(1.5, x, p)).ravel())
+    assert not np.array_equal(first, out)
+
+
 def test_single_blas_thread_restores_the_thread_counts():
     libs = native._numpy_openblas()
     if not libs:
