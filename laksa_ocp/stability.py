@@ -68,9 +68,12 @@ def modes(
         lam, V = np.linalg.eig(A)
     order = np.lexsort((-lam.imag, -lam.real))
     lam, V = lam[order], V[:, order]
-    groups, members = _state_groups(tuple(state_names))
+    groups, firsts, later = _state_groups(tuple(state_names))
     W = np.abs(V) ** 2
-    GW = np.array([W[m, :].sum(axis=0) for m in members])  # (groups, modes)
+    # each group's weight, its members' rows added in order (as a sum over axis 0 does)
+    GW = W[firsts]  # (groups, modes)
+    for group_index, rows in later:
+        GW[group_index] += W[rows]
     totals = GW.sum(axis=0)
     GW = np.divide(GW, totals, out=GW.copy(), where=totals > 0)
     tops = np.argsort(-GW, axis=0, kind="stable")[:n_dominant]
@@ -94,12 +97,21 @@ def modes(
 
 
 @functools.lru_cache(maxsize=64)
-def _state_groups(state_names: tuple[str, ...]) -> tuple[list[str], list[list[int]]]:
-    """The variables of ``state_names`` (a coordinate and its ``*_dot`` rate merged) and
-    the state indices of each."""
+def _state_groups(
+    state_names: tuple[str, ...],
+) -> tuple[list[str], np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+    """The variables of ``state_names`` (a coordinate and its ``*_dot`` rate merged), the
+    first state index of each, and for k = 1, 2, ... the groups with a (k+1)-th member
+    and that member's state index."""
     base = [n[:-4] if n.endswith("_dot") else n for n in state_names]
     groups = list(dict.fromkeys(base))
     members: dict[str, list[int]] = {g: [] for g in groups}
     for i, b in enumerate(base):
         members[b].append(i)
-    return groups, [members[g] for g in groups]
+    ordered = [members[g] for g in groups]
+    firsts = np.array([m[0] for m in ordered], dtype=int)
+    later = []
+    for k in range(1, max(len(m) for m in ordered)):
+        which = [g for g, m in enumerate(ordered) if len(m) > k]
+        later.append((np.array(which, dtype=int), np.array([ordered[g][k] for g in which], dtype=int)))
+    return groups, firsts, later
