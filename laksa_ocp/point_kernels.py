@@ -73,24 +73,27 @@ class PointKernels:
         call = self.buffered("outputs")
         call.set_inputs(y=y, u=u, p=p)
         call.evaluate()
-        scaled = call.output_buffer("h") * self._output_scales(model, p)
-        out, at = {}, 0
-        for v in model.outputs:
-            out[v.name] = scaled[at : at + v.size] if v.size > 1 else scaled[at]
-            at += v.size
-        return out
+        factors, layout = self._output_layout(model, p)
+        scaled = call.output_buffer("h") * factors
+        return {name: scaled[at] for name, at in layout}
 
-    def _output_scales(self, model: Model, p: np.ndarray) -> np.ndarray:
+    def _output_layout(self, model: Model, p: np.ndarray) -> tuple[np.ndarray, list[tuple[str, Any]]]:
         """SI factor of every component of the stacked outputs (kept for the last
-        ``p``)."""
+        ``p``) and where each output is in them: an index for a scalar, a slice for a
+        vector."""
         scales = model.reference_scales(p)
-        last = self.__dict__.get("_last_output_scales")
+        last = self.__dict__.get("_last_output_layout")
         if last is None or last[0] != scales:
             factors = [quantity(v.quantity).scale(*scales) for v in model.outputs]
             sizes = [v.size for v in model.outputs]
-            last = (scales, np.repeat(np.asarray(factors, dtype=float), sizes))
-            self.__dict__["_last_output_scales"] = last
-        return last[1]
+            starts = np.cumsum([0, *sizes])[:-1].tolist()
+            layout = [
+                (v.name, slice(at, at + v.size) if v.size > 1 else at)
+                for v, at in zip(model.outputs, starts, strict=True)
+            ]
+            last = (scales, np.repeat(np.asarray(factors, dtype=float), sizes), layout)
+            self.__dict__["_last_output_layout"] = last
+        return last[1], last[2]
 
 
 def point_kernels(model: Model, tau0: float = 0.0, compiled: bool | None = None) -> PointKernels:
