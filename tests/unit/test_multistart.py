@@ -15,9 +15,9 @@ from laksa_ocp.ocp.multistart import MAX_STARTS, Multistart, best_start, perturb
 BASE = 'extends = "kite_flex/ap2_pumping"\n'
 
 
-def _read(tmp_path, text: str):
+def _read(tmp_path, text: str, base: str = BASE):
     f = tmp_path / "ms.toml"
-    f.write_text(BASE + text)
+    f.write_text(base + text)
     return lk.load_problem(f)
 
 
@@ -131,9 +131,7 @@ POINT_MASS = 'extends = "point_mass/traction_loop"\n'
 
 
 def _point_mass(tmp_path, text: str):
-    f = tmp_path / "pm.toml"
-    f.write_text(POINT_MASS + text)
-    return lk.load_problem(f)
+    return _read(tmp_path, text, POINT_MASS)
 
 
 def test_a_perturbed_multistart_perturbs_every_start(tmp_path):
