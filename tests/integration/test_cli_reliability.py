@@ -195,10 +195,11 @@ def test_ctrl_c_stops_ipopt_and_raises_keyboard_interrupt():
     }
     opts["ipopt.hessian_approximation"] = "limited-memory"
     solver = ca.nlpsol("s", "ipopt", {"x": x, "f": f(x)}, opts)
+    before = signal.getsignal(signal.SIGINT)  # Python's default, or SIG_IGN when started in the background
     with pytest.raises(KeyboardInterrupt), watched(monitor):
         solver(x0=np.full(n, -1.0))
     assert solver.stats()["return_status"] == "User_Requested_Stop"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+    assert signal.getsignal(signal.SIGINT) is before  # handler restored
 
 
 def test_progress_lines_without_verbose(capsys):
