@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass
 
 import casadi as ca
 
+from ..docstrings import fill
 from ..mechanics import aero as aero_mod
 from ..mechanics.lagrange import generalized_forces, lagrange_equations, total_derivative
 from ..mechanics.linalg import spd_solve
@@ -157,13 +158,11 @@ _CONTROLS = (
 )
 
 
+@fill
 def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
     """Build the KiteAcrobat model.
 
-    Parameters
-    ----------
-    options
-        Build options; keyword arguments override its fields.
+    %(factory_parameters)s
 
     Returns
     -------

@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass
 
 import casadi as ca
 
+from ..docstrings import fill
 from ..exceptions import ModelError
 from ..mechanics import aero as aero_mod
 from ..mechanics.drawing import wing_outline_output
@@ -391,6 +392,7 @@ def _kite_outputs(k: int, kk: dict, y: ca.SX, p: dict, d: dict) -> list[tuple]:
     ]
 
 
+@fill
 def kite_elastic(
     options: KiteElasticOptions | None = None, *, configuration_object: Configuration | None = None, **kwargs
 ) -> Model:
@@ -398,8 +400,7 @@ def kite_elastic(
 
     Parameters
     ----------
-    options
-        Build options; keyword arguments override its fields.
+    %(build_options)s
     configuration_object
         The structure and parameter values, e.g. read by
         :func:`laksa_ocp.inputs.kite_elastic.read_configuration` or made in code by

@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass
 
 import casadi as ca
 
+from ..docstrings import fill
 from ..mechanics import aero as aero_mod
 from ..mechanics.lagrange import generalized_forces, lagrange_equations
 from ..mechanics.rotations import body_angular_velocity, rot_x, rot_y, rot_z, unit_vectors
@@ -186,13 +187,11 @@ def _trailing_line(r_B: ca.SX, r_C: ca.SX, z: ca.SX, zd: ca.SX, d: dict, options
     return eps, tension, -tension * rho / length
 
 
+@fill
 def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
     """Build the KiteSurf model.
 
-    Parameters
-    ----------
-    options
-        Build options; keyword arguments override its fields.
+    %(factory_parameters)s
 
     Returns
     -------
@@ -259,6 +258,13 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
     lines = rk.line_pair(r_Ap, r_Am, r_G, a_G_E - F_A_E - f_p_E - f_m_E - W, anchor=r_OE)
     lam_p, lam_m, F_Ap, F_Am = lines.tension_plus, lines.tension_minus, lines.force_plus, lines.force_minus
     M_Ap, M_Am = lines.moment_plus, lines.moment_minus
+    # the four line ends on the kite: (point, line, line force, its moment about G), Earth axes
+    ends = (
+        ("A+", "leading", F_Ap, M_Ap),
+        ("A-", "leading", F_Am, M_Am),
+        ("B+", "trailing", f_p_E, RBE.T @ m_p),
+        ("B-", "trailing", f_m_E, RBE.T @ m_m),
+    )
     b.outputs(rk.rigid_kite_outputs("the anchor", r_G, v_G_E, a_G_E, RBE, omega, omega_dot, aero, vw_E))
     b.outputs(
         [
@@ -273,25 +279,21 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
                 "force of all four lines on the pilot, Earth axes (towards the kite)",
                 -(F_Ap + F_Am + f_p_E + f_m_E),
             ),
-            ("force_A+", "force", "leading-line force on the kite at A+, Earth axes", F_Ap),
-            ("force_A-", "force", "leading-line force on the kite at A-, Earth axes", F_Am),
-            ("force_B+", "force", "trailing-line force on the kite at B+, Earth axes", f_p_E),
-            ("force_B-", "force", "trailing-line force on the kite at B-, Earth axes", f_m_E),
-            ("moment_A+", "moment", "moment about G of the A+ line force, Earth axes", M_Ap),
-            ("moment_A-", "moment", "moment about G of the A- line force, Earth axes", M_Am),
-            ("moment_B+", "moment", "moment about G of the B+ line force, Earth axes", RBE.T @ m_p),
-            ("moment_B-", "moment", "moment about G of the B- line force, Earth axes", RBE.T @ m_m),
+            *[
+                (f"force_{n}", "force", f"{kind}-line force on the kite at {n}, Earth axes", F)
+                for n, kind, F, _ in ends
+            ],
+            *[
+                (f"moment_{n}", "moment", f"moment about G of the {n} line force, Earth axes", M)
+                for n, _, _, M in ends
+            ],
             ("elongation_B+", "dimensionless", "relative elongation of the B+ line", eps_p),
             ("elongation_B-", "dimensionless", "relative elongation of the B- line", eps_m),
             ("power_ratio", "dimensionless", "power ratio u_p", up),
             ("bar_angle", "angle", "bar angle nu", nu),
             ("position_knot", "length", "knot O_E, Earth axes", r_OE),
-            ("position_A+", "length", "point A+, Earth axes", r_Ap),
-            ("position_A-", "length", "point A-, Earth axes", r_Am),
-            ("position_B+", "length", "point B+, Earth axes", k["B+"]),
-            ("position_B-", "length", "point B-, Earth axes", k["B-"]),
-            ("position_C+", "length", "bar end C+, Earth axes", k["C+"]),
-            ("position_C-", "length", "bar end C-, Earth axes", k["C-"]),
+            *[(f"position_{n}", "length", f"point {n}, Earth axes", k[n]) for n in ("A+", "A-", "B+", "B-")],
+            *[(f"position_{n}", "length", f"bar end {n}, Earth axes", k[n]) for n in ("C+", "C-")],
             *rk.drawing_outputs(r_G, RBE, d, p, p["lines.leading_length"]),
             *rk.energy_outputs(T_kin, U_pot),
             (

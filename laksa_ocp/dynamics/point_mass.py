@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass
 import casadi as ca
 import numpy as np
 
+from ..docstrings import fill
 from ..mechanics.periodic_paths import periodic_derivative
 from ..mechanics.tether import SLACK_RULES, spring_damper_tension
 from ..mechanics.wind import WIND_TYPES
@@ -107,13 +108,11 @@ def dimensionless_groups(p: dict[str, ca.SX]) -> dict[str, ca.SX]:
     return d
 
 
+@fill
 def point_mass(options: PointMassOptions | None = None, **kwargs) -> Model:
     """Build the point-mass kite model.
 
-    Parameters
-    ----------
-    options
-        Build options; keyword arguments override its fields.
+    %(factory_parameters)s
 
     Returns
     -------
