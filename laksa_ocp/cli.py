@@ -34,6 +34,8 @@ from .cli_common import (
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
     EXIT_OK,
+    add_shared_options,
+    arg_type,
     trajectory_summary,
     write_trajectory_run,
 )
@@ -81,25 +83,7 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(EXIT_INPUT)
 
 
-def _arg_type(check, *args):
-    """An argparse ``type`` running ``check(name, value, *args)`` on the parsed number."""
-
-    def convert(text: str):
-        try:
-            value = float(text) if check is not checks.integer else int(text)
-        except ValueError:
-            kind = "an integer" if check is checks.integer else "a number"
-            raise argparse.ArgumentTypeError(f"expected {kind}, got '{text}'") from None
-        try:
-            return check("value", value, *args)
-        except checks.ArgumentError as exc:
-            raise argparse.ArgumentTypeError(str(exc).split(": ", 1)[1]) from None
-
-    convert.__name__ = "number"
-    return convert
-
-
-POSITIVE = _arg_type(checks.positive_number)
+POSITIVE = arg_type(checks.positive_number)
 
 
 def _progress_printer(label: str):
@@ -320,8 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SECONDS",
         help="stop the integration after this wall-clock time (status time_limit, exit 3)",
     )
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--no-plots", action="store_true")
+    add_shared_options(p, "--set", "--no-plots")
     add_report_arguments(p)
     add_law_arguments(p)
     add_csv_arguments(p)
@@ -329,34 +312,19 @@ def build_parser() -> argparse.ArgumentParser:
     add_floquet_parser(sub)
     p = sub.add_parser("periodic", help="periodic orbit (Newton shooting) and its Floquet multipliers")
     p.add_argument("target", help="bundled problem (e.g. kite_flex/steering) or TOML path")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    add_shared_options(p, "--set")
     p.add_argument("--json", help="also write the orbit's initial state and multipliers to this JSON file")
     p.set_defaults(func=cmd_periodic)
     p = sub.add_parser("optimize", help="solve a problem's [ocp] optimal-control problem")
     p.add_argument("target", help="bundled problem (e.g. kite_surf/optimal_steering) or TOML path")
     p.add_argument("--out", help="output folder (default laksa_output/<problem>_ocp)")
-    p.add_argument(
-        "--intervals",
-        type=_arg_type(checks.integer, 1, checks.MAX_INTERVALS),
-        help=f"collocation intervals, 1..{checks.MAX_INTERVALS} (overrides the problem)",
-    )
-    p.add_argument(
-        "--degree",
-        type=_arg_type(checks.integer, 1, checks.MAX_DEGREE),
-        help=f"collocation degree, 1..{checks.MAX_DEGREE} (overrides the problem)",
-    )
-    p.add_argument(
-        "--refine",
-        type=_arg_type(checks.integer, 0, checks.MAX_REFINE_PASSES),
-        help=f"mesh refinement passes, 0..{checks.MAX_REFINE_PASSES} (overrides [ocp.refinement] passes)",
-    )
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    add_shared_options(p, "--intervals", "--degree", "--refine", "--set")
     p.add_argument(
         "--verbose",
         action="store_true",
         help=f"print IPOPT's iterations (otherwise one progress line every {PROGRESS_EVERY:g} s)",
     )
-    p.add_argument("--no-plots", action="store_true")
+    add_shared_options(p, "--no-plots")
     add_report_arguments(p)
     p.set_defaults(func=cmd_optimize)
     add_report_parser(sub)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .cli_common import apply_sets, finish
+from .cli_common import add_shared_options, apply_sets, finish
 from .exceptions import LaksaError
 from .output import StagedFolder, check_output_file, check_output_folder
 from .problems import load_problem
@@ -45,13 +45,11 @@ def add_branch_parser(sub) -> None:
         help="parameter or control and its range in SI, e.g. environment.wind_speed=3:15 "
         "(default: the problem's [branch] section)",
     )
-    p.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)"
-    )
+    add_shared_options(p, "--set")
     p.add_argument("--csv", help="also write the table to this CSV file")
     p.add_argument("--json", help="also write the branch to this JSON file")
     p.add_argument("--out", help="output folder (default laksa_output/<problem>_branch)")
-    p.add_argument("--no-plots", action="store_true")
+    add_shared_options(p, "--no-plots")
     p.set_defaults(func=cmd_branch)
 
 

@@ -19,6 +19,59 @@ from .results import Trajectory
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
+def arg_type(check, *args):
+    """An argparse ``type`` running ``check(name, value, *args)`` on the parsed number."""
+
+    def convert(text: str):
+        try:
+            value = float(text) if check is not checks.integer else int(text)
+        except ValueError:
+            kind = "an integer" if check is checks.integer else "a number"
+            raise argparse.ArgumentTypeError(f"expected {kind}, got '{text}'") from None
+        try:
+            return check("value", value, *args)
+        except checks.ArgumentError as exc:
+            raise argparse.ArgumentTypeError(str(exc).split(": ", 1)[1]) from None
+
+    convert.__name__ = "number"
+    return convert
+
+
+#: options that several subcommands take, declared once: flag -> ``add_argument`` keywords
+SHARED_OPTIONS: dict[str, dict[str, Any]] = {
+    "--set": {
+        "action": "append",
+        "default": [],
+        "metavar": "KEY=VALUE",
+        "help": "change a fixed parameter (value in its SI unit; repeatable)",
+    },
+    "--no-plots": {"action": "store_true", "help": "write no plots"},
+    "--intervals": {
+        "type": arg_type(checks.integer, 1, checks.MAX_INTERVALS),
+        "help": f"collocation intervals, 1..{checks.MAX_INTERVALS} (overrides the problem)",
+    },
+    "--degree": {
+        "type": arg_type(checks.integer, 1, checks.MAX_DEGREE),
+        "help": f"collocation degree, 1..{checks.MAX_DEGREE} (overrides the problem)",
+    },
+    "--refine": {
+        "type": arg_type(checks.integer, 0, checks.MAX_REFINE_PASSES),
+        "help": f"mesh refinement passes, 0..{checks.MAX_REFINE_PASSES} (overrides [ocp.refinement] passes)",
+    },
+}
+
+
+def add_shared_options(parser: argparse.ArgumentParser, *flags: str, **helps: str) -> None:
+    """Add the :data:`SHARED_OPTIONS` ``flags`` to ``parser``; ``helps`` replaces the help
+    text of some (keyword: the flag without its dashes, ``-`` as ``_``)."""
+    for flag in flags:
+        keywords = {k: list(v) if isinstance(v, list) else v for k, v in SHARED_OPTIONS[flag].items()}
+        keywords["help"] = helps.pop(flag.lstrip("-").replace("-", "_"), keywords["help"])
+        parser.add_argument(flag, **keywords)
+    if helps:
+        raise ValueError(f"help text for options not added: {', '.join(helps)}")
+
+
 def apply_sets(prob: Problem, sets: list[str]) -> Problem:
     """Apply ``--set table.key=value`` overrides (value in the schema's SI unit)."""
     if not sets:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .cli_common import EXIT_OK, parse_sets
+from .cli_common import EXIT_OK, add_shared_options, parse_sets
 from .cli_montecarlo import _count
 from .equilibrium_grid import equilibrium_grid, grid_axis
 from .output import check_output_file
@@ -30,9 +30,7 @@ def add_equilibria_parser(sub) -> None:
         "--workers", type=_count("--workers", 1), help="start a Dask LocalCluster of N processes"
     )
     where.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask cluster")
-    p.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)"
-    )
+    add_shared_options(p, "--set")
     p.add_argument("--out", help="CSV file (default laksa_output/<problem>_equilibria.csv)")
     p.set_defaults(func=cmd_equilibria)
 

@@ -12,6 +12,7 @@ import argparse
 import math
 from pathlib import Path
 
+from .cli_common import add_shared_options
 from .exceptions import LaksaError
 
 
@@ -125,7 +126,7 @@ def add_identify_parser(sub) -> None:
     )
     p.add_argument("--start", action="append", default=[], metavar="NAME=VALUE", help="start value (SI)")
     p.add_argument("--bounds", action="append", default=[], metavar="NAME=LO:HI", help="bounds (SI)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="change a fixed parameter")
+    add_shared_options(p, "--set")
     p.add_argument("--interval", type=float, default=0.1, help="collocation interval [s] (default 0.1)")
     p.add_argument(
         "--samples-per-interval", type=int, help="samples per collocation interval (overrides --interval)"

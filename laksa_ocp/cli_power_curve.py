@@ -20,7 +20,7 @@ import argparse
 from pathlib import Path
 
 from . import checks
-from .cli_common import apply_sets, finish, parse_sets
+from .cli_common import add_shared_options, apply_sets, finish, parse_sets
 from .cli_montecarlo import _count
 from .exceptions import LaksaError
 from .ocp.monitor import progress_lines
@@ -49,11 +49,12 @@ def add_power_curve_parser(sub) -> None:
     p.add_argument("--wind", required=True, type=_winds, metavar="START:STOP:STEP", help="wind speeds [m/s]")
     p.add_argument("--param", default=WIND, help=f"the continued parameter (default {WIND})")
     p.add_argument("--out", help="output folder (default laksa_output/<problem>_power_curve)")
-    p.add_argument("--intervals", type=int, help="collocation intervals (overrides the problem)")
-    p.add_argument(
+    add_shared_options(
+        p,
+        "--intervals",
         "--refine",
-        type=int,
-        help="mesh refinement passes of the first solve (overrides [ocp.refinement] passes)",
+        refine=f"mesh refinement passes of the first solve, 0..{checks.MAX_REFINE_PASSES} "
+        "(overrides [ocp.refinement] passes)",
     )
     p.add_argument(
         "--max-step", type=float, help="largest continuation step (default: the grid's spacing, <= 1)"
@@ -65,9 +66,7 @@ def add_power_curve_parser(sub) -> None:
         help="start of each step: the walk's last two points extrapolated (secant) or the last one (none)",
     )
     p.add_argument("--retries", type=int, default=2, help="step halvings before a point is reported failed")
-    p.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter (SI)"
-    )
+    add_shared_options(p, "--set")
     p.add_argument(
         "--branches",
         type=_count("--branches", 1),
@@ -80,7 +79,7 @@ def add_power_curve_parser(sub) -> None:
         help="run the branches on a Dask LocalCluster of N processes",
     )
     where.add_argument("--scheduler", metavar="ADDRESS", help="run the branches on an existing Dask cluster")
-    p.add_argument("--no-plots", action="store_true")
+    add_shared_options(p, "--no-plots")
     p.set_defaults(func=cmd_power_curve)
 
 
@@ -91,8 +90,6 @@ def cmd_power_curve(args: argparse.Namespace) -> int:
     if args.max_step is not None and not args.max_step > 0:
         raise LaksaError(f"--max-step: expected a positive step, got {args.max_step:g}")
     checks.integer("--retries", args.retries, 0, 10)
-    intervals = checks.optional(checks.integer, "--intervals", args.intervals, 1, checks.MAX_INTERVALS)
-    refine = checks.optional(checks.integer, "--refine", args.refine, 0, checks.MAX_REFINE_PASSES)
     out = check_output_folder(
         args.out or Path("laksa_output") / (prob.name.replace("/", "_") + "_power_curve")
     )
@@ -115,8 +112,8 @@ def cmd_power_curve(args: argparse.Namespace) -> int:
         max_step=args.max_step,
         retries=args.retries,
         predictor=args.predictor,
-        intervals=intervals,
-        refine=refine,
+        intervals=args.intervals,
+        refine=args.refine,
         print_level=0,
     )
     branches = args.branches or args.workers or 1

@@ -71,4 +71,5 @@ def _substitute(match: re.Match) -> str:
     if name not in SHARED:
         raise KeyError(f"no shared docstring description {name!r} (known: {', '.join(sorted(SHARED))})")
     indent = match["indent"]
-    return "\n".join(indent + line if line else line for line in textwrap.dedent(SHARED[name]).strip().splitlines())
+    lines = textwrap.dedent(SHARED[name]).strip().splitlines()
+    return "\n".join(indent + line if line else line for line in lines)

@@ -67,6 +67,33 @@ def _check_unique(kind: str, names: Sequence[str], model: str) -> None:
         seen.add(n)
 
 
+class _NamesOf:
+    """Read-only attribute: the names of the entries of another attribute, in order (a
+    new list at each access)."""
+
+    def __init__(self, attribute: str):
+        self.attribute = attribute
+        self.__doc__ = f"Names of :attr:`{attribute}`, in order."
+
+    def __get__(self, obj: Any, owner: type | None = None) -> list[str]:
+        if obj is None:
+            return self  # type: ignore[return-value]  # the descriptor itself, for introspection
+        return [v.name for v in getattr(obj, self.attribute)]
+
+
+class _CountOf:
+    """Read-only attribute: the number of entries of another attribute."""
+
+    def __init__(self, attribute: str):
+        self.attribute = attribute
+        self.__doc__ = f"Number of :attr:`{attribute}`."
+
+    def __get__(self, obj: Any, owner: type | None = None) -> int:
+        if obj is None:
+            return self  # type: ignore[return-value]  # the descriptor itself, for introspection
+        return len(getattr(obj, self.attribute))
+
+
 @dataclass(frozen=True)
 class Model:
     """An immutable symbolic model ``dy/dtau = g(tau, y, u, p)``.
@@ -176,33 +203,13 @@ class Model:
         object.__setattr__(self, "options", MappingProxyType(dict(self.options)))
 
     # -- names and sizes -------------------------------------------------------------
-    @property
-    def state_names(self) -> list[str]:
-        return [v.name for v in self.states]
-
-    @property
-    def control_names(self) -> list[str]:
-        return [v.name for v in self.controls]
-
-    @property
-    def output_names(self) -> list[str]:
-        return [v.name for v in self.outputs]
-
-    @property
-    def parameter_names(self) -> list[str]:
-        return [s.name for s in self.parameters]
-
-    @property
-    def n_states(self) -> int:
-        return len(self.states)
-
-    @property
-    def n_controls(self) -> int:
-        return len(self.controls)
-
-    @property
-    def n_parameters(self) -> int:
-        return len(self.parameters)
+    state_names = _NamesOf("states")
+    control_names = _NamesOf("controls")
+    output_names = _NamesOf("outputs")
+    parameter_names = _NamesOf("parameters")
+    n_states = _CountOf("states")
+    n_controls = _CountOf("controls")
+    n_parameters = _CountOf("parameters")
 
     def state_index(self, name: str) -> int:
         """Position of state ``name`` in ``y``."""

@@ -31,6 +31,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .docstrings import fill
 from .exceptions import ProblemError, SimulationError
 from .interrupts import failure_text
 from .options import option
@@ -102,15 +103,14 @@ def is_autonomous(system: System) -> bool:
     return not ca.depends_on(system.rhs(tau, x, p), tau)
 
 
+@fill
 class FlowMap:
     """The map ``x(tau0) -> x(tau0 + T)`` of a system, with its exact Jacobian.
 
     Parameters
     ----------
-    system
-        Closed-loop system.
-    options
-        Integration settings.
+    %(closed_loop_system)s
+    %(integration_options)s
 
     Notes
     -----
@@ -221,6 +221,7 @@ class FlowMap:
         )
 
 
+@fill
 def monodromy(
     system: System,
     x0: np.ndarray,
@@ -244,8 +245,7 @@ def monodromy(
         Parameter vector (SI, model order).
     tau0
         Initial time (matters for time-varying laws).
-    options
-        Integration settings.
+    %(integration_options)s
 
     Returns
     -------

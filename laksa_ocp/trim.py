@@ -21,6 +21,7 @@ import threading
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, TypedDict
 
 import casadi as ca
 import numpy as np
@@ -35,6 +36,9 @@ from .point_kernels import point_kernels
 from .quantities import quantity
 from .results import Equilibrium
 from .stability import jacobians, modes, state_space
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
 
 
 @dataclass(frozen=True)
@@ -367,22 +371,28 @@ def trim(
     return TrimResult(full(r.y), r.residual, r.iterations, r.history)
 
 
+class TrimKeywords(TypedDict, total=False):
+    """The keyword arguments of :func:`trim` that :func:`equilibrium` passes on (see
+    :func:`trim` for their meaning)."""
+
+    tau0: float
+    options: TrimOptions | None
+    free_states: Sequence[str] | None
+    residuals: Sequence[str] | None
+
+
 def equilibrium(
     model: Model,
     p: np.ndarray,
     u: np.ndarray,
     guess: np.ndarray | None = None,
-    *,
-    tau0: float = 0.0,
-    options: TrimOptions | None = None,
-    free_states: Sequence[str] | None = None,
-    residuals: Sequence[str] | None = None,
+    **keywords: Unpack[TrimKeywords],
 ) -> Equilibrium:
     """Equilibrium of ``model`` for controls ``u`` with its linear stability.
 
-    Arguments as :func:`trim`. After a subset trim ``residual`` is the norm of the
-    equations solved; the Jacobian and eigenvalues are always those of the full
-    right-hand side at the solution.
+    Arguments as :func:`trim` (the keywords of :class:`TrimKeywords`). After a subset
+    trim ``residual`` is the norm of the equations solved; the Jacobian and eigenvalues
+    are always those of the full right-hand side at the solution.
 
     Returns
     -------
@@ -394,17 +404,17 @@ def equilibrium(
     """
     p = np.asarray(p, float)
     u = np.asarray(u, float)
-    r = trim(model, p, u, guess, tau0=tau0, options=options, free_states=free_states, residuals=residuals)
+    r = trim(model, p, u, guess, **keywords)
     return equilibrium_result(
         model,
         p,
         r.y,
         u,
-        tau0=tau0,
+        tau0=keywords.get("tau0", 0.0),
         iterations=r.iterations,
         history=r.history,
         residual=r.residual,
-        compiled=(options or TrimOptions()).compiled,
+        compiled=(keywords.get("options") or TrimOptions()).compiled,
     )
 
 

@@ -27,6 +27,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..docstrings import fill
 from ..exceptions import SimulationError
 from ..interrupts import failure_text
 from ..model import Model
@@ -114,15 +115,14 @@ class Flight:
         return float(t[-1] - t[0]) / max(self.wall_s, 1e-12)
 
 
+@fill
 class Flyer:
     """Integrates a system between the breakpoints of its law (integrator built once).
 
     Parameters
     ----------
-    system
-        Closed-loop system.
-    options
-        Integration settings.
+    %(closed_loop_system)s
+    %(integration_options)s
     """
 
     def __init__(self, system: System, options: FlightOptions | None = None):
@@ -368,6 +368,7 @@ class OpenLoopReport:
         )
 
 
+@fill
 def open_loop_report(
     orbit: OptimalOrbit,
     periods: int = 3,
@@ -384,8 +385,7 @@ def open_loop_report(
         The optimal orbit.
     periods
         Periods flown (the flight stops early on ground contact or failure).
-    options
-        Integration settings.
+    %(integration_options)s
     fit_range
         Deviations (relative) counted as the linear range for the growth fit: above the
         discretisation error, below the nonlinear saturation.
