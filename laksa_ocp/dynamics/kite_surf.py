@@ -258,13 +258,6 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
     lines = rk.line_pair(r_Ap, r_Am, r_G, a_G_E - F_A_E - f_p_E - f_m_E - W, anchor=r_OE)
     lam_p, lam_m, F_Ap, F_Am = lines.tension_plus, lines.tension_minus, lines.force_plus, lines.force_minus
     M_Ap, M_Am = lines.moment_plus, lines.moment_minus
-    # the four line ends on the kite: (point, line, line force, its moment about G), Earth axes
-    ends = (
-        ("A+", "leading", F_Ap, M_Ap),
-        ("A-", "leading", F_Am, M_Am),
-        ("B+", "trailing", f_p_E, RBE.T @ m_p),
-        ("B-", "trailing", f_m_E, RBE.T @ m_m),
-    )
     b.outputs(rk.rigid_kite_outputs("the anchor", r_G, v_G_E, a_G_E, RBE, omega, omega_dot, aero, vw_E))
     b.outputs(
         [
@@ -279,21 +272,16 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
                 "force of all four lines on the pilot, Earth axes (towards the kite)",
                 -(F_Ap + F_Am + f_p_E + f_m_E),
             ),
-            *[
-                (f"force_{n}", "force", f"{kind}-line force on the kite at {n}, Earth axes", F)
-                for n, kind, F, _ in ends
-            ],
-            *[
-                (f"moment_{n}", "moment", f"moment about G of the {n} line force, Earth axes", M)
-                for n, _, _, M in ends
-            ],
+            *rk.line_force_outputs({"A+": F_Ap, "A-": F_Am}, "leading-line"),
+            *rk.line_force_outputs({"B+": f_p_E, "B-": f_m_E}, "trailing-line"),
+            *rk.line_moment_outputs({"A+": M_Ap, "A-": M_Am, "B+": RBE.T @ m_p, "B-": RBE.T @ m_m}),
             ("elongation_B+", "dimensionless", "relative elongation of the B+ line", eps_p),
             ("elongation_B-", "dimensionless", "relative elongation of the B- line", eps_m),
             ("power_ratio", "dimensionless", "power ratio u_p", up),
             ("bar_angle", "angle", "bar angle nu", nu),
             ("position_knot", "length", "knot O_E, Earth axes", r_OE),
-            *[(f"position_{n}", "length", f"point {n}, Earth axes", k[n]) for n in ("A+", "A-", "B+", "B-")],
-            *[(f"position_{n}", "length", f"bar end {n}, Earth axes", k[n]) for n in ("C+", "C-")],
+            *rk.point_outputs({n: k[n] for n in ("A+", "A-", "B+", "B-")}),
+            *rk.point_outputs({n: k[n] for n in ("C+", "C-")}, "bar end"),
             *rk.drawing_outputs(r_G, RBE, d, p, p["lines.leading_length"]),
             *rk.energy_outputs(T_kin, U_pot),
             (

@@ -208,6 +208,28 @@ def rigid_kite_energies(v_G: ca.SX, omega: ca.SX, iota: ca.SX, r_G: ca.SX) -> tu
     return kinetic, -r_G[2]
 
 
+def point_outputs(points: Mapping[str, ca.SX], what: str = "point") -> list[tuple[str, str, str, ca.SX]]:
+    """``position_<name>`` outputs of named points (Earth axes), described as ``what``."""
+    return [(f"position_{n}", "length", f"{what} {n}, Earth axes", r) for n, r in points.items()]
+
+
+def line_force_outputs(forces: Mapping[str, ca.SX], line: str = "line") -> list[tuple[str, str, str, ca.SX]]:
+    """``force_<point>`` outputs: the force of a ``line`` on the kite at each named point
+    (Earth axes)."""
+    return [
+        (f"force_{n}", "force", f"{line} force on the kite at {n}, Earth axes", F) for n, F in forces.items()
+    ]
+
+
+def line_moment_outputs(moments: Mapping[str, ca.SX]) -> list[tuple[str, str, str, ca.SX]]:
+    """``moment_<point>`` outputs: the moment about G of the line force at each named
+    point (Earth axes)."""
+    return [
+        (f"moment_{n}", "moment", f"moment about G of the {n} line force, Earth axes", M)
+        for n, M in moments.items()
+    ]
+
+
 def energy_outputs(kinetic: ca.SX, potential: ca.SX) -> list[tuple[str, str, str, ca.SX]]:
     """The ``kinetic_energy`` and ``potential_energy`` outputs of a rigid kite."""
     return [
