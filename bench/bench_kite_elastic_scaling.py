@@ -26,6 +26,7 @@ import time  # noqa: E402
 
 import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
+from timing import per_call  # noqa: E402
 
 import laksa_ocp as lk  # noqa: E402
 from laksa_ocp.dynamics.kite_elastic import kite_elastic  # noqa: E402
@@ -35,16 +36,6 @@ from laksa_ocp.simulate import SimulationOptions, simulate  # noqa: E402
 from laksa_ocp.stability import jacobians  # noqa: E402
 from laksa_ocp.system import System  # noqa: E402
 from laksa_ocp.trim import trim  # noqa: E402
-
-
-def per_call(f, seconds: float = 0.5) -> float:
-    """Mean wall time of ``f()`` over at least ``seconds``."""
-    f()
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        f()
-        n += 1
-    return (time.perf_counter() - t0) / n
 
 
 def timed(f):

@@ -117,23 +117,9 @@ def mpc_row(orbit, options, bounds, factor, periods, plant_kw, nominal=None, lab
     c = rep.solve_cpu_s
     ts = rep.sample_time
     solve = f"{1e3 * c.mean():.1f}/{1e3 * c.max():.1f} ({100 * c.mean() / ts:.1f}/{100 * c.max() / ts:.1f})"
-    return (
-        row(
-            label,
-            "perturbed" if plant_kw else "nominal",
-            "-" if factor is None else f"{factor:g}x",
-            f"{rep.periods:.2f}",
-            f"{rep.rms_error:.3f}",
-            relative(rep.mean_objective, rep.ocp_objective),
-            worst(rep.violations),
-            solve,
-            str(len(rep.failed_steps)),
-            f"{rep.real_time_factor_cpu:.1f}",
-            peak_used(ref, rep.trajectory),
-        ).rstrip()
-        + versus(rep.mean_objective, orbit, ref)
-        + ("" if rep.trajectory.completed else f"   ({rep.trajectory.status})")
-    )
+    cells = (worst(rep.violations), solve, str(len(rep.failed_steps)), f"{rep.real_time_factor_cpu:.1f}")
+    limit = "-" if factor is None else f"{factor:g}x"
+    return flight_row(label, plant_kw, limit, rep, rep.trajectory, cells, orbit, ref)
 
 
 def lqr_row(orbit, gains, bounds, factor, periods, plant_kw, nominal=None, label="TV-LQR") -> str:
@@ -143,22 +129,28 @@ def lqr_row(orbit, gains, bounds, factor, periods, plant_kw, nominal=None, label
     rep = tracking_run(law, periods=periods, options=PLANT, **plant_kw)
     cpu = time.process_time() - c0
     tr = rep.flight.trajectory
+    cells = (worst(flight_violations(orbit, tr, bounds)), "-", "-", f"{(tr.t[-1] - tr.t[0]) / cpu:.1f}")
+    limit = "-" if factor is None else f"{factor:g}x clip"
+    return flight_row(label, plant_kw, limit, rep, tr, cells, orbit, ref)
+
+
+def flight_row(label, plant_kw, limit, rep, trajectory, cells, orbit, nominal) -> str:
+    """The table row of a tracking flight: ``cells`` are the controller's own columns
+    (violations, solve times, failed steps, real-time factor), ``nominal`` the orbit
+    whose peaks set the limits."""
     return (
         row(
             label,
             "perturbed" if plant_kw else "nominal",
-            "-" if factor is None else f"{factor:g}x clip",
+            limit,
             f"{rep.periods:.2f}",
             f"{rep.rms_error:.3f}",
             relative(rep.mean_objective, rep.ocp_objective),
-            worst(flight_violations(orbit, tr, bounds)),
-            "-",
-            "-",
-            f"{(tr.t[-1] - tr.t[0]) / cpu:.1f}",
-            peak_used(ref, tr),
+            *cells,
+            peak_used(nominal, trajectory),
         ).rstrip()
-        + versus(rep.mean_objective, orbit, ref)
-        + ("" if tr.completed else f"   ({tr.status})")
+        + versus(rep.mean_objective, orbit, nominal)
+        + ("" if trajectory.completed else f"   ({trajectory.status})")
     )
 
 

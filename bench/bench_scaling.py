@@ -26,18 +26,14 @@ from contextlib import redirect_stderr
 from pathlib import Path
 
 import numpy as np
+from timing import per_call
 
 HERE = Path(__file__).parent
 
 
 def per_call_cpu(f, seconds: float = 0.3) -> float:
     """Mean CPU seconds of ``f()`` over at least ``seconds``."""
-    f()
-    n, c0 = 0, time.process_time()
-    while time.process_time() - c0 < seconds:
-        f()
-        n += 1
-    return (time.process_time() - c0) / n
+    return per_call(f, seconds, time.process_time)
 
 
 def _compile_seconds(text: str) -> float:
