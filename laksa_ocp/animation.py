@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from typing import TYPE_CHECKING, TypedDict
 
 import matplotlib
 
@@ -20,6 +21,9 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
 from .results import Trajectory  # noqa: E402
 from .scene import Scene, build_scene  # noqa: E402
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
 
 #: formats :func:`write_animation` can write
 FORMATS = ("mp4", "gif")
@@ -139,14 +143,19 @@ def animate_scene(
     return path
 
 
+class AnimationKeywords(TypedDict, total=False):
+    """The file settings of :func:`animate_scene` (``fps``, ``dpi``, ``fmt``) that
+    :func:`write_animation` passes on."""
+
+    fps: int
+    dpi: int
+    fmt: str | None
+
+
 def write_animation(
-    traj: Trajectory,
-    path: str | Path,
-    *,
-    max_frames: int = 200,
-    fps: int = 20,
-    fmt: str | None = None,
+    traj: Trajectory, path: str | Path, *, max_frames: int = 200, **keywords: Unpack[AnimationKeywords]
 ) -> Path:
     """Build the scene of ``traj`` (up to ``max_frames`` frames evenly spaced in time)
-    and write it with :func:`animate_scene`; returns the file written."""
-    return animate_scene(build_scene(traj, max_frames), path, fps=fps, fmt=fmt)
+    and write it with :func:`animate_scene` (the keywords of :class:`AnimationKeywords`);
+    returns the file written."""
+    return animate_scene(build_scene(traj, max_frames), path, **keywords)

@@ -118,11 +118,10 @@ class Bifurcation:
         return f"{name} at {where}: eigenvalue {self.eigenvalue_si.real:+.2e} 1/s{tag}"
 
     def as_dict(self) -> dict[str, Any]:
+        """JSON form: the fields ``kind``, ``value``, ``index``, ``refined`` as they are,
+        the critical eigenvalue, frequency and period in SI, the state as a list."""
         return {
-            "kind": self.kind,
-            "value": self.value,
-            "index": self.index,
-            "refined": self.refined,
+            **{name: getattr(self, name) for name in ("kind", "value", "index", "refined")},
             "eigenvalue_re": self.eigenvalue_si.real,
             "eigenvalue_im": self.eigenvalue_si.imag,
             "frequency_rad_s": self.frequency,

@@ -44,9 +44,6 @@ system
     "integration_options": """\
 options
     Integration settings.""",
-    "coefficient_table": """\
-table
-    Coefficient table.""",
 }
 
 _PLACEHOLDER = re.compile(r"^(?P<indent>[ \t]*)%\((?P<name>\w+)\)s[ \t]*$", re.MULTILINE)
