@@ -28,16 +28,15 @@ from typing import TypeVar
 
 F = TypeVar("F", bound=Callable)
 
-#: shared descriptions, by name: NumPy-style entries at zero indentation
+_BUILD_OPTIONS = """\
+options
+    Build options; keyword arguments override its fields."""
+
+#: shared descriptions, by name: NumPy-style entries (or sections) at zero indentation
 SHARED: dict[str, str] = {
-    "factory_parameters": """\
-Parameters
-----------
-options
-    Build options; keyword arguments override its fields.""",
-    "build_options": """\
-options
-    Build options; keyword arguments override its fields.""",
+    "build_options": _BUILD_OPTIONS,
+    # the whole Parameters section of a model factory whose one argument is its options
+    "factory_parameters": "Parameters\n----------\n" + _BUILD_OPTIONS,
     "closed_loop_system": """\
 system
     Closed-loop system.""",
