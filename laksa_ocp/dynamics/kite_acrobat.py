@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass
 
 import casadi as ca
 
+from ..docstrings import fill
 from ..mechanics import aero as aero_mod
 from ..mechanics.lagrange import generalized_forces, lagrange_equations, total_derivative
 from ..mechanics.linalg import spd_solve
@@ -157,13 +158,11 @@ _CONTROLS = (
 )
 
 
+@fill
 def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
     """Build the KiteAcrobat model.
 
-    Parameters
-    ----------
-    options
-        Build options; keyword arguments override its fields.
+    %(factory_parameters)s
 
     Returns
     -------
@@ -238,18 +237,15 @@ def kite_acrobat(options: KiteAcrobatOptions | None = None, **kwargs) -> Model:
         [
             ("tension_A+", "force", "tension of the A+ line (Newton's law; < 0: compression)", lam_p),
             ("tension_A-", "force", "tension of the A- line (Newton's law; < 0: compression)", lam_m),
-            ("force_A+", "force", "line force on the kite at A+, Earth axes", F_Ap),
-            ("force_A-", "force", "line force on the kite at A-, Earth axes", F_Am),
+            *rk.line_force_outputs({"A+": F_Ap, "A-": F_Am}),
             ("line_pull", "force", "pull of both lines on the ground point O_E, Earth axes", -(F_Ap + F_Am)),
-            ("moment_A+", "moment", "moment about G of the A+ line force, Earth axes", M_Ap),
-            ("moment_A-", "moment", "moment about G of the A- line force, Earth axes", M_Am),
+            *rk.line_moment_outputs({"A+": M_Ap, "A-": M_Am}),
             ("line_length_A+", "length", "length of the line O_E A+", lines.length_plus),
             ("line_length_A-", "length", "length of the line O_E A-", lines.length_minus),
             ("median_length", "length", "median length l", ell),
             ("delta", "angle", "median angle delta", delta),
             ("position_O2", "length", "midpoint O_2 of A+ A-, Earth axes", r_O2),
-            ("position_A+", "length", "point A+, Earth axes", r_Ap),
-            ("position_A-", "length", "point A-, Earth axes", r_Am),
+            *rk.point_outputs({"A+": r_Ap, "A-": r_Am}),
             *rk.drawing_outputs(r_G, RBE, d, p, p["lines.length"]),
             *rk.energy_outputs(T_kin, U_pot),
             ("hamiltonian", "energy", "Hamiltonian p . qdot - L (= T + U with fixed lines)", hamiltonian),

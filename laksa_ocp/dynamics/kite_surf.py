@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass
 
 import casadi as ca
 
+from ..docstrings import fill
 from ..mechanics import aero as aero_mod
 from ..mechanics.lagrange import generalized_forces, lagrange_equations
 from ..mechanics.rotations import body_angular_velocity, rot_x, rot_y, rot_z, unit_vectors
@@ -186,13 +187,11 @@ def _trailing_line(r_B: ca.SX, r_C: ca.SX, z: ca.SX, zd: ca.SX, d: dict, options
     return eps, tension, -tension * rho / length
 
 
+@fill
 def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
     """Build the KiteSurf model.
 
-    Parameters
-    ----------
-    options
-        Build options; keyword arguments override its fields.
+    %(factory_parameters)s
 
     Returns
     -------
@@ -273,25 +272,16 @@ def kite_surf(options: KiteSurfOptions | None = None, **kwargs) -> Model:
                 "force of all four lines on the pilot, Earth axes (towards the kite)",
                 -(F_Ap + F_Am + f_p_E + f_m_E),
             ),
-            ("force_A+", "force", "leading-line force on the kite at A+, Earth axes", F_Ap),
-            ("force_A-", "force", "leading-line force on the kite at A-, Earth axes", F_Am),
-            ("force_B+", "force", "trailing-line force on the kite at B+, Earth axes", f_p_E),
-            ("force_B-", "force", "trailing-line force on the kite at B-, Earth axes", f_m_E),
-            ("moment_A+", "moment", "moment about G of the A+ line force, Earth axes", M_Ap),
-            ("moment_A-", "moment", "moment about G of the A- line force, Earth axes", M_Am),
-            ("moment_B+", "moment", "moment about G of the B+ line force, Earth axes", RBE.T @ m_p),
-            ("moment_B-", "moment", "moment about G of the B- line force, Earth axes", RBE.T @ m_m),
+            *rk.line_force_outputs({"A+": F_Ap, "A-": F_Am}, "leading-line"),
+            *rk.line_force_outputs({"B+": f_p_E, "B-": f_m_E}, "trailing-line"),
+            *rk.line_moment_outputs({"A+": M_Ap, "A-": M_Am, "B+": RBE.T @ m_p, "B-": RBE.T @ m_m}),
             ("elongation_B+", "dimensionless", "relative elongation of the B+ line", eps_p),
             ("elongation_B-", "dimensionless", "relative elongation of the B- line", eps_m),
             ("power_ratio", "dimensionless", "power ratio u_p", up),
             ("bar_angle", "angle", "bar angle nu", nu),
             ("position_knot", "length", "knot O_E, Earth axes", r_OE),
-            ("position_A+", "length", "point A+, Earth axes", r_Ap),
-            ("position_A-", "length", "point A-, Earth axes", r_Am),
-            ("position_B+", "length", "point B+, Earth axes", k["B+"]),
-            ("position_B-", "length", "point B-, Earth axes", k["B-"]),
-            ("position_C+", "length", "bar end C+, Earth axes", k["C+"]),
-            ("position_C-", "length", "bar end C-, Earth axes", k["C-"]),
+            *rk.point_outputs({n: k[n] for n in ("A+", "A-", "B+", "B-")}),
+            *rk.point_outputs({n: k[n] for n in ("C+", "C-")}, "bar end"),
             *rk.drawing_outputs(r_G, RBE, d, p, p["lines.leading_length"]),
             *rk.energy_outputs(T_kin, U_pot),
             (
