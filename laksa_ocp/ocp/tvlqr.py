@@ -77,6 +77,14 @@ import scipy.linalg
 
 from ..native import BatchedFunction, compile_group, single_blas_thread
 from .reference import OptimalOrbit, PiecewisePolynomial
+from .tvlqr_discrete import discrete_multipliers, periodic_discrete_riccati, sampled_transitions
+
+#: methods of :func:`periodic_lqr`
+LQR_METHODS = ("auto", "hamiltonian", "discrete")
+
+#: bytes of the Hamiltonian method's finest level (``H`` at three Gauss points of every
+#: substep) above which ``method = "auto"`` takes the discrete method
+HAMILTONIAN_MEMORY_LIMIT = 2 * 1024**3
 
 
 @dataclass(frozen=True)
@@ -116,7 +124,15 @@ class LqrOptions:
     atol
         Kept for compatibility (the transitions are controlled by ``rtol`` alone).
     max_substeps
-        Most Magnus substeps per gain sample interval.
+        Most Magnus substeps per gain sample interval (``method = "discrete"``: most
+        Radau IIA steps per gain sample interval).
+    method
+        ``"hamiltonian"``: the continuous periodic Riccati solution through the
+        Hamiltonian transitions (module notes); ``"discrete"``: the periodic discrete
+        Riccati recursion on the gain sample grid from the sampled system's ``n x n``
+        transitions (:mod:`laksa_ocp.ocp.tvlqr_discrete`; memory ``O(N samples n^2)``,
+        no exponential of stiff modes); ``"auto"``: the Hamiltonian method unless its
+        finest level would hold more than :data:`HAMILTONIAN_MEMORY_LIMIT` bytes.
     """
 
     state_weight: float = 1.0
@@ -131,8 +147,11 @@ class LqrOptions:
     rtol: float = 1e-6
     atol: float = 1e-10
     max_substeps: int = 64
+    method: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.method not in LQR_METHODS:
+            raise ValueError(f"method must be one of {LQR_METHODS}, not {self.method!r}")
         if self.state_weight <= 0 or self.input_weight <= 0:
             raise ValueError("state_weight and input_weight must be positive")
         if self.samples < 2 or self.linearisation_points < 2 or self.max_periods < 1 or self.tol <= 0:
@@ -171,7 +190,12 @@ class PeriodicGains:
     riccati_error
         Estimated relative error of the Hamiltonian transitions.
     substeps
-        Magnus substeps per gain sample interval used.
+        Magnus substeps (discrete method: Radau IIA steps) per gain sample interval used.
+    method
+        The method used (``"hamiltonian"`` or ``"discrete"``).
+    discrete_multipliers
+        Discrete method: the sampled closed loop's multipliers, largest first (a check
+        of the design; empty for the Hamiltonian method).
     options
         The weights and numerics the gains were built with.
     """
@@ -192,6 +216,8 @@ class PeriodicGains:
     riccati_error: float = float("nan")
     substeps: int = 0
     options: LqrOptions | None = None
+    method: str = "hamiltonian"
+    discrete_multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
 
     def matrix(self, tau: float) -> np.ndarray:
         """``K(tau)`` (numeric)."""
@@ -426,6 +452,11 @@ def periodic_lqr(orbit: OptimalOrbit, options: LqrOptions | None = None) -> Peri
         interp_err = _interpolation_error(orbit, Ac, Bc)
         s_out = np.linspace(0.0, 1.0, o.samples)
         Rinv = np.linalg.inv(R)
+        method = o.method
+        if method == "auto":
+            method = "hamiltonian" if hamiltonian_bytes(N, n, o) <= HAMILTONIAN_MEMORY_LIMIT else "discrete"
+        if method == "discrete":
+            return _discrete_gains(orbit, o, (Ac, Bc), Q, R, s_out, interp_err, t0)
         m = 2
         E = _hamiltonian_transitions((Ac, Bc), orbit.lengths, Q, Rinv, s_out, m)
         err = np.inf
@@ -497,6 +528,57 @@ def periodic_lqr(orbit: OptimalOrbit, options: LqrOptions | None = None) -> Peri
     )
 
 
+def hamiltonian_bytes(intervals: int, states: int, options: LqrOptions) -> int:
+    """Bytes of the Hamiltonian method's finest level: ``H`` at the three Gauss points of
+    each of ``max_substeps`` substeps of every gain sample interval (``2n x 2n``
+    doubles; the exponentials and the previous level add about as much again)."""
+    per = (options.samples - 1) * options.max_substeps * 3 * (2 * states) ** 2 * 8
+    return int(intervals * per)
+
+
+def _discrete_gains(
+    orbit: OptimalOrbit,
+    o: LqrOptions,
+    coefficients: tuple[np.ndarray, np.ndarray],
+    Q: np.ndarray,
+    R: np.ndarray,
+    s_out: np.ndarray,
+    interp_err: float,
+    t0: float,
+) -> PeriodicGains:
+    """The gains by the discrete method (:mod:`laksa_ocp.ocp.tvlqr_discrete`)."""
+    Ac, Bc = coefficients
+    N, n, nv = Ac.shape[0], Q.shape[0], R.shape[0]
+    Phi, Gamma, err, m = sampled_transitions(Ac, Bc, orbit.lengths, s_out, o.rtol, o.max_substeps)
+    widths = orbit.lengths[:, None] * np.diff(s_out)[None, :]
+    P, Kd, history, periods = periodic_discrete_riccati(Phi, Gamma, widths, Q, R, o.tol, o.max_periods)
+    change = history[-1] if history else float("inf")
+    Rinv = np.linalg.inv(R)
+    Bsamp = _polynomial_values(Bc, s_out, n, nv)  # (N, samples, n, nv)
+    Ks = np.einsum("ab,kmcb,kmcj->kajm", Rinv, Bsamp, P)  # (N, nv, n, samples)
+    Kpp = PiecewisePolynomial.fit(orbit.starts, orbit.lengths, orbit.period, s_out, Ks.reshape(N, nv * n, -1))
+    return PeriodicGains(
+        K=Kpp,
+        shape=(nv, n),
+        P0=P[0, 0],
+        Q=Q,
+        R=R,
+        periods=periods,
+        periodicity=change,
+        converged=change <= o.tol,
+        build_s=time.perf_counter() - t0,
+        state_names=orbit.flown_names,
+        decision_names=[orbit.chains.decision_names[i] for i in orbit.free_decisions],
+        history=history,
+        interpolation_error=interp_err,
+        riccati_error=err,
+        substeps=m,
+        options=o,
+        method="discrete",
+        discrete_multipliers=discrete_multipliers(Phi, Gamma, Kd),
+    )
+
+
 def _interpolation_error(orbit: OptimalOrbit, Ac: np.ndarray, Bc: np.ndarray) -> float:
     """Largest error of the interpolated ``[A B]`` at the interval midpoints, relative
     to the largest entry of the exact one there."""
@@ -556,6 +638,7 @@ def save_gains(gains: PeriodicGains, orbit: OptimalOrbit, folder: str | Path) ->
         "interpolation_error": gains.interpolation_error,
         "riccati_error": gains.riccati_error,
         "substeps": gains.substeps,
+        "method": gains.method,
         "period": gains.K.period,
     }
     target = folder / GAINS_FILE
@@ -570,6 +653,7 @@ def save_gains(gains: PeriodicGains, orbit: OptimalOrbit, folder: str | Path) ->
             P0=gains.P0,
             Q=gains.Q,
             R=gains.R,
+            discrete_multipliers=np.asarray(gains.discrete_multipliers, complex),
             metadata=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
         )
         os.replace(tmp, target)
@@ -593,6 +677,9 @@ def load_gains(
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(bytes(z["metadata"]).decode())
             arrays = {k: np.asarray(z[k]) for k in ("starts", "lengths", "coefficients", "P0", "Q", "R")}
+            multipliers = (
+                np.asarray(z["discrete_multipliers"]) if "discrete_multipliers" in z else np.zeros(0)
+            )
     except (OSError, KeyError, ValueError):
         return None
     if meta.get("format") != GAINS_FORMAT or meta.get("orbit") != orbit_fingerprint(orbit):
@@ -619,6 +706,8 @@ def load_gains(
         riccati_error=float(meta["riccati_error"]),
         substeps=int(meta["substeps"]),
         options=o,
+        method=str(meta.get("method", "hamiltonian")),
+        discrete_multipliers=multipliers,
     )
 
 
