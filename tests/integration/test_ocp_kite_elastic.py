@@ -177,3 +177,29 @@ def test_the_train_is_rebuilt_with_the_gust_wind_for_a_flight(problem):
     calm = np.asarray(m.ode(3.0, x, u, problem.p)).ravel()
     gusty = np.asarray(sheared.ode(3.0, x, u, problem.p)).ravel()
     assert np.all(np.isfinite(gusty)) and np.max(np.abs(gusty - calm)) > 0.0
+
+
+@pytest.mark.slow
+def test_tvlqr_of_the_declared_optimum_without_the_hamiltonian_memory():
+    """The periodic TV-LQR of the 112-state orbit (declared grid, no refinement): the
+    Hamiltonian method's transitions would hold gigabytes (80 intervals: over 10 GB), so
+    ``auto`` takes the discrete method; its periodic Riccati solution converges and the
+    sampled closed loop is stable (the open-loop orbit is not: one multiplier 1.7). Flown
+    three periods under the sheared, gusty wind with the gains, the train completes."""
+    from laksa_ocp.ocp.flight import tracking_run
+    from laksa_ocp.ocp.optimal_law import OptimalControlLaw
+    from laksa_ocp.ocp.reference import OptimalOrbit
+    from laksa_ocp.ocp.tvlqr import HAMILTONIAN_MEMORY_LIMIT, LqrOptions, hamiltonian_bytes, periodic_lqr
+
+    prob = lk.load_problem(MANOEUVRE)
+    sol = prob.solve(refine=0)
+    assert sol.success, sol.summary()
+    orbit = OptimalOrbit.from_solution(sol)
+    n = len(orbit.flown_indices)
+    assert n == 112 and hamiltonian_bytes(len(orbit.starts), n, LqrOptions()) > HAMILTONIAN_MEMORY_LIMIT
+    gains = periodic_lqr(orbit)
+    assert gains.method == "discrete" and gains.converged
+    assert np.max(np.abs(gains.discrete_multipliers)) < 1.0
+    law = OptimalControlLaw(orbit, gains)
+    rep = tracking_run(law, periods=3, wind="shear_gust")
+    assert rep.flight.trajectory.status == "completed", rep.summary()
