@@ -49,6 +49,12 @@ not describe. (The first version integrated the Riccati ODE with CVODES interval
 interval: 31.6 s for the pumping cycle, against well under a second this way with the
 linearisation compiled.)
 
+For large, stiff orbits (the 112-state KiteElastic train: gigabytes of Hamiltonian
+transitions, overflowing exponentials) ``LqrOptions(method="discrete")`` designs on the
+gain sample grid from the sampled system's ``n x n`` transitions instead
+(:mod:`laksa_ocp.ocp.tvlqr_discrete`); ``"auto"`` picks it by
+:func:`hamiltonian_bytes`.
+
 The gains ``K = R^-1 B' P`` are sampled at ``samples`` points per interval (both ends
 included) of the last period and interpolated by a polynomial per interval.
 
@@ -108,7 +114,9 @@ class LqrOptions:
         Scales (dimensionless) replacing the orbit's magnitudes for the named states
         or decisions (needed where the orbit's magnitude is zero or meaningless).
     samples
-        Gain samples per interval (interpolation degree ``samples - 1``), >= 2.
+        Gain samples per interval (interpolation degree ``samples - 1``), >= 2. The
+        discrete method designs on the sample intervals: its ``P`` is first-order
+        accurate in their length.
     linearisation_points
         Chebyshev-Lobatto points per interval where ``A``, ``B`` are evaluated exactly;
         inside the Riccati ODE they are interpolated by the polynomial through them
