@@ -177,3 +177,25 @@ def test_the_train_is_rebuilt_with_the_gust_wind_for_a_flight(problem):
     calm = np.asarray(m.ode(3.0, x, u, problem.p)).ravel()
     gusty = np.asarray(sheared.ode(3.0, x, u, problem.p)).ravel()
     assert np.all(np.isfinite(gusty)) and np.max(np.abs(gusty - calm)) > 0.0
+
+
+@pytest.mark.slow
+def test_tvlqr_of_the_declared_optimum_without_the_hamiltonian_memory():
+    """The periodic TV-LQR of the 112-state orbit (declared grid, no refinement): the
+    Hamiltonian method's transitions would hold gigabytes (80 intervals: over 10 GB), so
+    ``auto`` takes the discrete method; its periodic Riccati solution converges and the
+    sampled closed loop is stable (the open-loop orbit is not: one multiplier 1.7). The
+    flight of these gains is not asserted: applied continuously under the sheared, gusty
+    wind it diverges (see the model card)."""
+    from laksa_ocp.ocp.reference import OptimalOrbit
+    from laksa_ocp.ocp.tvlqr import HAMILTONIAN_MEMORY_LIMIT, LqrOptions, hamiltonian_bytes, periodic_lqr
+
+    prob = lk.load_problem(MANOEUVRE)
+    sol = prob.solve(refine=0)
+    assert sol.success, sol.summary()
+    orbit = OptimalOrbit.from_solution(sol)
+    n = len(orbit.flown_indices)
+    assert n == 112 and hamiltonian_bytes(len(orbit.starts), n, LqrOptions()) > HAMILTONIAN_MEMORY_LIMIT
+    gains = periodic_lqr(orbit)
+    assert gains.method == "discrete" and gains.converged
+    assert np.max(np.abs(gains.discrete_multipliers)) < 1.0
