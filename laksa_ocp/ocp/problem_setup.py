@@ -292,15 +292,22 @@ class _Start:
 
     def solve_coarse(self) -> OcpSolution:
         """The homotopy on the coarse grid alone."""
-        coarse_tr = self.tr.on_grid(replace(self.tr.spec.collocation, intervals=self.coarse_intervals))
-        return solve(coarse_tr, guess_from_samples(coarse_tr, self.setup.horizon_guess_tau, self.sample))
+        degree = self.tr.spec.homotopy.coarse_degree or self.tr.d
+        coarse_tr = self.tr.on_grid(
+            replace(self.tr.spec.collocation, intervals=self.coarse_intervals, degree=degree)
+        )
+        guess = guess_from_samples(coarse_tr, self.setup.horizon_guess_tau, self.sample)
+        # a step on the way: checked interval by interval only (the declared grid's
+        # solution is flown over the whole horizon)
+        return solve(coarse_tr, guess, resimulation="intervals")
 
     def continue_to_declared(self, coarse: OcpSolution) -> OcpSolution:
         """The declared grid warm-started from ``coarse``; if the coarse solve failed, the
         declared grid solved from this cold start as if no coarse grid were declared."""
         n = self.coarse_intervals
         if coarse.success:
-            return grid_continuation(coarse, self.tr.N // n)
+            raise_degree = (self.tr.d,) if coarse.transcription.d != self.tr.d else ()
+            return grid_continuation(coarse, self.tr.N // n, raise_degree)
         log.warning("the coarse grid (%d intervals) failed (%s); solving the declared grid", n, coarse.status)
         sol = solve(self.tr, self.guess)
         sol.stats["coarse_start"] = {"intervals": n, "status": coarse.status, "used": False}

@@ -204,6 +204,10 @@ def refined_multipliers(
     """
     lam_x, lam_g = (np.asarray(a, float).ravel() for a in multipliers)
     d, nx, pts, W = new.d, new.nx, new.scheme.points, new.scheme.W
+    # the parent's values sit at its own collocation points (another degree than the
+    # new grid's when the degree is raised, see :func:`solve_split`)
+    d_old, pts_old, W_old = old.d, old.scheme.points, old.scheme.W
+    W_share = (d_old + 1) / (d + 1)  # a node bound's share among more (or fewer) nodes
     length = grid.end - grid.start  # of each new interval, as a fraction of its parent's
     s_nodes = lambda q: grid.start[q] + (grid.end[q] - grid.start[q]) * pts  # noqa: E731
 
@@ -215,9 +219,9 @@ def refined_multipliers(
     old_group = old.control_of[grid.parent]
     shares = np.array([len(set(new.control_of[old_group == g])) for g in range(old_group.max() + 1)])
     for q, k in enumerate(grid.parent):
-        parent = lam_x[old.X_index[k]].T  # (d + 1, nx)
+        parent = lam_x[old.X_index[k]].T  # (d_old + 1, nx)
         for j, s in enumerate(s_nodes(q)):
-            out_x[new.X_index[q][:, j]] = _interp_points(parent, pts, s) * length[q]
+            out_x[new.X_index[q][:, j]] = _interp_points(parent, pts_old, s) * length[q] * W_share
         if new.nv:
             out_x[new.V_index[q]] = lam_x[old.V_index[k]] / shares[old_group[q]]
 
@@ -228,10 +232,11 @@ def refined_multipliers(
         src = lam_g[ob.start : ob.start + ob.size]
         dst = out_g[b.start : b.start + b.size]
         if b.name == "collocation":
-            src = src.reshape(old.N, d, nx) / W[None, :, None]
+            src = src.reshape(old.N, d_old, nx) / W_old[None, :, None]
             for q, k in enumerate(grid.parent):
                 for j, s in enumerate(s_nodes(q)[1:]):
-                    dst[(q * d + j) * nx : (q * d + j + 1) * nx] = W[j] * _interp_points(src[k], pts[1:], s)
+                    costate = _interp_points(src[k], pts_old[1:], s)
+                    dst[(q * d + j) * nx : (q * d + j + 1) * nx] = W[j] * costate
         elif b.name == "continuity":
             src = src.reshape(old.N, nx)
             for q, k in enumerate(grid.parent):
@@ -240,10 +245,10 @@ def refined_multipliers(
                 dst[q * nx : (q + 1) * nx] = src[k] if e >= 1.0 else (1 - e) * left + e * src[k]
         elif b.name == "output_bounds":
             nb = new.n_bounded
-            src = src.reshape(old.N, d, nb) / W[None, :, None]
+            src = src.reshape(old.N, d_old, nb) / W_old[None, :, None]
             for q, k in enumerate(grid.parent):
                 for j, s in enumerate(s_nodes(q)[1:]):
-                    vals = W[j] * _interp_points(src[k], pts[1:], s) * length[q]
+                    vals = W[j] * _interp_points(src[k], pts_old[1:], s) * length[q]
                     dst[(q * d + j) * nb : (q * d + j + 1) * nb] = vals
         else:
             if ob.size != b.size:
@@ -334,6 +339,7 @@ def solve_split(
     graded: np.ndarray | None = None,
     whole_horizon: bool = True,
     guess: str = "polynomials",
+    degree: int | None = None,
 ) -> list[OcpSolution]:
     """Solve ``solution``'s problem again with interval ``k`` split into ``counts[k]``
     equal parts, warm-started from the mapped solution and multipliers.
@@ -344,7 +350,9 @@ def solve_split(
     a uniform coarse grid is split evenly. ``hold_controls``: the parts of an interval
     share its decisions (:attr:`~laksa_ocp.ocp.spec.Collocation.control_index`);
     ``graded``: the intervals split into parts graded from their start
-    (:func:`split_grid`). ``whole_horizon``: re-simulate the solutions over the whole
+    (:func:`split_grid`). ``degree``: the new grid's collocation degree (default: the
+    old one's; the old polynomials and multipliers are read at the new points).
+    ``whole_horizon``: re-simulate the solutions over the whole
     horizon too, not only interval by interval. ``guess``: the new grid's start, as
     :attr:`~laksa_ocp.ocp.spec.Refinement.guess` (if CVODES fails to integrate it, the
     polynomials, with a warning).
@@ -354,7 +362,11 @@ def solve_split(
     fractions = None if uniform else tuple(grid.fractions)
     controls = tuple(int(c) for c in tr.control_of[grid.parent]) if hold_controls else None
     collocation = replace(
-        tr.spec.collocation, intervals=len(grid.fractions), grid=fractions, control_index=controls
+        tr.spec.collocation,
+        intervals=len(grid.fractions),
+        grid=fractions,
+        control_index=controls,
+        degree=degree or tr.d,
     )
     new_tr = tr.on_grid(collocation)
     start = refined_guess(tr, solution.nodes, new_tr, grid)
@@ -443,15 +455,25 @@ def tightened_solves(
     return out
 
 
-def grid_continuation(coarse: OcpSolution, factor: int) -> OcpSolution:
+def grid_continuation(coarse: OcpSolution, factor: int, degrees: tuple[int, ...] = ()) -> OcpSolution:
     """Continue a solution on a uniform coarse grid to the grid with every interval
-    split into ``factor`` parts (warm-started, see :func:`solve_split`).
+    split into ``factor`` parts (warm-started, see :func:`solve_split`), then through
+    the collocation ``degrees`` in turn on that grid (each solve warm-started from the
+    previous one; stopped at the first that fails).
 
-    Returns the fine solution; its statistics add the coarse solve's (iterations, build
+    Returns the last solution; its statistics add the coarse solve's (iterations, build
     and solve times, the stages labelled with their grids) and ``stats["coarse_start"]``
     records the coarse optimum.
     """
-    tries = solve_split(coarse, np.full(coarse.transcription.N, int(factor)), uniform=True)
+    counts = np.full(coarse.transcription.N, int(factor))
+    # the solves before the last are steps on the way: checked interval by interval only
+    tries = solve_split(coarse, counts, uniform=True, whole_horizon=not degrees)
+    for n, d in enumerate(degrees):
+        if not tries[-1].success:
+            break
+        last = n == len(degrees) - 1
+        ones = np.ones(tries[-1].transcription.N, int)
+        tries += solve_split(tries[-1], ones, uniform=True, degree=d, whole_horizon=last)
     fine = tries[-1]
     totals = {k: float(coarse.stats.get(k, 0.0)) for k in ("build_s", "solve_s", "iterations")}
     stages = _stages(coarse, coarse.transcription)

@@ -239,6 +239,11 @@ class Homotopy:
         from the mapped solution and multipliers (see :mod:`laksa_ocp.ocp.refine`); not
         used when it does not divide the grid (an ``intervals`` override) or the grid is
         non-uniform.
+    coarse_degree
+        With ``coarse_intervals``: the collocation degree of the coarse grid and of its
+        split onto the declared intervals; the declared degree is then solved once more
+        on the declared intervals, warm-started from that solution (the same decisions,
+        cheaper iterations on the way; ``None``: the declared degree throughout).
     """
 
     stages: tuple[float, ...] = option((), minimum=0.0, maximum=1.0)
@@ -246,6 +251,7 @@ class Homotopy:
     release_horizon: bool = False
     warm_start: bool = False
     coarse_intervals: int | None = option(None, minimum=1)
+    coarse_degree: int | None = option(None, minimum=1, maximum=MAX_DEGREE)
 
     def __post_init__(self) -> None:
         check(self)

@@ -33,7 +33,7 @@ def test_ap2_problem_declares_the_benchmark():
     assert spec.phase_fix == ("reel_out_rate", 0.0)
     c = spec.collocation
     assert (c.intervals, c.degree, c.scheme) == (40, 4, "radau")
-    assert spec.homotopy.coarse_intervals == 20
+    assert spec.homotopy.coarse_intervals == 20 and spec.homotopy.coarse_degree == 2
     assert prob.ocp.multistart.plan() == [(1.6, None)]  # one start, the circle sampled over 34.69 s
     bounds = {(b.name, b.component): (b.lower, b.upper) for b in spec.bounds}
     assert bounds[("tension_ground", None)] == (50.0, 1800.0)

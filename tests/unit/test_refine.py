@@ -340,6 +340,48 @@ def test_grid_continuation_reaches_the_fine_grid_optimum():
     assert [st["intervals"] for st in refined.stats["stages"]] == [5, 10, refined.transcription.N]
 
 
+def test_grid_continuation_raises_the_degree_to_the_declared_optimum():
+    """5 intervals of degree 2, split to 10 and raised to degree 3: the 10 x 3 optimum of
+    the direct solve (a convex problem: one optimum), the polynomials and multipliers
+    read at the new points, and every solve recorded with its grid."""
+    coarse_sol = solve(*_on_grid(5, 2))
+    fine = grid_continuation(coarse_sol, 2, (3,))
+    direct = solved(10)
+    assert fine.success and fine.transcription.N == 10 and fine.transcription.d == 3
+    # both are IPOPT optima of the same NLP to tol 1e-12: equal to round-off
+    assert fine.objective == pytest.approx(direct.objective, rel=1e-9)
+    assert [st["intervals"] for st in fine.stats["stages"]] == [5, 10, 10]
+
+
+def _on_grid(N: int, degree: int):
+    base = spec(N)
+    collocation = replace(base.collocation, degree=degree)
+    tr = Transcription(CHIRP, np.zeros(0), replace(base, collocation=collocation))
+    return tr, guess_from_samples(tr, 1.0, lambda s: (np.array([1.0 - s, -1.0]), np.zeros(1)))
+
+
+def test_mapped_multipliers_across_degrees_keep_the_costate(coarse):
+    """Degree 3 to 5 on the same intervals: the collocation multipliers over their
+    quadrature weights (the costate) are read off the old points; the same
+    degree maps to itself (the identity, as without a split)."""
+    old = coarse.transcription
+    grid = split_grid(old.fractions, np.ones(old.N, dtype=int))
+    new = old.on_grid(replace(old.spec.collocation, degree=5))
+    lam_x, lam_g = refined_multipliers(old, coarse.multipliers, new, grid)
+    assert lam_x.shape == (new.n_w,) and lam_g.shape == new.lbg.shape
+    b_old = next(b for b in old.blocks if b.name == "collocation")
+    b_new = next(b for b in new.blocks if b.name == "collocation")
+    src = coarse.multipliers[1][b_old.start : b_old.start + b_old.size].reshape(old.N, old.d, -1)
+    dst = lam_g[b_new.start : b_new.start + b_new.size].reshape(new.N, new.d, -1)
+    costate_old = src / old.scheme.W[None, :, None]
+    costate_new = dst / new.scheme.W[None, :, None]
+    # the last Radau point is the interval's end in both schemes: same costate there
+    assert np.allclose(costate_new[:, -1], costate_old[:, -1], rtol=1e-12, atol=1e-14)
+    # in between, piecewise-linear interpolation stays within the old values' range
+    lo, hi = costate_old.min(axis=1), costate_old.max(axis=1)
+    assert np.all(costate_new >= lo[:, None] - 1e-12) and np.all(costate_new <= hi[:, None] + 1e-12)
+
+
 def test_coarse_intervals_must_divide_the_grid(tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text(
