@@ -334,6 +334,13 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
             file=r.file,
             key=r.key("homotopy.coarse_intervals"),
         )
+    if homotopy.coarse_degree is not None and homotopy.coarse_degree > collocation.degree:
+        raise ProblemError(
+            f"coarse_degree = {homotopy.coarse_degree} must not exceed [ocp.collocation] degree = "
+            f"{collocation.degree} (a lower degree on the way to the declared grid)",
+            file=r.file,
+            key=r.key("homotopy.coarse_degree"),
+        )
     spec = OcpSpec(
         horizon=horizon,
         objective=_objective(r, model),

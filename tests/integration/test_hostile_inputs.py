@@ -166,6 +166,7 @@ TOML_KEYS = st.sampled_from(
         ("ocp.homotopy", "stages"),
         ("ocp.homotopy", "tracking_weight"),
         ("ocp.homotopy", "coarse_intervals"),
+        ("ocp.homotopy", "coarse_degree"),
         ("ocp.refinement", "passes"),
         ("ocp.refinement", "tolerance"),
         ("ocp.solver", "max_iter"),

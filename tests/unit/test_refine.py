@@ -396,6 +396,16 @@ def test_coarse_intervals_must_divide_the_grid(tmp_path):
         lk.load_problem(f)
 
 
+def test_coarse_degree_must_not_exceed_the_declared_degree(tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text(
+        'extends = "kite_flex/ap2_pumping"\n[ocp.collocation]\ndegree = 3\n'
+        "[ocp.homotopy]\ncoarse_degree = 4\n"
+    )
+    with pytest.raises(ProblemError, match=r"p\.toml.*ocp\.homotopy\.coarse_degree.*must not exceed.*3"):
+        lk.load_problem(f)
+
+
 def test_on_grid_shares_the_point_kernels_and_gives_the_same_derivatives(coarse):
     tr = coarse.transcription
     coll = Collocation(intervals=7, degree=3, grid=(1, 2, 1, 1, 3, 1, 1))
