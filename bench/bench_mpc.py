@@ -27,7 +27,9 @@ wheel on a short nominal flight; ``--no-nominal`` leaves out the nominal rows.
 
 Run: ``python bench/bench_mpc.py [--problem P] [--folder F] [--periods M]
 [--horizon N] [--ts S] [--limits 1.5,10] [--solvers] [--no-nominal] [--replan]
-[--reference-height H] [--refine R]``. Times are CPU seconds of this process; on a
+[--reference-height H] [--refine R] [--save DIR] [--replanned DIR]``: ``--save DIR``
+writes the solutions to ``DIR/nominal`` and ``DIR/replanned``, which a later run reads
+with ``--folder DIR/nominal --replan --replanned DIR/replanned``. Times are CPU seconds of this process; on a
 shared machine wall times are longer.
 """
 
@@ -35,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -43,7 +46,14 @@ from laksa_ocp.ocp import load_solution
 from laksa_ocp.ocp.flight import FlightOptions, tracking_run
 from laksa_ocp.ocp.mpc import QP_SOLVERS, MpcOptions, TrackingMpc
 from laksa_ocp.ocp.mpc_flight import flight_violations, mpc_run
-from laksa_ocp.ocp.mpc_replan import GUST, peak_ratios, replan_in_shear, wind_along_orbit
+from laksa_ocp.ocp.mpc_replan import (
+    GUST,
+    SHEAR,
+    peak_ratios,
+    replan_in_shear,
+    shear_problem,
+    wind_along_orbit,
+)
 from laksa_ocp.ocp.optimal_law import OptimalControlLaw
 from laksa_ocp.ocp.reference import OptimalOrbit
 from laksa_ocp.ocp.tvlqr import LqrOptions, periodic_lqr
@@ -159,6 +169,14 @@ def versus(obj: float, orbit, nominal) -> str:
     return "" if orbit is nominal else f"   ({relative(obj, nominal.objective)} vs nominal OCP)"
 
 
+def saved_replan(prob, folder: str, parameters) -> OptimalOrbit:
+    """The re-planned orbit of a folder written by ``--save``: the problem in the
+    sheared wind at its shear exponent."""
+    sheared = shear_problem(prob, parameters)
+    exponent = {SHEAR: float(prob.parameters[SHEAR])}
+    return OptimalOrbit.from_saved(load_solution(folder), sheared, parameters=exponent)
+
+
 def time_solvers(orbit, options, bounds, periods: float) -> None:
     print(f"\nQP solvers, nominal plant, {periods:g} period(s):")
     for name in QP_SOLVERS:
@@ -190,18 +208,22 @@ def main() -> None:
     ap.add_argument("--no-nominal", action="store_true", help="only the perturbed rows")
     ap.add_argument("--replan", action="store_true", help="also track the orbit re-planned in the shear")
     ap.add_argument("--reference-height", type=float, default=None, help="plant's shear reference height [m]")
+    ap.add_argument("--replanned", default=None, help="re-planned solution (--save)")
+    ap.add_argument("--save", default=None, help="write the solutions here")
     args = ap.parse_args()
     prob = lk.load_problem(args.problem)
     t0 = time.process_time()
     if args.folder:
-        if args.replan:
-            ap.error("--replan needs the solution solved here (no --folder)")
+        if args.replan and not args.replanned:
+            ap.error("--replan with --folder needs --replanned (the re-planned solution folder)")
         orbit = OptimalOrbit.from_saved(load_solution(args.folder), prob)
         print(f"solution read from {args.folder}")
     else:
         sol = prob.solve(intervals=args.intervals, refine=args.refine)
         print(f"OCP solve {time.process_time() - t0:.1f} s CPU: {sol.status}, objective {sol.objective:.6g}")
         orbit = OptimalOrbit.from_solution(sol)
+        if args.save:
+            print(f"  saved to {sol.save(Path(args.save) / 'nominal')}")
     T = orbit.period * orbit.time_scale
     ts = args.ts if args.ts is not None else T / 64
     options = MpcOptions(horizon=args.horizon, sample_time=ts)
@@ -223,12 +245,17 @@ def main() -> None:
     wind = wind_along_orbit(orbit, disturbance.get("parameters"))
     print(f"\nshear_gust along the nominal orbit: {wind.summary()}")
     replanned = None
-    if args.replan:
+    if args.replan and args.replanned:
+        replanned = saved_replan(prob, args.replanned, disturbance.get("parameters"))
+        print(f"re-planned solution read from {args.replanned}: objective {replanned.objective:.6g}")
+    elif args.replan:
         rp = replan_in_shear(prob, sol, parameters=disturbance.get("parameters"))
         steps = ", ".join(f"{a:.3g}: {s}" for a, s in rp.steps)
         print(f"re-planned in the shear ({rp.cpu_s:.1f} s CPU; exponent steps {steps})")
         if rp.success:
             replanned = OptimalOrbit.from_solution(rp.solution)
+            if args.save:
+                print(f"  saved to {rp.solution.save(Path(args.save) / 'replanned')}")
             ratios = ", ".join(f"{k} {v:.2f}x" for k, v in peak_ratios(replanned, orbit).items())
             T_rp = replanned.period * replanned.time_scale
             print(
@@ -245,6 +272,8 @@ def main() -> None:
         print(mpc_row(orbit, options, bounds, f, args.periods, disturbance), flush=True)
         print(lqr_row(orbit, gains, bounds, f, args.periods, disturbance), flush=True)
     if replanned is not None:
+        ratios = ", ".join(f"{k} {v:.2f}x" for k, v in peak_ratios(replanned, orbit).items())
+        print(f"  re-planned peak decisions in units of the nominal peaks: {ratios}")
         # the re-planned model flies the shear wind with no gust: the plant's gust restored
         names = list(prob.parameters)
         plant = {

@@ -42,6 +42,20 @@ Every step reports a status (:class:`MpcStep`). When the QP fails (infeasible, i
 limit, non-finite result) the controller applies the decision its previous plan had
 for this instant (the shifted solution, clipped to the decision bounds; the orbit's
 decision if there is no plan yet) and says so (``fallback``): the flight goes on.
+
+The QP cannot be infeasible: only the decisions are bounded hard (a box that contains
+the current iterate), ``x_0`` is fixed and every state or output bound has its slack,
+priced by an exact L1 penalty (``slack_weight``, 1e3 per unit of the scaled margin, a
+margin of 1 being the signal's whole excursion along the orbit; an exact penalty keeps
+the linearised bound whenever it can be kept, as long as the weight exceeds the
+bound's multiplier, and the tracking cost near the orbit is orders of magnitude
+smaller) plus a small quadratic term (``slack_quadratic``) that keeps the QP's Hessian
+positive definite. On the disturbed crosswind flight of ten periods the plan's slacks
+stayed below 1e-14 on the steps sampled: the plant's bound violations there come from
+the gust the model does not know, between and beyond the predicted samples, not from
+the QP trading a bound away. A failure is the solver's: on the disturbed
+crosswind flight every failed QP was HPIPM's iteration limit, reached after the plan
+had already left the orbit (see ``disturbance_gain``).
 """
 
 from __future__ import annotations
@@ -60,6 +74,10 @@ from .tvlqr import LqrOptions, lqr_weights
 
 #: QP solvers of the CasADi wheel that the controller knows how to set up
 QP_SOLVERS = ("hpipm", "piqp", "osqp", "qpoases", "daqp", "proxqp")
+#: HPIPM's return codes (``hpipm_common.h``)
+HPIPM_STATUS = {0: "success", 1: "max_iter", 2: "min_step", 3: "nan_sol", 4: "inconsistent_equalities"}
+#: largest collocation residual of a sample whose end gives a disturbance estimate
+RESIDUAL_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -103,7 +121,14 @@ class MpcOptions:
         the nominal model updates ``d <- (1 - alpha) d + alpha e``, and every predicted
         sample adds ``d``. On a stiff state the error is the shift of its quasi-static
         value, on a slow one the integral of an acceleration error over the sample:
-        both are what a constant ``d`` per sample reproduces. 0 switches it off.
+        both are what a constant ``d`` per sample reproduces. 0 (the default) switches
+        it off. Measured on ``kite_flex/crosswind_pumping`` under ``shear_gust`` and a
+        10 % lift-slope error at 1.5x the decision peaks (``bench/bench_mpc.py``): with
+        ``alpha = 1`` the estimate of a gust-driven error (which reverses within the
+        horizon) is extrapolated over all N samples, the plan leaves the orbit (the
+        collocation residual at the linearisation point grows 8 -> 9e5 in four steps),
+        HPIPM then stops at its iteration limit and the flight crashes after 0.28
+        periods; with 0 every QP solves and the flight completes 10 periods.
     riccati_tol, riccati_periods
         Periodicity tolerance and most periods of the discrete Riccati sweep of the
         terminal cost.
@@ -121,7 +146,7 @@ class MpcOptions:
     compiled: bool = True
     warm_iterations: int = 5
     iterations: int = 1
-    disturbance_gain: float = 1.0
+    disturbance_gain: float = 0.0
     riccati_tol: float = 1e-9
     riccati_periods: int = 200
 
@@ -156,8 +181,8 @@ class MpcStep:
     decision
         The free decisions applied over the sample (dimensionless).
     status
-        ``"solved"``, or why the QP failed: ``"qp_failed: <solver status>"``,
-        ``"non_finite"``.
+        ``"solved"``, or why the QP failed: ``"qp_failed: <solver status>"`` (HPIPM's
+        code with its name, e.g. ``"qp_failed: 1 (max_iter)"``), ``"non_finite"``.
     fallback
         ``None`` when the QP's decision is applied; ``"shifted_plan"`` (the previous
         solution's decision for this instant) or ``"orbit"`` (the optimal decision, no
@@ -492,7 +517,9 @@ class TrackingMpc:
         t0, x0, v0 = self._last
         _, lin = self.model.solve_samples(np.array([t0]), self.h, x0[None, :], v0[None, :], iterations=8)
         error = x - lin.end[0]
-        if np.all(np.isfinite(error)):
+        # a sample whose collocation equations did not converge gives no estimate (after
+        # a crash-bound step the unconverged Newton end was 1e3 state scales off)
+        if np.all(np.isfinite(error)) and lin.residual <= RESIDUAL_TOL:
             self.disturbance = (1 - alpha) * self.disturbance + alpha * error
 
     def _iterate(self, tau: float, x: np.ndarray) -> tuple[str, int, float]:
@@ -535,7 +562,7 @@ class TrackingMpc:
         stats = self.qp.stats()
         iters = int(stats.get("iter_count", stats.get("iterations", -1)) or -1)
         if not stats.get("success", False):
-            return f"qp_failed: {stats.get('return_status', 'unknown')}", iters, lin.residual
+            return f"qp_failed: {_qp_status(self.options.qp_solver, stats)}", iters, lin.residual
         dw = np.asarray(sol["x"]).ravel()
         if not np.all(np.isfinite(dw)):
             return "non_finite", iters, lin.residual
@@ -548,6 +575,14 @@ class TrackingMpc:
         self.S = np.zeros((N, lay.nm))
         self.S[1:] = dw[lay.is_]
         return "solved", iters, lin.residual
+
+
+def _qp_status(solver: str, stats: Mapping[str, Any]) -> str:
+    """The QP solver's return status, with HPIPM's code named (``1 (max_iter)``)."""
+    code = stats.get("return_status", "unknown")
+    if solver == "hpipm" and isinstance(code, int) and code in HPIPM_STATUS:
+        return f"{code} ({HPIPM_STATUS[code]})"
+    return str(code)
 
 
 def periodic_riccati(

@@ -108,7 +108,7 @@ def test_failing_qp_solver_is_reported_per_step_and_the_orbit_is_flown(orbit):
     rep = mpc_run(c, 0.25, x0=np.array([U_EQ + 0.1, 0.0]), options=PLANT)
     assert rep.trajectory.completed
     assert len(rep.failed_steps) == len(rep.steps) > 1
-    assert all(s.status.startswith("qp_failed") for s in rep.steps)
+    assert all(s.status == "qp_failed: 1 (max_iter)" for s in rep.steps)
     assert rep.steps[0].fallback == "orbit"
     assert {s.fallback for s in rep.steps[1:]} == {"shifted_plan"}
     assert all(s.decision == pytest.approx([U_EQ]) for s in rep.steps)
@@ -156,3 +156,34 @@ def test_plant_given_as_record_or_as_keywords_flies_the_same(orbit):
     by_record = mpc_run(_controller(orbit), 0.25, plant=PlantSpec(x0=x0, options=PLANT))
     np.testing.assert_array_equal(by_record.trajectory.y, by_keywords.trajectory.y)
     assert by_record.perturbation == by_keywords.perturbation
+
+
+def test_disturbance_estimate_is_off_by_default_and_skips_an_unconverged_sample(orbit):
+    """Off by default: a measured state away from the prediction leaves the estimate at
+    zero. Switched on (gain 1), the estimate is the measured state minus the model's
+    one-sample prediction from the last state and decision; a sample whose collocation
+    equations did not converge (residual injected above the tolerance) leaves it as it
+    was. Tolerance 1e-9: the same Newton solve, repeated."""
+    x0, x1 = np.array([U_EQ + 0.1, 0.0]), np.array([U_EQ + 0.05, -0.3])
+    off = _controller(orbit)
+    assert off.options.disturbance_gain == 0.0
+    off.step(0.0, x0)
+    off.step(off.h, x1)
+    assert np.all(off.disturbance == 0.0)
+    on = _controller(orbit, disturbance_gain=1.0)
+    first = on.step(0.0, x0)
+    _, lin = on.model.solve_samples(np.array([0.0]), on.h, x0[None, :], first.decision[None, :], iterations=8)
+    on.step(on.h, x1)
+    np.testing.assert_allclose(on.disturbance, x1 - lin.end[0], rtol=0, atol=1e-9)
+    assert np.max(np.abs(on.disturbance)) > 0.01  # the measured state was off the prediction
+    kept = on.disturbance.copy()
+    solve = on.model.solve_samples
+
+    def unconverged(*args, **kw):
+        K, out = solve(*args, **kw)
+        out.residual = 1.0
+        return K, out
+
+    on.model.solve_samples = unconverged
+    on.step(2 * on.h, x1 + 0.1)
+    np.testing.assert_array_equal(on.disturbance, kept)
