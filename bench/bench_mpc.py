@@ -27,7 +27,8 @@ wheel on a short nominal flight; ``--no-nominal`` leaves out the nominal rows.
 
 Run: ``python bench/bench_mpc.py [--problem P] [--folder F] [--periods M]
 [--horizon N] [--ts S] [--limits 1.5,10] [--solvers] [--no-nominal] [--replan]
-[--reference-height H] [--refine R] [--save DIR] [--replanned DIR]``: ``--save DIR``
+[--reference-height H] [--refine R] [--save DIR] [--replanned DIR]
+[--disturbance-gain A]``: ``--save DIR``
 writes the solutions to ``DIR/nominal`` and ``DIR/replanned``, which a later run reads
 with ``--folder DIR/nominal --replan --replanned DIR/replanned``. Times are CPU seconds of this process; on a
 shared machine wall times are longer.
@@ -208,6 +209,7 @@ def main() -> None:
     ap.add_argument("--no-nominal", action="store_true", help="only the perturbed rows")
     ap.add_argument("--replan", action="store_true", help="also track the orbit re-planned in the shear")
     ap.add_argument("--reference-height", type=float, default=None, help="plant's shear reference height [m]")
+    ap.add_argument("--disturbance-gain", type=float, default=MpcOptions.disturbance_gain, help="0: off")
     ap.add_argument("--replanned", default=None, help="re-planned solution (--save)")
     ap.add_argument("--save", default=None, help="write the solutions here")
     args = ap.parse_args()
@@ -226,11 +228,12 @@ def main() -> None:
             print(f"  saved to {sol.save(Path(args.save) / 'nominal')}")
     T = orbit.period * orbit.time_scale
     ts = args.ts if args.ts is not None else T / 64
-    options = MpcOptions(horizon=args.horizon, sample_time=ts)
+    options = MpcOptions(horizon=args.horizon, sample_time=ts, disturbance_gain=args.disturbance_gain)
     bounds = prob.ocp.spec.bounds
     print(
         f"{prob.name}: period {T:.3f} s, {len(orbit.starts)} intervals; NMPC N = {args.horizon}, "
-        f"ts = {ts:.4g} s ({args.horizon * ts:.3g} s ahead), {options.qp_solver}"
+        f"ts = {ts:.4g} s ({args.horizon * ts:.3g} s ahead), {options.qp_solver}, "
+        f"disturbance gain {options.disturbance_gain:g}"
     )
     t0 = time.process_time()
     TrackingMpc(orbit, options, bounds)  # compiles (or loads) the kernels
@@ -281,10 +284,9 @@ def main() -> None:
             "wind": None,
             "parameters": {**disturbance.get("parameters", {}), GUST: float(prob.p[names.index(GUST)])},
         }
-        opts = MpcOptions(horizon=args.horizon, sample_time=ts)
         gains_r = periodic_lqr(replanned, LqrOptions())
         for f in factors:
-            print(mpc_row(replanned, opts, bounds, f, args.periods, plant, orbit, "NMPC rp"), flush=True)
+            print(mpc_row(replanned, options, bounds, f, args.periods, plant, orbit, "NMPC rp"), flush=True)
             print(lqr_row(replanned, gains_r, bounds, f, args.periods, plant, orbit, "LQR rp"), flush=True)
 
 

@@ -55,7 +55,8 @@ stayed below 1e-14 on the steps sampled: the plant's bound violations there come
 the gust the model does not know, between and beyond the predicted samples, not from
 the QP trading a bound away. A failure is the solver's: on the disturbed
 crosswind flight every failed QP was HPIPM's iteration limit, reached after the plan
-had already left the orbit (see ``disturbance_gain``).
+had already left the orbit, driven there by the disturbance estimate (see
+:attr:`MpcOptions.disturbance_gain`).
 """
 
 from __future__ import annotations
@@ -121,14 +122,17 @@ class MpcOptions:
         the nominal model updates ``d <- (1 - alpha) d + alpha e``, and every predicted
         sample adds ``d``. On a stiff state the error is the shift of its quasi-static
         value, on a slow one the integral of an acceleration error over the sample:
-        both are what a constant ``d`` per sample reproduces. 0 (the default) switches
-        it off. Measured on ``kite_flex/crosswind_pumping`` under ``shear_gust`` and a
-        10 % lift-slope error at 1.5x the decision peaks (``bench/bench_mpc.py``): with
-        ``alpha = 1`` the estimate of a gust-driven error (which reverses within the
-        horizon) is extrapolated over all N samples, the plan leaves the orbit (the
-        collocation residual at the linearisation point grows 8 -> 9e5 in four steps),
-        HPIPM then stops at its iteration limit and the flight crashes after 0.28
-        periods; with 0 every QP solves and the flight completes 10 periods.
+        both are what a constant ``d`` per sample reproduces. 0 switches it off.
+        Which is better depends on the disturbance, measured with ``bench/bench_mpc.py``
+        at 1.5x the decision peaks under ``shear_gust`` and a 10 % lift-slope error:
+        on ``kite_flex/crosswind_pumping`` ``alpha = 1`` extrapolates a gust-driven
+        error (which reverses within the horizon) over all N samples, the plan leaves
+        the orbit (the collocation residual at the linearisation point grows 8 -> 9e5
+        in four steps), HPIPM then stops at its iteration limit and the flight crashes
+        after 0.28 periods, while with 0 every QP solves and ten periods complete; on
+        ``kite_surf/optimal_steering``'s re-planned orbit under the shear and the lift
+        error alone (no gust) the steady offset needs it: with 0 the flight crashes
+        after 0.5 periods, with 1 a period completes with every QP solved.
     riccati_tol, riccati_periods
         Periodicity tolerance and most periods of the discrete Riccati sweep of the
         terminal cost.
@@ -146,7 +150,7 @@ class MpcOptions:
     compiled: bool = True
     warm_iterations: int = 5
     iterations: int = 1
-    disturbance_gain: float = 0.0
+    disturbance_gain: float = 1.0
     riccati_tol: float = 1e-9
     riccati_periods: int = 200
 

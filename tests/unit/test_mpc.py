@@ -158,19 +158,19 @@ def test_plant_given_as_record_or_as_keywords_flies_the_same(orbit):
     assert by_record.perturbation == by_keywords.perturbation
 
 
-def test_disturbance_estimate_is_off_by_default_and_skips_an_unconverged_sample(orbit):
-    """Off by default: a measured state away from the prediction leaves the estimate at
-    zero. Switched on (gain 1), the estimate is the measured state minus the model's
+def test_disturbance_estimate_is_the_one_sample_error_and_skips_an_unconverged_sample(orbit):
+    """Switched off (gain 0), a measured state away from the prediction leaves the
+    estimate at zero. With gain 1 (the default), the estimate is the measured state minus the model's
     one-sample prediction from the last state and decision; a sample whose collocation
     equations did not converge (residual injected above the tolerance) leaves it as it
     was. Tolerance 1e-9: the same Newton solve, repeated."""
     x0, x1 = np.array([U_EQ + 0.1, 0.0]), np.array([U_EQ + 0.05, -0.3])
-    off = _controller(orbit)
-    assert off.options.disturbance_gain == 0.0
+    off = _controller(orbit, disturbance_gain=0.0)
     off.step(0.0, x0)
     off.step(off.h, x1)
     assert np.all(off.disturbance == 0.0)
-    on = _controller(orbit, disturbance_gain=1.0)
+    on = _controller(orbit)
+    assert on.options.disturbance_gain == 1.0
     first = on.step(0.0, x0)
     _, lin = on.model.solve_samples(np.array([0.0]), on.h, x0[None, :], first.decision[None, :], iterations=8)
     on.step(on.h, x1)
