@@ -40,6 +40,16 @@ def _positive(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a finite number > 0, got '{text}'") from None
 
 
+def _unit_interval(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got '{text}'")
+    return value
+
+
 def add_mpc_arguments(g: argparse._ArgumentGroup) -> None:
     """Options of ``--feedback mpc`` (and ``--peak-limit``, which clipped TV-LQR uses too)."""
     from .ocp.mpc import QP_SOLVERS
@@ -52,6 +62,13 @@ def add_mpc_arguments(g: argparse._ArgumentGroup) -> None:
     )
     g.add_argument(
         "--qp-solver", choices=QP_SOLVERS, default=None, help="QP solver of the NMPC (default hpipm)"
+    )
+    g.add_argument(
+        "--disturbance-gain",
+        type=_unit_interval,
+        default=None,
+        metavar="A",
+        help="NMPC's sample disturbance estimate, 0..1 (default 1; 0 off: better under gusts)",
     )
     g.add_argument(
         "--peak-limit",
@@ -70,7 +87,9 @@ def check_mpc_arguments(args: argparse.Namespace) -> None:
         mpc_options(args)
     else:
         given = [
-            f"--{k.replace('_', '-')}" for k in ("horizon", "ts", "qp_solver") if getattr(args, k) is not None
+            f"--{k.replace('_', '-')}"
+            for k in ("horizon", "ts", "qp_solver", "disturbance_gain")
+            if getattr(args, k) is not None
         ]
         if given:
             raise LaksaError(
@@ -109,6 +128,8 @@ def mpc_options(args: argparse.Namespace):
         kw["sample_time"] = args.ts
     if args.qp_solver is not None:
         kw["qp_solver"] = args.qp_solver
+    if getattr(args, "disturbance_gain", None) is not None:
+        kw["disturbance_gain"] = args.disturbance_gain
     try:
         return MpcOptions(**kw)
     except ValueError as exc:
@@ -153,6 +174,7 @@ def fly_mpc(
         "horizon": controller.N,
         "sample_time_s": controller.sample_time,
         "qp_solver": options.qp_solver,
+        "disturbance_gain": options.disturbance_gain,
         "plant": rep.perturbation,
         **trajectory_summary(traj, rep.wall_s),
         "periods": rep.periods,

@@ -45,11 +45,12 @@ def test_cli_mpc_flight_keeps_the_bounds_and_tracks_the_orbit(solved, tmp_path, 
     against the OCP's piecewise-constant decisions on 16 intervals)."""
     prob, sol, folder = solved
     out = tmp_path / "fly"
-    assert _fly(folder, out, "--periods", "0.25", "--peak-limit", "1.5") == 0
+    assert _fly(folder, out, "--periods", "0.25", "--peak-limit", "1.5", "--disturbance-gain", "0") == 0
     text = capsys.readouterr().out
     assert "NMPC: N = 10 samples" in text and "failed steps: 0" in text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["feedback"] == "mpc" and summary["status"] == "completed"
+    assert summary["disturbance_gain"] == 0.0
     assert summary["periods"] == pytest.approx(0.25)
     assert summary["failed_steps"] == 0 and summary["steps"] == 16
     assert summary["max_tracking_error"] < 5e-2
@@ -79,6 +80,11 @@ def test_cli_refuses_mpc_options_without_mpc(solved, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:  # argparse: N >= 1
         main([*argv, "--feedback", "mpc", "--horizon", "0"])
     assert exc.value.code == 2 and "--horizon: expected an integer >= 1" in capsys.readouterr().err
+    assert main([*argv, "--disturbance-gain", "0"]) != 0
+    assert "--disturbance-gain: options of --feedback mpc" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:  # argparse: 0 <= A <= 1
+        main([*argv, "--feedback", "mpc", "--disturbance-gain", "1.5"])
+    assert exc.value.code == 2 and "expected a number in [0, 1], got '1.5'" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
 
 
