@@ -120,7 +120,8 @@ def test_replanned_nmpc_holds_the_shear_and_the_lift_error(nominal, replanned):
     reason="measured: with LAKSA's 10 % gust (period 10.5 s, 1.87 per cycle) on top, the "
     "re-planned orbit's NMPC at 1.5x the nominal peaks ends in an integrator failure after "
     "0.69 periods (QP failures from 0.45 periods on); two periods complete with 5x limits "
-    "(RMS deviation 0.25), not held at 3x (RMS 33, 47 failed QPs)",
+    "(RMS deviation 0.25), not held at 3x (RMS 33, 47 failed QPs); with the disturbance "
+    "estimate off (gain 0) 0.52 periods, at gain 0.3 0.69 periods",
 )
 def test_replanned_nmpc_holds_the_gust(nominal, replanned):
     prob, _, orbit = nominal
