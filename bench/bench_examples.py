@@ -17,17 +17,24 @@ Run:  python bench/bench_examples.py [--interpreted] [--repeat N] [problem ...]
   reference data set's figures and, for the KiteSurf pull-up, a later side-by-side run.
   The ratio uses the smaller of the two LAKSA figures (the stricter comparison: the
   reference data were measured on a heavily loaded machine); both are printed.
+* The first build's compile times are printed per problem (wall and compiler CPU
+  seconds, and the largest group): run with an empty cache (``LAKSA_OCP_CACHE=$(mktemp
+  -d)``) to see them.
 * ``--interpreted`` runs everything in CasADi's interpreter (``LAKSA_OCP_COMPILE=0``).
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
+import re
 import resource
 import statistics
+import sys
 import time
+from contextlib import redirect_stderr
 from pathlib import Path
 
 HERE = Path(__file__).parent
@@ -41,6 +48,33 @@ def cpu_median(f, repeat: int) -> float:
         f()
         times.append(time.process_time() - c0)
     return statistics.median(times)
+
+
+_COMPILED = re.compile(
+    r"compiled (\S+) \((\d+) functions, (\d+) instructions\) in ([0-9.]+) s \(([0-9.]+) s CPU\)"
+)
+
+
+class _Tee(io.TextIOBase):
+    """Standard error passed through and kept (to read the compile lines back)."""
+
+    def __init__(self, through):
+        self.through, self.text = through, []
+
+    def write(self, s: str) -> int:
+        self.through.write(s)
+        self.text.append(s)
+        return len(s)
+
+    def flush(self) -> None:
+        self.through.flush()
+
+
+def compile_rows(text: str) -> list[tuple[str, int, float, float]]:
+    """``(group, instructions, wall s, compiler CPU s)`` of every first build printed."""
+    return [
+        (m.group(1), int(m.group(3)), float(m.group(4)), float(m.group(5))) for m in _COMPILED.finditer(text)
+    ]
 
 
 def laksa_figure(entry: dict | None) -> tuple[float, str]:
@@ -96,7 +130,10 @@ def main() -> None:
     )
     rows = []
     for name in names:
-        r = bench(name, cases[name], args.repeat)
+        tee = _Tee(sys.stderr)
+        with redirect_stderr(tee):
+            r = bench(name, cases[name], args.repeat)
+        r["compiles"] = compile_rows("".join(tee.text))
         rows.append(r)
         if "sim_s" in r:
             laksa = " / ".join(f"{v:g} ({k})" for k, v in r["sim_laksa_all"].items())
@@ -115,6 +152,15 @@ def main() -> None:
                 f"{r['problem']:<22} {r['eq_first_s']:>8.2f} {r['eq_s']:>10.5f} {laksa:>26} "
                 f"{r['eq_laksa_s'] / r['eq_s']:>7.0f}x"
             )
+    print("\nfirst build: compile times (0 groups when the cache already holds them; the wall")
+    print("time of a loaded machine can be several times the compiler's CPU time):")
+    print(f"{'problem':<22} {'groups':>6} {'wall s':>8} {'CPU s':>8}  largest group (instructions, CPU s)")
+    for r in rows:
+        c = r["compiles"]
+        big = max(c, key=lambda row: row[3], default=None)
+        largest = f"{big[0]} ({big[1]}, {big[3]:.1f})" if big else "-"
+        wall, cpu = sum(x[2] for x in c), sum(x[3] for x in c)
+        print(f"{r['problem']:<22} {len(c):>6} {wall:>8.1f} {cpu:>8.1f}  {largest}")
     worst = [min(r[f"{k}_laksa_s"] / r[f"{k}_s"] for k in ("sim", "eq") if f"{k}_s" in r) for r in rows]
     print(f"\nsmallest ratio: {min(worst):.0f}x")
     print(f"peak RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")

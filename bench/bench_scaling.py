@@ -4,7 +4,8 @@ KiteElastic trains of 1-10 kites, compiled.
 Run:  python bench/bench_scaling.py [--rods 1,2,...] [--kites 1,2,...] [--plot FILE]
 
 For each size it prints the number of states, the first build's compile time (wall
-seconds of the compiler, 0 when the objects are already cached), one right-hand side
+seconds of the compiler and its CPU seconds, 0 when the objects are already cached; the
+wall time of a loaded machine can be several times the CPU time), one right-hand side
 evaluation (CPU microseconds, from a batched compiled loop over 2000 states), one exact
 Jacobian evaluation (the trim kernel; interpreted where the group is too large to
 compile), and the real-time factor (simulated seconds per CPU second) of a CVODES run
@@ -36,16 +37,18 @@ def per_call_cpu(f, seconds: float = 0.3) -> float:
     return per_call(f, seconds, time.process_time)
 
 
-def _compile_seconds(text: str) -> float:
-    """Sum of the compile times the library printed (``... in X s with cc ...``)."""
-    total = 0.0
+def _compile_seconds(text: str) -> tuple[float, float]:
+    """Sums of the compile times the library printed (``... in X s (Y s CPU) with cc
+    ...``): wall and compiler CPU seconds."""
+    wall = cpu = 0.0
     for line in text.splitlines():
-        found = re.search(r" in ([0-9.]+) s with ", line)
+        found = re.search(r" in ([0-9.]+) s \(([0-9.]+) s CPU\) with ", line)
         if line.startswith("laksa-ocp: compiled") and found:
-            total += float(found.group(1))
+            wall += float(found.group(1))
+            cpu += float(found.group(2))
         elif line.startswith("laksa-ocp:"):
             print("   ", line, file=sys.stderr)
-    return total
+    return wall, cpu
 
 
 def measure(model, p: np.ndarray, y0: np.ndarray, tau_end: float) -> dict:
@@ -68,7 +71,8 @@ def measure(model, p: np.ndarray, y0: np.ndarray, tau_end: float) -> dict:
         y_opts = SimulationOptions(rtol=1e-8, atol=1e-10)
         grid = np.linspace(0.0, tau_end, 21)
         simulate(system, p, y0, grid, y_opts)  # build and compile first
-    out = {"states": model.n_states, "compile_s": _compile_seconds(log.getvalue())}
+    wall, cpu = _compile_seconds(log.getvalue())
+    out = {"states": model.n_states, "compile_s": wall, "compile_cpu_s": cpu}
     n = 2000
     Y = np.tile(y0, (n, 1))
     tt = np.zeros(n)
@@ -124,7 +128,8 @@ def fit(sizes: list[int], values: list[float]) -> float:
 
 def run(label: str, sizes: list[int], make, unit: str) -> dict:
     print(f"\n{label}:")
-    head = f"{unit:>6} {'states':>6} {'compile s':>9} {'RHS us':>10} {'Jacobian us':>12} {'real time x':>11}"
+    head = f"{unit:>6} {'states':>6} {'compile s':>9} {'cc CPU s':>8} {'RHS us':>10} "
+    head += f"{'Jacobian us':>12} {'real time x':>11}"
     print(head + "  status")
     rows = []
     for n in sizes:
@@ -132,7 +137,8 @@ def run(label: str, sizes: list[int], make, unit: str) -> dict:
         rows.append(r)
         jac = f"{r['jac_us']:>12.1f}" + ("" if r["jac_compiled"] else "*")
         print(
-            f"{n:>6} {r['states']:>6} {r['compile_s']:>9.1f} {r['rhs_us']:>10.2f} {jac} "
+            f"{n:>6} {r['states']:>6} {r['compile_s']:>9.1f} {r['compile_cpu_s']:>8.1f} "
+            f"{r['rhs_us']:>10.2f} {jac} "
             f"{r['rtf']:>11.1f}  {r['status']}",
             flush=True,
         )

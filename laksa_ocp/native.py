@@ -26,11 +26,20 @@ Flags
 ``-O1`` (:data:`DEFAULT_FLAGS`) is the level of the hot point functions: a right-hand
 side of a few thousand instructions compiles in one to three seconds and runs six to
 eight times faster than in the virtual machine. gcc's optimiser grows faster than
-linearly with the length of a straight-line function: a 28k-instruction linearisation
-took 111 s at ``-O1`` on a loaded two-core machine, a 66k-instruction Jacobian 170 s,
-against 11 s at ``-O0``, which still runs three to four times faster than interpreted.
-:func:`flags_for` therefore compiles a group whose largest function has more than
-:data:`LARGE_INSTRUCTIONS` instructions with :data:`LARGE_FLAGS` (``-O0``).
+linearly with the length of a straight-line function, nearly all of it in the register
+allocation after the dominator optimisations have lengthened the live ranges: the
+19k-instruction right-hand side of KiteFlex with 8 rods took 11.1 s of compiler CPU at
+``-O1`` and 5.1 s at ``-O1 -fno-tree-dominator-opts`` (:data:`LARGE_FLAGS`), which runs
+as fast (9.0 against 9.8 us, both 3.7 times faster than ``-O0``) and gives the same bits
+(no floating-point optimisation is involved: dominator optimisations only merge
+redundant expressions and thread jumps). With 12 rods (42.6k instructions) the same
+flags took 17.4 s of compiler CPU against 3.4 s at ``-O0`` and ran 27 us against
+90-117 us, again the same bits. (Cutting such a body into functions of 3000 statements
+each, the locals carried in an array, did not compile faster: gcc's time is spread over
+the whole body, not in a per-function quadratic pass.) :func:`flags_for` therefore compiles a group
+whose largest function has more than :data:`LARGE_INSTRUCTIONS` instructions with
+:data:`LARGE_FLAGS`, and one above :data:`HUGE_INSTRUCTIONS` with :data:`HUGE_FLAGS`
+(``-O0``). Compilers other than gcc get ``-O1`` / ``-O0`` alone.
 """
 
 from __future__ import annotations
@@ -40,6 +49,7 @@ import ctypes
 import functools
 import hashlib
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -54,10 +64,15 @@ import numpy as np
 
 #: flags of the hot point functions (right-hand sides, outputs, residuals)
 DEFAULT_FLAGS: tuple[str, ...] = ("-O1",)
-#: flags of functions above :data:`LARGE_INSTRUCTIONS` instructions
-LARGE_FLAGS: tuple[str, ...] = ("-O0",)
+#: flags of functions above :data:`LARGE_INSTRUCTIONS` instructions (gcc; the option
+#: is dropped for other compilers)
+LARGE_FLAGS: tuple[str, ...] = ("-O1", "-fno-tree-dominator-opts")
 #: instruction count above which a group is compiled with :data:`LARGE_FLAGS`
-LARGE_INSTRUCTIONS = 20_000
+LARGE_INSTRUCTIONS = 10_000
+#: flags of functions above :data:`HUGE_INSTRUCTIONS` instructions
+HUGE_FLAGS: tuple[str, ...] = ("-O0",)
+#: instruction count above which a group is compiled with :data:`HUGE_FLAGS`
+HUGE_INSTRUCTIONS = 50_000
 #: instruction count of a group above which it is not compiled (gcc would take more
 #: than about 30 s even at ``-O0``: 359k instructions took 57 s on a loaded machine,
 #: the KiteFlex fly-gen point kernels, 254k once common subexpressions are merged,
@@ -109,11 +124,32 @@ def compiler_identity(cc: str) -> str:
         return cc
 
 
-def flags_for(functions: Sequence[ca.Function]) -> tuple[str, ...]:
-    """:data:`LARGE_FLAGS` when the group has more than :data:`LARGE_INSTRUCTIONS`
-    instructions in one function, else :data:`DEFAULT_FLAGS`."""
+def flags_for(functions: Sequence[ca.Function], cc: str | None = None) -> tuple[str, ...]:
+    """The flags of a group by the instruction count of its largest function:
+    :data:`DEFAULT_FLAGS` up to :data:`LARGE_INSTRUCTIONS`, :data:`LARGE_FLAGS` up to
+    :data:`HUGE_INSTRUCTIONS`, :data:`HUGE_FLAGS` above; gcc-only options are left out
+    when ``cc`` (default :func:`c_compiler`) is not gcc."""
     big = max((_instructions(f) for f in functions), default=0)
-    return LARGE_FLAGS if big > LARGE_INSTRUCTIONS else DEFAULT_FLAGS
+    if big > HUGE_INSTRUCTIONS:
+        return HUGE_FLAGS
+    if big <= LARGE_INSTRUCTIONS:
+        return DEFAULT_FLAGS
+    cc = cc or c_compiler()
+    if cc is not None and not is_gcc(cc):
+        return tuple(f for f in LARGE_FLAGS if not f.startswith("-fno-tree"))
+    return LARGE_FLAGS
+
+
+@functools.lru_cache(maxsize=8)
+def is_gcc(cc: str) -> bool:
+    """Whether ``cc`` is GNU gcc (its ``--version`` names the Free Software Foundation;
+    clang's does not)."""
+    try:
+        run = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    text = run.stdout + run.stderr
+    return "Free Software Foundation" in text and "clang" not in text.lower()
 
 
 def _instructions(fn: ca.Function) -> int:
@@ -343,7 +379,7 @@ def compile_group(
             f"{label} has {size} instructions, too many to compile quickly: it runs in CasADi's interpreter"
         )
         return original
-    flags = tuple(flags_for(functions) if flags is None else flags)
+    flags = tuple(flags_for(functions, cc) if flags is None else flags)
     batched = dict(batched or {})
     safe = "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in label)
     with tempfile.TemporaryDirectory() as tmp:
@@ -368,8 +404,9 @@ def compile_group(
             folder.mkdir(parents=True, exist_ok=True)
             partial = Path(tmp) / target.name
             cmd = [cc, *flags, "-fPIC", "-shared", str(source), "-o", str(partial), "-lm"]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), _children_cpu()
             run = subprocess.run(cmd, capture_output=True, text=True)
+            wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
             if run.returncode != 0:
                 notice(
                     f"compiling '{label}' failed ({' '.join(cmd[: 1 + len(flags)])} ...): "
@@ -382,7 +419,7 @@ def compile_group(
             os.replace(staged, target)
             print(
                 f"laksa-ocp: compiled {label} ({len(functions)} functions, {size} instructions) "
-                f"in {time.perf_counter() - t0:.1f} s with {Path(cc).name} {' '.join(flags)}; "
+                f"in {wall:.1f} s ({cpu:.1f} s CPU) with {Path(cc).name} {' '.join(flags)}; "
                 f"cached in {folder}",
                 file=sys.stderr,
                 flush=True,
@@ -395,6 +432,13 @@ def compile_group(
     library = ctypes.CDLL(str(target)) if batched else None
     loops_by_name = {n: BatchedFunction(library, original.functions[n], sh) for n, sh in batched.items()}
     return CompiledGroup(loaded, loops_by_name, True)
+
+
+def _children_cpu() -> float:
+    """User + system CPU seconds of the finished child processes (the compiler's time,
+    which a loaded machine does not inflate as it does the wall time)."""
+    use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return use.ru_utime + use.ru_stime
 
 
 def compile_functions(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import re
 from pathlib import Path
 
 import casadi as ca
@@ -62,6 +63,38 @@ def test_the_cache_key_holds_the_flags(cache):
     native.compile_functions([_kernel()], label="keyed", flags=("-O0",))
     native.compile_functions([_kernel()], label="keyed", flags=("-O1",))
     assert len(list(Path(cache).glob("keyed_*.so"))) == 2
+
+
+def test_flags_follow_the_size_of_the_largest_function(monkeypatch):
+    monkeypatch.setattr(native, "LARGE_INSTRUCTIONS", 20)
+    monkeypatch.setattr(native, "HUGE_INSTRUCTIONS", 1000)
+    small, big = _point(), _kernel()
+    assert small.n_instructions() <= 20 < big.n_instructions() <= 1000
+    assert native.flags_for([small]) == native.DEFAULT_FLAGS
+    monkeypatch.setattr(native, "is_gcc", lambda cc: True)
+    assert native.flags_for([small, big], "gcc") == native.LARGE_FLAGS
+    # gcc-only options are not given to another compiler
+    monkeypatch.setattr(native, "is_gcc", lambda cc: False)
+    assert native.flags_for([big], "clang") == ("-O1",)
+    monkeypatch.setattr(native, "HUGE_INSTRUCTIONS", 30)
+    assert native.flags_for([small, big], "gcc") == native.HUGE_FLAGS
+
+
+@needs_cc
+def test_every_flag_level_computes_the_same_function(cache, capsys):
+    fn = _kernel("levels")
+    levels = [native.DEFAULT_FLAGS, native.HUGE_FLAGS]
+    if native.is_gcc(native.c_compiler()):
+        levels.append(native.LARGE_FLAGS)
+    rng = np.random.default_rng(11)
+    x, a = rng.standard_normal(4), float(rng.standard_normal())
+    values = [np.asarray(native.compile_function(fn, flags=lv)(x, a)) for lv in levels]
+    for v in values[1:]:
+        # no floating-point optimisation at any level: equal to rounding (a target with
+        # fused multiply-add may contract differently at different levels)
+        np.testing.assert_allclose(v, values[0], rtol=1e-13, atol=1e-13)
+    # the first build prints its wall and compiler CPU time
+    assert re.search(r"compiled levels .* in [0-9.]+ s \([0-9.]+ s CPU\) with ", capsys.readouterr().err)
 
 
 @needs_cc
