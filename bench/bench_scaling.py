@@ -2,6 +2,7 @@
 KiteElastic trains of 1-10 kites, compiled.
 
 Run:  python bench/bench_scaling.py [--rods 1,2,...] [--kites 1,2,...] [--plot FILE]
+      [--multistep bdf|adams]
 
 For each size it prints the number of states, the first build's compile time (wall
 seconds of the compiler and its CPU seconds, 0 when the objects are already cached; the
@@ -9,9 +10,10 @@ wall time of a loaded machine can be several times the CPU time), one right-hand
 evaluation (CPU microseconds, from a batched compiled loop over 2000 states), one exact
 Jacobian evaluation (the trim kernel; interpreted where the group is too large to
 compile), and the real-time factor (simulated seconds per CPU second) of a CVODES run
-(rtol 1e-8) from a state near equilibrium, every output included. Then the exponent
-``a`` of a least-squares fit ``cost ~ size**a`` for each column, and a log-log plot of
-the three costs (default ``bench/scaling.png``). CPU figures: ``time.process_time``.
+(rtol 1e-8, BDF or ``--multistep adams``) from a state near equilibrium, every output
+included. Then the exponent ``a`` of a least-squares fit ``cost ~ size**a`` for each
+column, and a log-log plot of the three costs (default ``bench/scaling.png``). CPU
+figures: ``time.process_time``.
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ def _compile_seconds(text: str) -> tuple[float, float]:
     return wall, cpu
 
 
-def measure(model, p: np.ndarray, y0: np.ndarray, tau_end: float) -> dict:
+def measure(model, p: np.ndarray, y0: np.ndarray, tau_end: float, multistep: str = "bdf") -> dict:
     import casadi as ca
 
     from laksa_ocp.native import BufferedCall, compile_group
@@ -68,7 +70,7 @@ def measure(model, p: np.ndarray, y0: np.ndarray, tau_end: float) -> dict:
         kernels = point_kernels(model)
         system = System(model)
         system.kernels()
-        y_opts = SimulationOptions(rtol=1e-8, atol=1e-10)
+        y_opts = SimulationOptions(rtol=1e-8, atol=1e-10, linear_multistep=multistep)
         grid = np.linspace(0.0, tau_end, 21)
         simulate(system, p, y0, grid, y_opts)  # build and compile first
     wall, cpu = _compile_seconds(log.getvalue())
@@ -126,14 +128,14 @@ def fit(sizes: list[int], values: list[float]) -> float:
     return float(np.polyfit(x, y, 1)[0])
 
 
-def run(label: str, sizes: list[int], make, unit: str) -> dict:
+def run(label: str, sizes: list[int], make, unit: str, multistep: str = "bdf") -> dict:
     print(f"\n{label}:")
     head = f"{unit:>6} {'states':>6} {'compile s':>9} {'cc CPU s':>8} {'RHS us':>10} "
     head += f"{'Jacobian us':>12} {'real time x':>11}"
     print(head + "  status")
     rows = []
     for n in sizes:
-        r = measure(*make(n))
+        r = measure(*make(n), multistep=multistep)
         rows.append(r)
         jac = f"{r['jac_us']:>12.1f}" + ("" if r["jac_compiled"] else "*")
         print(
@@ -180,15 +182,22 @@ def main() -> None:
     ap.add_argument("--rods", default="1,2,3,5,8,12,16,20")
     ap.add_argument("--kites", default="1,2,3,5,7,10")
     ap.add_argument("--plot", default=str(HERE / "scaling.png"))
+    ap.add_argument(
+        "--multistep", choices=("bdf", "adams"), default="bdf", help="CVODES method of the real-time column"
+    )
     args = ap.parse_args()
     os.environ.setdefault("LAKSA_OCP_COMPILE", "1")
     results = {}
     rods = [int(v) for v in args.rods.split(",") if v]
     kites = [int(v) for v in args.kites.split(",") if v]
     if rods:
-        results["KiteFlex ground-gen, rods"] = run("KiteFlex ground-gen", rods, kite_flex_case, "rods")
+        results["KiteFlex ground-gen, rods"] = run(
+            "KiteFlex ground-gen", rods, kite_flex_case, "rods", args.multistep
+        )
     if kites:
-        results["KiteElastic train, kites"] = run("KiteElastic train", kites, kite_elastic_case, "kites")
+        results["KiteElastic train, kites"] = run(
+            "KiteElastic train", kites, kite_elastic_case, "kites", args.multistep
+        )
     if results:
         plot(results, Path(args.plot))
     print(f"peak RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
