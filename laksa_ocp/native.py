@@ -36,9 +36,12 @@ redundant expressions and thread jumps). With 12 rods (42.6k instructions) the s
 flags took 17.4 s of compiler CPU against 3.4 s at ``-O0`` and ran 27 us against
 90-117 us, again the same bits. (Cutting such a body into functions of 3000 statements
 each, the locals carried in an array, did not compile faster: gcc's time is spread over
-the whole body, not in a per-function quadratic pass.) :func:`flags_for` therefore compiles a group
-whose largest function has more than :data:`LARGE_INSTRUCTIONS` instructions with
-:data:`LARGE_FLAGS`, and one above :data:`HUGE_INSTRUCTIONS` with :data:`HUGE_FLAGS`
+the whole body, not in a per-function quadratic pass.) gcc's time still grows faster
+than the size at these flags (a 58k-instruction group of three functions took 44 s of
+CPU on a loaded machine, 45k 23 s), so :func:`flags_for` compiles a group whose largest
+function has more than :data:`LARGE_INSTRUCTIONS` instructions with :data:`LARGE_FLAGS`
+while the group has at most :data:`HUGE_INSTRUCTIONS` in all, and larger groups with
+:data:`HUGE_FLAGS`
 (``-O0``). Compilers other than gcc get ``-O1`` / ``-O0`` alone.
 """
 
@@ -64,12 +67,13 @@ import numpy as np
 
 #: flags of the hot point functions (right-hand sides, outputs, residuals)
 DEFAULT_FLAGS: tuple[str, ...] = ("-O1",)
-#: flags of functions above :data:`LARGE_INSTRUCTIONS` instructions (gcc; the option
-#: is dropped for other compilers)
+#: flags of a group with a function above :data:`LARGE_INSTRUCTIONS` instructions (gcc;
+#: the option is dropped for other compilers)
 LARGE_FLAGS: tuple[str, ...] = ("-O1", "-fno-tree-dominator-opts")
-#: instruction count above which a group is compiled with :data:`LARGE_FLAGS`
-LARGE_INSTRUCTIONS = 10_000
-#: flags of functions above :data:`HUGE_INSTRUCTIONS` instructions
+#: instruction count of a function above which its group is compiled with
+#: :data:`LARGE_FLAGS`
+LARGE_INSTRUCTIONS = 20_000
+#: flags of a group of more than :data:`HUGE_INSTRUCTIONS` instructions in all
 HUGE_FLAGS: tuple[str, ...] = ("-O0",)
 #: instruction count above which a group is compiled with :data:`HUGE_FLAGS`
 HUGE_INSTRUCTIONS = 50_000
@@ -125,15 +129,15 @@ def compiler_identity(cc: str) -> str:
 
 
 def flags_for(functions: Sequence[ca.Function], cc: str | None = None) -> tuple[str, ...]:
-    """The flags of a group by the instruction count of its largest function:
-    :data:`DEFAULT_FLAGS` up to :data:`LARGE_INSTRUCTIONS`, :data:`LARGE_FLAGS` up to
-    :data:`HUGE_INSTRUCTIONS`, :data:`HUGE_FLAGS` above; gcc-only options are left out
-    when ``cc`` (default :func:`c_compiler`) is not gcc."""
-    big = max((_instructions(f) for f in functions), default=0)
-    if big > HUGE_INSTRUCTIONS:
-        return HUGE_FLAGS
-    if big <= LARGE_INSTRUCTIONS:
+    """The flags of a group: :data:`DEFAULT_FLAGS` while its largest function has at
+    most :data:`LARGE_INSTRUCTIONS` instructions, else :data:`LARGE_FLAGS` while the
+    whole group has at most :data:`HUGE_INSTRUCTIONS`, else :data:`HUGE_FLAGS`;
+    gcc-only options are left out when ``cc`` (default :func:`c_compiler`) is not gcc."""
+    sizes = [_instructions(f) for f in functions]
+    if max(sizes, default=0) <= LARGE_INSTRUCTIONS:
         return DEFAULT_FLAGS
+    if sum(sizes) > HUGE_INSTRUCTIONS:
+        return HUGE_FLAGS
     cc = cc or c_compiler()
     if cc is not None and not is_gcc(cc):
         return tuple(f for f in LARGE_FLAGS if not f.startswith("-fno-tree"))

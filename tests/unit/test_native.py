@@ -76,7 +76,11 @@ def test_flags_follow_the_size_of_the_largest_function(monkeypatch):
     # gcc-only options are not given to another compiler
     monkeypatch.setattr(native, "is_gcc", lambda cc: False)
     assert native.flags_for([big], "clang") == ("-O1",)
-    monkeypatch.setattr(native, "HUGE_INSTRUCTIONS", 30)
+    # the whole group's size decides the -O0 fall-back
+    monkeypatch.setattr(native, "is_gcc", lambda cc: True)
+    monkeypatch.setattr(native, "HUGE_INSTRUCTIONS", 50)
+    assert small.n_instructions() + big.n_instructions() > 50
+    assert native.flags_for([big], "gcc") == native.LARGE_FLAGS
     assert native.flags_for([small, big], "gcc") == native.HUGE_FLAGS
 
 
