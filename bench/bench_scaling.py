@@ -65,7 +65,8 @@ def measure(model, p: np.ndarray, y0: np.ndarray, tau_end: float, multistep: str
     log = io.StringIO()
     with redirect_stderr(log):
         t, y, pp = ca.SX.sym("t"), ca.SX.sym("y", model.n_states), ca.SX.sym("p", model.n_parameters)
-        rhs = ca.Function("scaling_rhs", [t, y, pp], [ca.densify(model.ode(t, y, ca.DM(u), pp))])
+        ode = ca.densify(model.ode(t, y, ca.DM(u), pp))
+        rhs = ca.Function("scaling_rhs", [t, y, pp], [ode], {"cse": True})  # as the integrator's
         group = compile_group([rhs], label=f"{model.name}_scaling_rhs", batched={"scaling_rhs": [2]})
         kernels = point_kernels(model)
         system = System(model)
