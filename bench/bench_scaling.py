@@ -2,15 +2,18 @@
 KiteElastic trains of 1-10 kites, compiled.
 
 Run:  python bench/bench_scaling.py [--rods 1,2,...] [--kites 1,2,...] [--plot FILE]
+      [--multistep bdf|adams]
 
 For each size it prints the number of states, the first build's compile time (wall
-seconds of the compiler, 0 when the objects are already cached), one right-hand side
+seconds of the compiler and its CPU seconds, 0 when the objects are already cached; the
+wall time of a loaded machine can be several times the CPU time), one right-hand side
 evaluation (CPU microseconds, from a batched compiled loop over 2000 states), one exact
 Jacobian evaluation (the trim kernel; interpreted where the group is too large to
 compile), and the real-time factor (simulated seconds per CPU second) of a CVODES run
-(rtol 1e-8) from a state near equilibrium, every output included. Then the exponent
-``a`` of a least-squares fit ``cost ~ size**a`` for each column, and a log-log plot of
-the three costs (default ``bench/scaling.png``). CPU figures: ``time.process_time``.
+(rtol 1e-8, BDF or ``--multistep adams``) from a state near equilibrium, every output
+included. Then the exponent ``a`` of a least-squares fit ``cost ~ size**a`` for each
+column, and a log-log plot of the three costs (default ``bench/scaling.png``). CPU
+figures: ``time.process_time``.
 """
 
 from __future__ import annotations
@@ -36,19 +39,21 @@ def per_call_cpu(f, seconds: float = 0.3) -> float:
     return per_call(f, seconds, time.process_time)
 
 
-def _compile_seconds(text: str) -> float:
-    """Sum of the compile times the library printed (``... in X s with cc ...``)."""
-    total = 0.0
+def _compile_seconds(text: str) -> tuple[float, float]:
+    """Sums of the compile times the library printed (``... in X s (Y s CPU) with cc
+    ...``): wall and compiler CPU seconds."""
+    wall = cpu = 0.0
     for line in text.splitlines():
-        found = re.search(r" in ([0-9.]+) s with ", line)
+        found = re.search(r" in ([0-9.]+) s \(([0-9.]+) s CPU\) with ", line)
         if line.startswith("laksa-ocp: compiled") and found:
-            total += float(found.group(1))
+            wall += float(found.group(1))
+            cpu += float(found.group(2))
         elif line.startswith("laksa-ocp:"):
             print("   ", line, file=sys.stderr)
-    return total
+    return wall, cpu
 
 
-def measure(model, p: np.ndarray, y0: np.ndarray, tau_end: float) -> dict:
+def measure(model, p: np.ndarray, y0: np.ndarray, tau_end: float, multistep: str = "bdf") -> dict:
     import casadi as ca
 
     from laksa_ocp.native import BufferedCall, compile_group
@@ -60,15 +65,17 @@ def measure(model, p: np.ndarray, y0: np.ndarray, tau_end: float) -> dict:
     log = io.StringIO()
     with redirect_stderr(log):
         t, y, pp = ca.SX.sym("t"), ca.SX.sym("y", model.n_states), ca.SX.sym("p", model.n_parameters)
-        rhs = ca.Function("scaling_rhs", [t, y, pp], [ca.densify(model.ode(t, y, ca.DM(u), pp))])
+        ode = ca.densify(model.ode(t, y, ca.DM(u), pp))
+        rhs = ca.Function("scaling_rhs", [t, y, pp], [ode], {"cse": True})  # as the integrator's
         group = compile_group([rhs], label=f"{model.name}_scaling_rhs", batched={"scaling_rhs": [2]})
         kernels = point_kernels(model)
         system = System(model)
         system.kernels()
-        y_opts = SimulationOptions(rtol=1e-8, atol=1e-10)
+        y_opts = SimulationOptions(rtol=1e-8, atol=1e-10, linear_multistep=multistep)
         grid = np.linspace(0.0, tau_end, 21)
         simulate(system, p, y0, grid, y_opts)  # build and compile first
-    out = {"states": model.n_states, "compile_s": _compile_seconds(log.getvalue())}
+    wall, cpu = _compile_seconds(log.getvalue())
+    out = {"states": model.n_states, "compile_s": wall, "compile_cpu_s": cpu}
     n = 2000
     Y = np.tile(y0, (n, 1))
     tt = np.zeros(n)
@@ -122,17 +129,19 @@ def fit(sizes: list[int], values: list[float]) -> float:
     return float(np.polyfit(x, y, 1)[0])
 
 
-def run(label: str, sizes: list[int], make, unit: str) -> dict:
+def run(label: str, sizes: list[int], make, unit: str, multistep: str = "bdf") -> dict:
     print(f"\n{label}:")
-    head = f"{unit:>6} {'states':>6} {'compile s':>9} {'RHS us':>10} {'Jacobian us':>12} {'real time x':>11}"
+    head = f"{unit:>6} {'states':>6} {'compile s':>9} {'cc CPU s':>8} {'RHS us':>10} "
+    head += f"{'Jacobian us':>12} {'real time x':>11}"
     print(head + "  status")
     rows = []
     for n in sizes:
-        r = measure(*make(n))
+        r = measure(*make(n), multistep=multistep)
         rows.append(r)
         jac = f"{r['jac_us']:>12.1f}" + ("" if r["jac_compiled"] else "*")
         print(
-            f"{n:>6} {r['states']:>6} {r['compile_s']:>9.1f} {r['rhs_us']:>10.2f} {jac} "
+            f"{n:>6} {r['states']:>6} {r['compile_s']:>9.1f} {r['compile_cpu_s']:>8.1f} "
+            f"{r['rhs_us']:>10.2f} {jac} "
             f"{r['rtf']:>11.1f}  {r['status']}",
             flush=True,
         )
@@ -174,15 +183,22 @@ def main() -> None:
     ap.add_argument("--rods", default="1,2,3,5,8,12,16,20")
     ap.add_argument("--kites", default="1,2,3,5,7,10")
     ap.add_argument("--plot", default=str(HERE / "scaling.png"))
+    ap.add_argument(
+        "--multistep", choices=("bdf", "adams"), default="bdf", help="CVODES method of the real-time column"
+    )
     args = ap.parse_args()
     os.environ.setdefault("LAKSA_OCP_COMPILE", "1")
     results = {}
     rods = [int(v) for v in args.rods.split(",") if v]
     kites = [int(v) for v in args.kites.split(",") if v]
     if rods:
-        results["KiteFlex ground-gen, rods"] = run("KiteFlex ground-gen", rods, kite_flex_case, "rods")
+        results["KiteFlex ground-gen, rods"] = run(
+            "KiteFlex ground-gen", rods, kite_flex_case, "rods", args.multistep
+        )
     if kites:
-        results["KiteElastic train, kites"] = run("KiteElastic train", kites, kite_elastic_case, "kites")
+        results["KiteElastic train, kites"] = run(
+            "KiteElastic train", kites, kite_elastic_case, "kites", args.multistep
+        )
     if results:
         plot(results, Path(args.plot))
     print(f"peak RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
