@@ -174,13 +174,17 @@ def test_crosswind_loops_replanned_fly_ten_cycles_in_gusty_shear(replanned_loops
 
 
 def test_crosswind_loops_under_rounding(tmp_path):
-    """The cold start perturbed by 1e-12 relative (its ground speed) and MUMPS' BLAS on
-    two threads: the problem has several local optima within a few per cent (5119 and
-    5356 W measured on the declared grid, see the problem file), and which one IPOPT
-    reaches depends on rounding. What must hold is what the cycle is for: a converged
-    declared grid within the measured spread of the optima (6 %) that keeps the quarter
-    of Loyd's limit and the ten times the yo-yo."""
+    """Reproducibility on any machine: the cold start perturbed by 1e-12 relative (its
+    ground speed) and MUMPS' BLAS on two threads, the rounding another machine brings.
+    One start alone lands on one of several local optima within a few per cent (5119 and
+    5356 W measured on the declared grid, see the problem file); the problem compares two
+    starts on the coarse grid and continues the best ([ocp.multistart]), which must
+    reach the declared start's optimum within 0.5 % (the band a bundled problem's optimum
+    must hold on any machine; the declared start and the 1e-12-perturbed ones measured
+    with two starts all ended at the same optimum, bench/ap2_reproducibility.md) and
+    keep the quarter of Loyd's limit and the ten times the yo-yo."""
     prob = lk.load_problem(LOOPS)
+    assert prob.ocp.multistart.select_on_coarse and prob.ocp.multistart.starts >= 2
     text = (data_dir("problems") / f"{LOOPS}.toml").read_text()
     speed = 'ground_speed = { value = 40.0, unit = "m/s" }'
     assert speed in text and "[ocp.solver]" not in text
@@ -193,7 +197,7 @@ def test_crosswind_loops_under_rounding(tmp_path):
     perturbed = lk.load_problem(path)
     sol = perturbed.solve(refine=0)
     assert sol.success, sol.summary()
-    assert sol.objective == pytest.approx(prob.ocp.expected["objective_declared"], rel=0.06)
+    assert sol.objective == pytest.approx(prob.ocp.expected["objective_declared"], rel=5e-3)
     assert sol.objective >= 0.25 * _loyd(perturbed, sol).power
     assert sol.objective >= 10 * YO_YO
 
