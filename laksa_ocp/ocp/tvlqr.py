@@ -511,28 +511,45 @@ def periodic_lqr(orbit: OptimalOrbit, options: LqrOptions | None = None) -> Peri
             P_prev0 = P.copy()
             if change <= o.tol:
                 break
-        # gains K = R^-1 B' P at the samples (B from its interpolant)
-        Bsamp = _polynomial_values(Bc, s_out, n, nv)  # (N, samples, n, nv)
-        Ks = np.einsum("ab,kmcb,kmcj->kajm", Rinv, Bsamp, samples)  # (N, nv, n, samples)
+    weights = (Q, R, o)
+    figures = {"interpolation_error": interp_err, "riccati_error": err, "substeps": m}
+    return _gains_record(
+        orbit, (Bc, s_out, samples), weights, t0, P0=P_prev0, periods=periods, history=history, **figures
+    )
+
+
+def _gains_record(
+    orbit: OptimalOrbit,
+    riccati: tuple[np.ndarray, np.ndarray, np.ndarray],
+    weights: tuple[np.ndarray, np.ndarray, LqrOptions],
+    t0: float,
+    **fields: Any,
+) -> PeriodicGains:
+    """The gains ``K = R^-1 B' P`` at the samples ``s_out`` of every interval, with
+    ``riccati = (Bc, s_out, P)`` (``P`` of shape ``(N, samples, n, n)``, ``B`` from its
+    interpolant ``Bc``), fitted along the orbit; their record with the build time since
+    ``t0``, the periodicity (the last change of ``P(0)`` in ``fields["history"]``) and the
+    method's own ``fields``."""
+    Bc, s_out, P = riccati
+    Q, R, o = weights
+    N, n, nv = P.shape[0], Q.shape[0], R.shape[0]
+    Bsamp = _polynomial_values(Bc, s_out, n, nv)  # (N, samples, n, nv)
+    Ks = np.einsum("ab,kmcb,kmcj->kajm", np.linalg.inv(R), Bsamp, P)  # (N, nv, n, samples)
     Kpp = PiecewisePolynomial.fit(orbit.starts, orbit.lengths, orbit.period, s_out, Ks.reshape(N, nv * n, -1))
-    dec_names = [orbit.chains.decision_names[i] for i in orbit.free_decisions]
+    history = fields["history"]
+    periodicity = history[-1] if history else float("inf")
     return PeriodicGains(
         K=Kpp,
         shape=(nv, n),
-        P0=P_prev0,
         Q=Q,
         R=R,
-        periods=periods,
-        periodicity=change,
-        converged=change <= o.tol,
+        periodicity=periodicity,
+        converged=periodicity <= o.tol,
         build_s=time.perf_counter() - t0,
         state_names=orbit.flown_names,
-        decision_names=dec_names,
-        history=history,
-        interpolation_error=interp_err,
-        riccati_error=err,
-        substeps=m,
+        decision_names=[orbit.chains.decision_names[i] for i in orbit.free_decisions],
         options=o,
+        **fields,
     )
 
 
@@ -556,34 +573,22 @@ def _discrete_gains(
 ) -> PeriodicGains:
     """The gains by the discrete method (:mod:`laksa_ocp.ocp.tvlqr_discrete`)."""
     Ac, Bc = coefficients
-    N, n, nv = Ac.shape[0], Q.shape[0], R.shape[0]
     Phi, Gamma, err, m = sampled_transitions(Ac, Bc, orbit.lengths, s_out, o.rtol, o.max_substeps)
     widths = orbit.lengths[:, None] * np.diff(s_out)[None, :]
     P, Kd, history, periods = periodic_discrete_riccati(Phi, Gamma, widths, Q, R, o.tol, o.max_periods)
-    change = history[-1] if history else float("inf")
-    Rinv = np.linalg.inv(R)
-    Bsamp = _polynomial_values(Bc, s_out, n, nv)  # (N, samples, n, nv)
-    Ks = np.einsum("ab,kmcb,kmcj->kajm", Rinv, Bsamp, P)  # (N, nv, n, samples)
-    Kpp = PiecewisePolynomial.fit(orbit.starts, orbit.lengths, orbit.period, s_out, Ks.reshape(N, nv * n, -1))
-    return PeriodicGains(
-        K=Kpp,
-        shape=(nv, n),
+    figures = {"interpolation_error": interp_err, "riccati_error": err, "substeps": m}
+    multipliers = discrete_multipliers(Phi, Gamma, Kd)
+    return _gains_record(
+        orbit,
+        (Bc, s_out, P),
+        (Q, R, o),
+        t0,
         P0=P[0, 0],
-        Q=Q,
-        R=R,
         periods=periods,
-        periodicity=change,
-        converged=change <= o.tol,
-        build_s=time.perf_counter() - t0,
-        state_names=orbit.flown_names,
-        decision_names=[orbit.chains.decision_names[i] for i in orbit.free_decisions],
         history=history,
-        interpolation_error=interp_err,
-        riccati_error=err,
-        substeps=m,
-        options=o,
         method="discrete",
-        discrete_multipliers=discrete_multipliers(Phi, Gamma, Kd),
+        discrete_multipliers=multipliers,
+        **figures,
     )
 
 
