@@ -58,7 +58,9 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
         n_workers=workers,
         threads_per_worker=1,
         processes=True,
-        dashboard_address=None,
+        # the scheduler's HTTP server on a free port: with None it still takes 8787 and
+        # warns (moving to another port) when a second cluster runs on this machine
+        dashboard_address=":0",
         silence_logs=logging.ERROR,
     )
     return Client(cluster), cluster
