@@ -240,6 +240,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
             f"  {what}{grid}, horizon {st['horizon']}: {st['status']}, {st['iterations']} iterations, "
             f"{st['solve_s']:.2f} s"
         )
+    if "multistart" in sol.stats:
+        print(multistart_line(sol.stats["multistart"]))
     for spec_term, value in zip(prob.ocp.spec.objective, sol.terms, strict=True):
         print(f"  term {spec_term.kind} ({spec_term.sense}): {value:.6g}")
     with StagedFolder(out) as staged:
@@ -248,6 +250,15 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         summary = json.loads((staged.path / "summary.json").read_text())
         files = write_run_outputs(args, sol.trajectory, summary, staged.path, prob.plots)
         return _finish(staged, sol.good, "Solution (trajectory.npz, nodes.npz, summary.json)", plots, files)
+
+
+def multistart_line(record: dict) -> str:
+    """One line on the starts of ``[ocp.multistart]`` (``stats["multistart"]``): their
+    objectives where they were compared, and the start kept."""
+    starts = record["starts"]
+    found = ", ".join(f"{s['objective']:.6g}" if s["success"] else f"failed ({s['status']})" for s in starts)
+    where, kept = record["compared_on_intervals"], record["kept"]
+    return f"  multistart: {len(starts)} starts on {where} intervals (objectives {found}); start {kept} kept"
 
 
 #: seconds between IPOPT progress lines when ``--verbose`` is off

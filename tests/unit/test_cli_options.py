@@ -34,3 +34,20 @@ def test_a_help_override_must_name_an_option_added():
     assert "first solve" in _parser(refine="passes of the first solve").format_help()
     with pytest.raises(ValueError, match="degree"):
         _parser(degree="not added here")
+
+
+def test_the_multistart_line_names_every_start_and_the_one_kept():
+    from laksa_ocp.cli import multistart_line
+
+    record = {
+        "starts": [
+            {"success": True, "objective": 4947.969641, "status": "Solve_Succeeded"},
+            {"success": False, "objective": 12.0, "status": "Infeasible_Problem_Detected"},
+        ],
+        "compared_on_intervals": 15,
+        "kept": 0,
+    }
+    line = multistart_line(record)
+    assert "2 starts on 15 intervals" in line
+    assert "4947.97" in line and "failed (Infeasible_Problem_Detected)" in line
+    assert line.endswith("start 0 kept")
