@@ -51,8 +51,8 @@ import contextlib
 import ctypes
 import functools
 import hashlib
+import math
 import os
-import resource
 import shutil
 import subprocess
 import sys
@@ -421,10 +421,10 @@ def compile_group(
             staged = folder / f".{target.name}.{os.getpid()}"
             shutil.copyfile(partial, staged)
             os.replace(staged, target)
+            took = f"{wall:.1f} s" if math.isnan(cpu) else f"{wall:.1f} s ({cpu:.1f} s CPU)"
             print(
                 f"laksa-ocp: compiled {label} ({len(functions)} functions, {size} instructions) "
-                f"in {wall:.1f} s ({cpu:.1f} s CPU) with {Path(cc).name} {' '.join(flags)}; "
-                f"cached in {folder}",
+                f"in {took} with {Path(cc).name} {' '.join(flags)}; cached in {folder}",
                 file=sys.stderr,
                 flush=True,
             )
@@ -440,7 +440,12 @@ def compile_group(
 
 def _children_cpu() -> float:
     """User + system CPU seconds of the finished child processes (the compiler's time,
-    which a loaded machine does not inflate as it does the wall time)."""
+    which a loaded machine does not inflate as it does the wall time); NaN where the
+    platform has no ``resource`` module (Windows)."""
+    try:
+        import resource
+    except ImportError:
+        return math.nan
     use = resource.getrusage(resource.RUSAGE_CHILDREN)
     return use.ru_utime + use.ru_stime
 

@@ -48,6 +48,16 @@ class CollocationScheme:
         return out
 
 
+def lagrange_basis(points: np.ndarray, j: int) -> np.poly1d:
+    """The Lagrange basis polynomial on ``points`` that is 1 at ``points[j]`` and 0 at
+    the others."""
+    coeff = np.array([1.0])
+    for k in range(len(points)):
+        if k != j:
+            coeff = np.convolve(coeff, [1.0, -points[k]]) / (points[j] - points[k])
+    return np.poly1d(coeff)
+
+
 def collocation_scheme(degree: int, scheme: str = "radau") -> CollocationScheme:
     """Coefficients of the ``degree``-point Radau or Legendre scheme."""
     pts = np.append(0.0, ca.collocation_points(degree, scheme))
@@ -56,22 +66,12 @@ def collocation_scheme(degree: int, scheme: str = "radau") -> CollocationScheme:
     D = np.zeros(d + 1)
     B = np.zeros(d + 1)
     for r in range(d + 1):
-        coeff = np.array([1.0])
-        for k in range(d + 1):
-            if k != r:
-                coeff = np.convolve(coeff, [1.0, -pts[k]]) / (pts[r] - pts[k])
-        poly = np.poly1d(coeff)
+        poly = lagrange_basis(pts, r)
         D[r] = poly(1.0)
         dpoly = np.polyder(poly)
         for j in range(d + 1):
             C[r, j] = dpoly(pts[j])
         B[r] = np.polyint(poly)(1.0)
-    W = np.zeros(d)
-    for j in range(d):
-        coeff = np.array([1.0])
-        for k in range(d):
-            if k != j:
-                coeff = np.convolve(coeff, [1.0, -pts[k + 1]]) / (pts[j + 1] - pts[k + 1])
-        W[j] = np.polyint(np.poly1d(coeff))(1.0)
+    W = np.array([np.polyint(lagrange_basis(pts[1:], j))(1.0) for j in range(d)])
     order = 2 * d - 1 if scheme == "radau" else 2 * d
     return CollocationScheme(d, scheme, pts, C, D, B, W, order)

@@ -83,7 +83,12 @@ import scipy.linalg
 
 from ..native import BatchedFunction, compile_group, single_blas_thread
 from .reference import OptimalOrbit, PiecewisePolynomial
-from .tvlqr_discrete import discrete_multipliers, periodic_discrete_riccati, sampled_transitions
+from .tvlqr_discrete import (
+    discrete_multipliers,
+    periodic_discrete_riccati,
+    polynomial_values,
+    sampled_transitions,
+)
 
 #: methods of :func:`periodic_lqr`
 LQR_METHODS = ("auto", "hamiltonian", "discrete")
@@ -328,14 +333,6 @@ def sampled_linearisation(orbit: OptimalOrbit, points: np.ndarray) -> tuple[np.n
 _GAUSS = np.array([0.5 - np.sqrt(15) / 10, 0.5, 0.5 + np.sqrt(15) / 10])
 
 
-def _polynomial_values(C: np.ndarray, s: np.ndarray, rows: int, cols: int) -> np.ndarray:
-    """Matrices ``(N, len(s), rows, cols)`` from column-major monomial coefficients
-    ``C`` ``(N, rows * cols, q1)`` at the local times ``s``."""
-    powers = s[:, None] ** np.arange(C.shape[2])[None, :]
-    vals = np.einsum("keq,mq->kme", C, powers)
-    return vals.reshape(C.shape[0], len(s), cols, rows).transpose(0, 1, 3, 2)
-
-
 def _commutator(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     return X @ Y - Y @ X
 
@@ -370,8 +367,8 @@ def _hamiltonian_transitions(
     )
     widths = np.diff(edges)  # local widths of the substeps
     gauss = (edges[:-1, None] + widths[:, None] * _GAUSS[None, :]).ravel()
-    A = _polynomial_values(Ac, gauss, n, n)
-    B = _polynomial_values(Bc, gauss, n, nv)
+    A = polynomial_values(Ac, gauss, n, n)
+    B = polynomial_values(Bc, gauss, n, nv)
     H = np.empty((N, len(gauss), 2 * n, 2 * n))
     H[..., :n, :n] = A
     H[..., :n, n:] = -(B @ Rinv @ B.transpose(0, 1, 3, 2))
@@ -533,7 +530,7 @@ def _gains_record(
     Bc, s_out, P = riccati
     Q, R, o = weights
     N, n, nv = P.shape[0], Q.shape[0], R.shape[0]
-    Bsamp = _polynomial_values(Bc, s_out, n, nv)  # (N, samples, n, nv)
+    Bsamp = polynomial_values(Bc, s_out, n, nv)  # (N, samples, n, nv)
     Ks = np.einsum("ab,kmcb,kmcj->kajm", np.linalg.inv(R), Bsamp, P)  # (N, nv, n, samples)
     Kpp = PiecewisePolynomial.fit(orbit.starts, orbit.lengths, orbit.period, s_out, Ks.reshape(N, nv * n, -1))
     history = fields["history"]

@@ -37,6 +37,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .scheme import lagrange_basis
+
 #: collocation points of three-stage Radau IIA on [0, 1]
 _RADAU_C = np.array([(4 - np.sqrt(6)) / 10, (4 + np.sqrt(6)) / 10, 1.0])
 
@@ -44,23 +46,19 @@ _RADAU_C = np.array([(4 - np.sqrt(6)) / 10, (4 + np.sqrt(6)) / 10, 1.0])
 def radau_matrix(c: np.ndarray = _RADAU_C) -> np.ndarray:
     """Butcher matrix ``a[i, j] = integral from 0 to c_i of l_j`` of the collocation
     method on the points ``c`` (``l_j`` the Lagrange basis on them)."""
-    d = len(c)
-    a = np.zeros((d, d))
-    for j in range(d):
-        coeff = np.array([1.0])
-        for k in range(d):
-            if k != j:
-                coeff = np.convolve(coeff, [1.0, -c[k]]) / (c[j] - c[k])
-        prim = np.polyint(np.poly1d(coeff))
+    a = np.zeros((len(c), len(c)))
+    for j in range(len(c)):
+        prim = np.polyint(lagrange_basis(c, j))
         a[:, j] = prim(c) - prim(0.0)
     return a
 
 
-def _values(C: np.ndarray, s: np.ndarray, rows: int, cols: int) -> np.ndarray:
-    """Matrices ``(len(s), rows, cols)`` of one interval's column-major monomial
-    coefficients ``C`` ``(rows * cols, q1)`` at the local times ``s``."""
-    powers = s[:, None] ** np.arange(C.shape[1])[None, :]
-    return (powers @ C.T).reshape(len(s), cols, rows).transpose(0, 2, 1)
+def polynomial_values(C: np.ndarray, s: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Matrices ``(N, len(s), rows, cols)`` from column-major monomial coefficients
+    ``C`` ``(N, rows * cols, q1)`` at the local times ``s``."""
+    powers = s[:, None] ** np.arange(C.shape[2])[None, :]
+    vals = np.einsum("keq,mq->kme", C, powers)
+    return vals.reshape(C.shape[0], len(s), cols, rows).transpose(0, 1, 3, 2)
 
 
 def interval_transitions(
@@ -81,8 +79,8 @@ def interval_transitions(
     )
     widths = np.repeat(np.diff(edges) / m, m)  # local widths of the S * m steps
     stages = (fine[:, None] + widths[:, None] * _RADAU_C[None, :]).ravel()
-    A = _values(Ac, stages, n, n).reshape(S * m, d, n, n)
-    B = _values(Bc, stages, n, nv).reshape(S * m, d, n, nv)
+    A = polynomial_values(Ac[None], stages, n, n)[0].reshape(S * m, d, n, n)
+    B = polynomial_values(Bc[None], stages, n, nv)[0].reshape(S * m, d, n, nv)
     h = length * widths  # step lengths in tau
     # stage equations X_i = x0 + h sum_j a_ij (A_j X_j + B_j v), solved for [x0, v] -> X
     M = np.zeros((S * m, d * n, d * n))

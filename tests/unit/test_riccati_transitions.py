@@ -27,8 +27,8 @@ def test_magnus_transitions_match_an_accurate_integration():
         Psi = Psi @ E[:, :, j]  # over the sample interval: substep 0 applied last
 
     def H(k, s):
-        A = tvlqr._polynomial_values(Ac[k : k + 1], np.array([s]), n, n)[0, 0]
-        B = tvlqr._polynomial_values(Bc[k : k + 1], np.array([s]), n, nv)[0, 0]
+        A = tvlqr.polynomial_values(Ac[k : k + 1], np.array([s]), n, n)[0, 0]
+        B = tvlqr.polynomial_values(Bc[k : k + 1], np.array([s]), n, nv)[0, 0]
         return np.block([[A, -B @ Rinv @ B.T], [-Q, -A.T]])
 
     for k in range(N):
