@@ -20,7 +20,7 @@ import numpy as np
 
 from ..model import Model
 from .chains import ControlChains
-from .constraints import assemble, constraint_name, violations
+from .constraints import NONLINEAR_BLOCKS, assemble, constraint_name, violations
 from .derivatives import structured_hessian, structured_jacobian
 from .dynamics_constraints import build_point_functions, residual_row_scale
 from .grids import boundary_index, interval_starts, node_times
@@ -176,7 +176,8 @@ class Transcription:
         t0 = T * ca.DM(interval_starts(self.fractions)).T
         nodes_V = ca.horzcat(*Vs) if self.nv else ca.MX(0, N)
         pm = [self.p_nlp] if self.parametric else []
-        res, x_end, bnd = self.interval.map(N)(ca.horzcat(*Xs), nodes_V, h, t0, *pm)
+        res, bnd = self.interval.map(N)(ca.horzcat(*Xs), nodes_V, h, t0, *pm)
+        x_end = self.interval_end.map(N)(ca.horzcat(*Xs))
         quad = self.interval_quadrature.map(N)(ca.horzcat(*Xs), nodes_V, h, t0, *pm)
         cons = assemble(self, Xs, XN, res, x_end, bnd)
         J, term_values = objective(self, quad, T)
@@ -187,6 +188,11 @@ class Transcription:
             P = ca.vertcat(P, self.p_nlp)
         self.n_P = P.numel()
         self.nlp = {"x": w, "f": J_total, "g": ca.vertcat(*cons.g), "p": P}
+        # the linear constraints alone (their Jacobian is a constant, see
+        # laksa_ocp.ocp.derivatives.structured_jacobian)
+        self.linear_g = ca.vertcat(
+            *[g for b, g in zip(cons.blocks, cons.g, strict=True) if b.name not in NONLINEAR_BLOCKS]
+        )
         self.lbg, self.ubg = np.concatenate(cons.lbg), np.concatenate(cons.ubg)
         self._terms = ca.Function("terms", [w, *pm], [ca.vertcat(*term_values)])
         self.lbw, self.ubw = variable_bounds(self)

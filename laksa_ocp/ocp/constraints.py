@@ -9,6 +9,10 @@ import numpy as np
 
 from .protocols import CollocationNlp
 
+#: the constraint blocks evaluated interval by interval through the model; every other
+#: block is linear in the NLP variables
+NONLINEAR_BLOCKS = ("collocation", "output_bounds")
+
 
 @dataclass
 class Block:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from .constraints import NONLINEAR_BLOCKS
 from .grids import interval_starts
 from .layout import sparsity
 from .native import compile_function
@@ -237,17 +238,20 @@ def structured_jacobian(tr: CollocationNlp) -> ca.Function:
         rows.append(row_map[r_loc])
         cols.append(g_k[c_loc])
     rows_nl, cols_nl = np.concatenate(rows), np.concatenate(cols)
-    # constant part: the Jacobian of the linear constraints (evaluated once)
+    # constant part: the Jacobian of the linear constraints (evaluated once, from their
+    # own expressions: differentiated through the whole of g, a reverse sweep would
+    # multiply the residuals' derivatives at w = 0 by zero seeds, and 0 * nan = nan)
     w = tr.nlp["x"]
     pm = [tr.p_nlp] if tr.parametric else []
     nonlinear_rows = np.zeros(tr.lbg.size, bool)
-    nonlinear_rows[np.unique(rows_nl)] = True
-    for name in ("collocation", "output_bounds"):
+    for name in NONLINEAR_BLOCKS:
         if name in blk:
             b = blk[name]
             nonlinear_rows[b.start : b.start + b.size] = True
+    if not nonlinear_rows[np.unique(rows_nl)].all():
+        raise AssertionError("interval Jacobian rows outside the nonlinear constraint blocks")
     lin_idx = np.nonzero(~nonlinear_rows)[0]
-    jlin = ca.Function("jlin", [w, *pm], [ca.jacobian(tr.nlp["g"][lin_idx.tolist()], w)])
+    jlin = ca.Function("jlin", [w, *pm], [ca.jacobian(tr.linear_g, w)])
     Jlin = jlin(np.zeros(tr.n_w), *([tr.p] if tr.parametric else []))
     Jlin = ca.DM(Jlin)
     lr, lc = (np.asarray(a) for a in Jlin.sparsity().get_triplet())

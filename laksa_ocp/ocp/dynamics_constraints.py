@@ -108,14 +108,18 @@ def build_point_functions(tr: CollocationNlp) -> None:
         res.append(tr._row_scale * (Ej @ xp - h * fj))
         bnd.append(bj)
         quad = quad + S.W[j - 1] * qj
-    x_end = Xk @ ca.DM(S.D)
     tr.interval = ca.Function(
         "interval",
         [Xk, Vk, h, t0, *extra],
-        [ca.vertcat(*res), x_end, ca.vertcat(*bnd)],
+        [ca.vertcat(*res), ca.vertcat(*bnd)],
         ["X", "V", "h", "t0"] + ["p"] * len(extra),
-        ["residual", "x_end", "bounded"],
+        ["residual", "bounded"],
     )
+    # the interval's end state has its own function: the continuity constraints are
+    # linear, and their Jacobian (evaluated once, at w = 0) must not run through the
+    # residuals' derivatives, which can be non-finite there (a reverse sweep multiplies
+    # them by zero seeds: 0 * nan; seen on KiteElastic at degree 5)
+    tr.interval_end = ca.Function("interval_end", [Xk], [Xk @ ca.DM(S.D)], ["X"], ["x_end"])
     # the objective has its own kernel: its gradient then runs through the
     # integrands alone, not through the residuals (an SX function keeps only what it
     # needs), and the constraints do not evaluate the integrands

@@ -49,6 +49,7 @@ class CollocationNlp(Protocol):
     n_terms: int
     point: ca.Function
     interval: ca.Function
+    interval_end: ca.Function
     interval_quadrature: ca.Function
     control_of: np.ndarray
     n_w: int
@@ -58,6 +59,7 @@ class CollocationNlp(Protocol):
     V_index: np.ndarray
     XN_index: np.ndarray
     blocks: list
+    linear_g: ca.MX
     nlp: dict[str, ca.MX]
     lbg: np.ndarray
     ubg: np.ndarray

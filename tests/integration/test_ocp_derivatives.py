@@ -56,3 +56,25 @@ def test_structured_derivatives_match_ad_of_the_nlp(setup, free_horizon, degree)
     assert np.max(np.abs(J - J_ad)) <= 1e-9 * np.max(np.abs(J_ad))
     g_ad = np.asarray(ca.Function("g", [x, p], [tr.nlp["g"]])(w, P)).ravel()
     np.testing.assert_allclose(np.asarray(g_val).ravel(), g_ad, rtol=0, atol=1e-12 * np.max(np.abs(g_ad)))
+
+
+@pytest.mark.parametrize("degree", [5, 7])
+def test_linear_constraint_jacobian_finite_where_the_model_is_not_at_zero(degree):
+    """The linear constraints' constant Jacobian is evaluated once at w = 0, where the
+    point-mass model's derivatives are not finite (a zero tether vector). Taken through
+    the whole constraint vector, a reverse sweep multiplied them by zero seeds and the
+    continuity rows came out NaN from degree 5 on (IPOPT stopped at iteration 0 with
+    Invalid_Number_Detected); from their own expressions they are exact. Checked against
+    CasADi's AD of the NLP at the cold start (tolerance as above)."""
+    prob = lk.load_problem("point_mass/traction_loop")
+    ocp = prob.ocp.with_grid(2, degree)
+    sample, _ = sampled_guess(prob, ocp)
+    tr = Transcription(prob.model, prob.p, ocp.spec)
+    w = tr.pack(guess_from_samples(tr, ocp.horizon_guess_tau, sample))
+    P = tr.parameters(0.5, 1.0, w)
+    _, J = tr.structured_jacobian()(w, P)
+    x, p = tr.nlp["x"], tr.nlp["p"]
+    J_ad = ca.Function("J", [x, p], [ca.jacobian(tr.nlp["g"], x)])(w, P)
+    J, J_ad = (np.asarray(ca.DM(a).full()) for a in (J, J_ad))
+    assert np.isfinite(J).all()
+    assert np.max(np.abs(J - J_ad)) <= 1e-9 * np.max(np.abs(J_ad))
