@@ -1,6 +1,6 @@
 """The bundled LAKSA examples against LAKSA: CPU time of the integration on LAKSA's own
 span and output grid and of the equilibrium with its eigenvalues, beside LAKSA's CPU
-time, their ratio and the real-time factor.
+time, their ratio and the real-time factors.
 
 Run:  python bench/bench_examples.py [--interpreted] [--repeat N] [problem ...]
 
@@ -10,9 +10,15 @@ Run:  python bench/bench_examples.py [--interpreted] [--repeat N] [problem ...]
   the compile cache is empty; later processes load the compiled objects from the cache).
 * The integration starts from the problem's initial state (its equilibrium) and runs
   over LAKSA's span with LAKSA's output step, with the problem's integrator tolerances
-  (tighter than LAKSA's ``ode45``/``ode15s`` ones for most examples); every output of the
-  model is evaluated at every output point (the trajectory LAKSA's post-processing
-  gives).
+  (tighter than LAKSA's ``ode45``/``ode15s`` ones for most examples). Two figures:
+  ``states s``, the integration alone (``laksa_ocp.simulate.integrate_states``: the
+  states at every output point, with the checks between chunks, among them the ground
+  contact from the ``altitude`` output), the work LAKSA's figure times (its integrator
+  call: the post-processing of the 1501 pull-up rows LAKSA saved would alone cost more
+  than its whole figure, at 4.4 ms of CPU per right-hand side); and ``with outputs s``,
+  ``Problem.simulate``: the states and every control and output of the model at every
+  output point (the trajectory LAKSA's post-processing gives). The ratio to LAKSA is
+  printed for both; the real-time factors are simulated seconds per CPU second.
 * LAKSA's CPU times are in ``bench/laksa_cpu_times.json`` (with their provenance): the
   reference data set's figures and, for the KiteSurf pull-up, a later side-by-side run.
   The ratio uses the smaller of the two LAKSA figures (the stricter comparison: the
@@ -87,6 +93,7 @@ def laksa_figure(entry: dict | None) -> tuple[float, str]:
 
 def bench(name: str, case: dict, repeat: int) -> dict:
     import laksa_ocp as lk
+    from laksa_ocp.simulate import integrate_states
 
     prob = lk.load_problem(name)
     out: dict = {"problem": name}
@@ -107,6 +114,8 @@ def bench(name: str, case: dict, repeat: int) -> dict:
         out["points"] = len(traj)
         out["span_s"] = float(traj.t[-1] - traj.t[0])
         out["sim_s"] = cpu_median(lambda: prob.simulate(end=end, step=step, x0=x0), repeat)
+        grid, opts = prob.tau_grid(end, step), prob.sim_options
+        out["states_s"] = cpu_median(lambda: integrate_states(prob.system, prob.p, x0, grid, opts), repeat)
         out["sim_laksa_s"], out["sim_laksa_which"] = laksa_figure(case["integration_cpu_s"])
         out["sim_laksa_all"] = case["integration_cpu_s"]
         out["compiled"] = bool(traj.meta.get("compiled"))
@@ -123,10 +132,11 @@ def main() -> None:
         os.environ["LAKSA_OCP_COMPILE"] = "0"
     cases = json.loads((HERE / "laksa_cpu_times.json").read_text())["cases"]
     names = args.problems or list(cases)
-    print("integration on LAKSA's span and output grid (CPU s; ratio = LAKSA / project):")
+    print("integration on LAKSA's span and output grid (CPU s; ratio = LAKSA / project, and real")
+    print("time x, for the states alone / with every output at every point):")
     print(
-        f"{'problem':<22} {'points':>6} {'first s':>8} {'project s':>10} {'LAKSA s':>18} {'ratio':>8} "
-        f"{'real time x':>11}  status"
+        f"{'problem':<22} {'points':>6} {'first s':>8} {'states s':>9} {'with outputs s':>14} "
+        f"{'LAKSA s':>18} {'ratio':>13} {'real time x':>13}  status"
     )
     rows = []
     for name in names:
@@ -137,9 +147,11 @@ def main() -> None:
         rows.append(r)
         if "sim_s" in r:
             laksa = " / ".join(f"{v:g} ({k})" for k, v in r["sim_laksa_all"].items())
+            ratios = f"{r['sim_laksa_s'] / r['states_s']:.0f}x / {r['sim_laksa_s'] / r['sim_s']:.0f}x"
+            real = f"{r['span_s'] / r['states_s']:.0f} / {r['span_s'] / r['sim_s']:.0f}"
             print(
-                f"{name:<22} {r['points']:>6} {r['sim_first_s']:>8.2f} {r['sim_s']:>10.4f} {laksa:>18} "
-                f"{r['sim_laksa_s'] / r['sim_s']:>7.0f}x {r['span_s'] / r['sim_s']:>11.0f}  "
+                f"{name:<22} {r['points']:>6} {r['sim_first_s']:>8.2f} {r['states_s']:>9.4f} "
+                f"{r['sim_s']:>14.4f} {laksa:>18} {ratios:>13} {real:>13}  "
                 f"{r['status']}{'' if r['compiled'] else ' (interpreted)'}",
                 flush=True,
             )
@@ -161,8 +173,15 @@ def main() -> None:
         largest = f"{big[0]} ({big[1]}, {big[3]:.1f})" if big else "-"
         wall, cpu = sum(x[2] for x in c), sum(x[3] for x in c)
         print(f"{r['problem']:<22} {len(c):>6} {wall:>8.1f} {cpu:>8.1f}  {largest}")
-    worst = [min(r[f"{k}_laksa_s"] / r[f"{k}_s"] for k in ("sim", "eq") if f"{k}_s" in r) for r in rows]
-    print(f"\nsmallest ratio: {min(worst):.0f}x")
+
+    def ratios(r: dict) -> list[float]:
+        pairs = (("sim", "states"), ("eq", "eq"))
+        return [r[f"{k}_laksa_s"] / r[f"{d}_s"] for k, d in pairs if f"{d}_s" in r]
+
+    worst = min(x for r in rows for x in ratios(r))
+    print(f"\nsmallest ratio (integration of the states, equilibrium + eigenvalues): {worst:.0f}x")
+    outs = [r["sim_laksa_s"] / r["sim_s"] for r in rows if "sim_s" in r]
+    print(f"smallest ratio of the integration with every output: {min(outs, default=float('nan')):.0f}x")
     print(f"peak RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 

@@ -163,6 +163,19 @@ def _instructions(fn: ca.Function) -> int:
         return 0
 
 
+def instruction_count(fn: ca.Function) -> int | None:
+    """Instructions of ``fn`` as C code: those of the SX function itself, or of its
+    expansion into SX where ``fn`` is an MX function (the generated code holds the SX
+    functions it calls, while the MX graph counts only its few call instructions); ``None``
+    when the MX function cannot be expanded (it calls an integrator, an external...)."""
+    if fn.is_a("SXFunction"):
+        return int(fn.n_instructions())
+    try:
+        return int(fn.expand().n_instructions())
+    except RuntimeError:
+        return None
+
+
 _BATCH_TEMPLATE = """
 /* the argument, result and work arrays of one {name} call (1 if an allocation failed;
    the caller frees them) */

@@ -151,6 +151,32 @@ class _ChunkIntegrators:
         return self.cache[key]
 
 
+@dataclass(frozen=True)
+class StateHistory:
+    """The closed-loop states of an integration (see :func:`integrate_states`).
+
+    Attributes
+    ----------
+    tau
+        The output times reached (the first ``len(y)`` of the grid asked for).
+    y
+        One state per row, ``(len(tau), n_states)``.
+    status, message
+        ``"completed"`` or why the run stopped early (as :class:`Trajectory`'s).
+    wall_time_s
+        Wall-clock seconds of the integration.
+    compiled
+        Whether the right-hand side ran as compiled C.
+    """
+
+    tau: np.ndarray
+    y: np.ndarray
+    status: str
+    message: str
+    wall_time_s: float
+    compiled: bool
+
+
 def simulate(
     system: System,
     p: np.ndarray,
@@ -184,8 +210,44 @@ def simulate(
     -------
     Trajectory
         With ``status`` ``"completed"`` or the reason it stopped early; the signals
-        cover the part computed.
+        cover the part computed (:func:`integrate_states`, then every control and
+        output at every point in one batched call, :func:`trajectory_from_states`).
     """
+    options = options or SimulationOptions()
+    run = integrate_states(system, p, x0, tau, options, progress=progress)
+    info = {
+        "integrator": options.method,
+        "rtol": options.rtol,
+        "atol": options.atol,
+        "compiled": run.compiled,
+        "wall_time_s": run.wall_time_s,
+    }
+    info.update(meta or {})
+    return trajectory_from_states(
+        system,
+        np.asarray(p, dtype=float).ravel(),
+        run.tau,
+        run.y,
+        status=run.status,
+        message=run.message,
+        meta=info,
+        compiled=run.compiled,
+    )
+
+
+def integrate_states(
+    system: System,
+    p: np.ndarray,
+    x0: np.ndarray,
+    tau: np.ndarray,
+    options: SimulationOptions | None = None,
+    *,
+    progress: Callable[[float], None] | None = None,
+) -> StateHistory:
+    """The states of :func:`simulate` alone (arguments as there): the integration
+    with its checks between chunks (non-finite state, ground contact from the
+    ``altitude`` output, integrator failure, step collapse, wall-clock budget), without
+    the trajectory's other signals."""
     options = options or SimulationOptions()
     tau = np.asarray(tau, dtype=float)
     x0 = np.asarray(x0, dtype=float).ravel()
@@ -252,18 +314,7 @@ def simulate(
             break
     wall = _time.perf_counter() - t_start
     Y = np.concatenate(X)
-    taus = tau[: len(Y)]
-    info = {
-        "integrator": options.method,
-        "rtol": options.rtol,
-        "atol": options.atol,
-        "compiled": kernels.compiled,
-        "wall_time_s": wall,
-    }
-    info.update(meta or {})
-    return trajectory_from_states(
-        system, p, taus, Y, status=status, message=message, meta=info, compiled=kernels.compiled
-    )
+    return StateHistory(tau[: len(Y)], Y, status, message, wall, kernels.compiled)
 
 
 def trajectory_from_states(

@@ -7,7 +7,7 @@ symbolic kernel per collocation point (see
 machine evaluates such a kernel several times slower than compiled C; compiling it once
 with the system C compiler removes most of the derivative time of an IPOPT iteration.
 Compilation and its on-disk cache are those of every model function,
-:mod:`laksa_ocp.native`.
+:mod:`laksa_ocp.native`, and so is the choice of flags by size (:func:`kernel_flags`).
 """
 
 from __future__ import annotations
@@ -16,17 +16,42 @@ from collections.abc import Sequence
 
 import casadi as ca
 
+from .. import native as _native
 from ..native import c_compiler, cache_folder, compile_functions, limit_blas_threads
 
-__all__ = ["KERNEL_FLAGS", "cache_folder", "c_compiler", "compile_function", "limit_blas_threads"]
+__all__ = [
+    "KERNEL_FLAGS",
+    "cache_folder",
+    "c_compiler",
+    "compile_function",
+    "kernel_flags",
+    "limit_blas_threads",
+]
 
-#: flags of the NLP kernels: ``-O1`` compiles a 170k-instruction Hessian kernel in about
-#: 20 s and runs it about 9x faster than CasADi's virtual machine; ``-O2`` takes ten
-#: times longer to compile for no further gain
+#: flags of an NLP kernel of at most :data:`laksa_ocp.native.LARGE_INSTRUCTIONS`
+#: instructions (the hot per-point kernels of the bundled problems): they run about 9x
+#: faster than CasADi's virtual machine; ``-O2`` takes several times longer to compile
+#: a large kernel for no further gain
 KERNEL_FLAGS: tuple[str, ...] = ("-O1",)
 
 
-def compile_function(fn: ca.Function, flags: Sequence[str] = KERNEL_FLAGS) -> ca.Function:
-    """``fn`` as compiled C (cached), or ``fn`` itself where nothing can be compiled
-    (see :func:`laksa_ocp.native.compile_functions`)."""
-    return compile_functions([fn], label=fn.name(), flags=flags)[0]
+def kernel_flags(fn: ca.Function) -> tuple[str, ...]:
+    """The compiler flags of the kernel ``fn``: :data:`KERNEL_FLAGS` up to
+    :data:`laksa_ocp.native.LARGE_INSTRUCTIONS` instructions (counted in the SX
+    expansion of an MX function), above that the size rule of the model functions
+    (:func:`laksa_ocp.native.flags_for`: ``-O1 -fno-tree-dominator-opts``, the same
+    bits in about half gcc's time, then ``-O0``). A 90k-instruction constraint kernel
+    took over 780 s to build at ``-O1`` on a loaded machine. An MX function that cannot
+    be expanded keeps :data:`KERNEL_FLAGS`."""
+    size = _native.instruction_count(fn)
+    if size is None or size <= _native.LARGE_INSTRUCTIONS:
+        return KERNEL_FLAGS
+    return _native.flags_for([fn if fn.is_a("SXFunction") else fn.expand()])
+
+
+def compile_function(fn: ca.Function, flags: Sequence[str] | None = None) -> ca.Function:
+    """``fn`` as compiled C (cached) with ``flags`` (default :func:`kernel_flags`), or
+    ``fn`` itself where nothing can be compiled (see
+    :func:`laksa_ocp.native.compile_functions`, which prints the first build's compile
+    time)."""
+    return compile_functions([fn], label=fn.name(), flags=kernel_flags(fn) if flags is None else flags)[0]

@@ -101,6 +101,48 @@ def test_every_flag_level_computes_the_same_function(cache, capsys):
     assert re.search(r"compiled levels .* in [0-9.]+ s \([0-9.]+ s CPU\) with ", capsys.readouterr().err)
 
 
+def test_an_mx_function_counts_the_instructions_of_its_expansion():
+    sx = _kernel()
+    args = [ca.MX.sym(sx.name_in(i), sx.sparsity_in(i)) for i in range(sx.n_in())]
+    mx = ca.Function("wrapper", args, [2 * sx(*args)])
+    # the MX graph itself counts a few call instructions; its C code inlines the SX one
+    assert native._instructions(mx) < sx.n_instructions()
+    assert native.instruction_count(mx) >= native.instruction_count(sx) == sx.n_instructions() > 0
+    # a linear solver node has no SX expansion: unknown, not 0
+    A, b = ca.MX.sym("A", 2, 2), ca.MX.sym("b", 2)
+    assert native.instruction_count(ca.Function("solve", [A, b], [ca.solve(A, b, "lapacklu")])) is None
+
+
+def test_the_ocp_kernels_follow_the_size_rule_above_the_small_ones(monkeypatch):
+    sx = _kernel()
+    args = [ca.MX.sym(sx.name_in(i), sx.sparsity_in(i)) for i in range(sx.n_in())]
+    mx = ca.Function("wrapper", args, [sx(*args)])
+    # at most LARGE_INSTRUCTIONS: KERNEL_FLAGS, whatever flags_for would say
+    assert ocp_native.kernel_flags(sx) == ocp_native.kernel_flags(mx) == ocp_native.KERNEL_FLAGS
+    monkeypatch.setattr(native, "is_gcc", lambda cc: True)
+    monkeypatch.setattr(native, "c_compiler", lambda: "gcc")
+    monkeypatch.setattr(native, "LARGE_INSTRUCTIONS", sx.n_instructions() - 1)
+    assert ocp_native.kernel_flags(sx) == ocp_native.kernel_flags(mx) == native.LARGE_FLAGS
+    monkeypatch.setattr(native, "HUGE_INSTRUCTIONS", sx.n_instructions() - 1)
+    assert ocp_native.kernel_flags(sx) == ocp_native.kernel_flags(mx) == native.HUGE_FLAGS
+    # an MX function without an SX expansion keeps the kernel flags
+    A, b = ca.MX.sym("A", 2, 2), ca.MX.sym("b", 2)
+    opaque = ca.Function("solve", [A, b], [ca.solve(A, b, "lapacklu")])
+    assert ocp_native.kernel_flags(opaque) == ocp_native.KERNEL_FLAGS
+
+
+@needs_cc
+def test_an_ocp_kernel_compiles_with_its_size_flags(cache, capsys, monkeypatch):
+    fn = _kernel("sized_kernel")
+    monkeypatch.setattr(native, "LARGE_INSTRUCTIONS", fn.n_instructions() - 1)
+    monkeypatch.setattr(native, "HUGE_INSTRUCTIONS", fn.n_instructions() - 1)
+    compiled = ocp_native.compile_function(fn)
+    err = capsys.readouterr().err
+    assert re.search(r"compiled sized_kernel .* with \S+ -O0;", err)  # and its compile time
+    x, a = np.array([0.3, -0.2, 0.5, 1.1]), 0.7
+    np.testing.assert_allclose(np.asarray(compiled(x, a)), np.asarray(fn(x, a)), rtol=1e-13, atol=1e-13)
+
+
 @needs_cc
 def test_the_ocp_kernels_use_the_same_cache(cache):
     assert ocp_native.compile_function(_kernel("nlp_kernel")) is not None

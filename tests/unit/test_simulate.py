@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import laksa_ocp as lk
-from laksa_ocp.simulate import SimulationOptions, simulate
+from laksa_ocp.simulate import SimulationOptions, integrate_states, simulate
 from laksa_ocp.system import System
 from tests.toy_models import one_dof_model
 
@@ -44,6 +44,20 @@ def test_ground_contact_stops_and_keeps_the_trajectory():
     assert traj["altitude"][-1] <= 0.0 < traj["altitude"][-2]
     # free fall until contact: z = z0 + t^2/2 (dimensionless, g = 1)
     np.testing.assert_allclose(traj.y[:, 2], -0.2 + traj.tau**2 / 2, atol=1e-7)
+
+
+def test_the_states_alone_are_those_of_the_trajectory():
+    """integrate_states is the integration of simulate without the other signals: the
+    same states to the bit, the same stop (ground contact) and status."""
+    prob = lk.load_problem("point_mass")
+    p = prob.parameters.replace({"environment.air_density": 0.0}).vector()
+    x0 = np.array([-0.5, 0.0, -0.2, 0.0, 0.0, 0.0])
+    tau = np.linspace(0.0, 2.0, 201)
+    run = integrate_states(prob.system, p, x0, tau, SimulationOptions(chunk=50))
+    traj = simulate(prob.system, p, x0, tau, SimulationOptions(chunk=50))
+    assert run.status == traj.status == "ground_contact" and run.message == traj.message
+    assert np.array_equal(run.y, traj.y) and np.array_equal(run.tau, traj.tau)
+    assert run.compiled == traj.meta["compiled"] and run.wall_time_s > 0
 
 
 def test_bad_input_is_refused():
