@@ -29,9 +29,8 @@ __all__ = [
 ]
 
 #: flags of an NLP kernel of at most :data:`laksa_ocp.native.LARGE_INSTRUCTIONS`
-#: instructions (the hot per-point kernels of the bundled problems): they run about 9x
-#: faster than CasADi's virtual machine; ``-O2`` takes several times longer to compile
-#: a large kernel for no further gain
+#: instructions: such kernels run about 9x faster than in CasADi's virtual machine;
+#: ``-O2`` takes several times longer to compile a large kernel for no further gain
 KERNEL_FLAGS: tuple[str, ...] = ("-O1",)
 
 
@@ -39,10 +38,21 @@ def kernel_flags(fn: ca.Function) -> tuple[str, ...]:
     """The compiler flags of the kernel ``fn``: :data:`KERNEL_FLAGS` up to
     :data:`laksa_ocp.native.LARGE_INSTRUCTIONS` instructions (counted in the SX
     expansion of an MX function), above that the size rule of the model functions
-    (:func:`laksa_ocp.native.flags_for`: ``-O1 -fno-tree-dominator-opts``, the same
-    bits in about half gcc's time, then ``-O0``). A 90k-instruction constraint kernel
-    took over 780 s to build at ``-O1`` on a loaded machine. An MX function that cannot
-    be expanded keeps :data:`KERNEL_FLAGS`."""
+    (:func:`laksa_ocp.native.flags_for`: ``-O1 -fno-tree-dominator-opts`` up to
+    :data:`laksa_ocp.native.HUGE_INSTRUCTIONS`, then ``-O0``). An MX function that
+    cannot be expanded keeps :data:`KERNEL_FLAGS`.
+
+    Every level gives the same bits (no floating-point optimisation is involved; the
+    170k-instruction Hessian kernel of ``kite_flex/ap2_pumping`` was compared at
+    ``-O0`` and ``-O1 -fno-tree-dominator-opts``); they differ in compile and run time.
+    Measured on a shared 2-core machine (compiler CPU seconds, per-call CPU time): that
+    Hessian 14.3 s at ``-O0`` against 77.9 s, but 200 against 88 us per call; a
+    constraint kernel of the NMPC's shape (the KiteSurf outputs and their Jacobians,
+    83k instructions) 5.3 s against 16.2 s at ``-O1``; the NMPC's 90k-instruction
+    margins kernel took 780-850 s of wall time at ``-O1`` under load. A caller that
+    evaluates a large kernel often enough to repay a longer build passes ``flags``
+    to :func:`compile_function`.
+    """
     size = _native.instruction_count(fn)
     if size is None or size <= _native.LARGE_INSTRUCTIONS:
         return KERNEL_FLAGS
