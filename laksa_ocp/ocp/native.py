@@ -64,4 +64,6 @@ def compile_function(fn: ca.Function, flags: Sequence[str] | None = None) -> ca.
     ``fn`` itself where nothing can be compiled (see
     :func:`laksa_ocp.native.compile_functions`, which prints the first build's compile
     time)."""
-    return compile_functions([fn], label=fn.name(), flags=kernel_flags(fn) if flags is None else flags)[0]
+    if flags is None and _native.compilation_enabled():  # (an MX expansion is not free)
+        flags = kernel_flags(fn)
+    return compile_functions([fn], label=fn.name(), flags=flags)[0]
