@@ -52,6 +52,7 @@ from .cli_power_curve import add_power_curve_parser
 from .cli_report import add_report_arguments, add_report_parser, write_run_outputs
 from .exceptions import ConvergenceError, LaksaError, SimulationError
 from .ocp.monitor import progress_lines
+from .ocp.multistart import MAX_STARTS
 from .output import StagedFolder, check_output_file, check_output_folder
 from .periodic import orbit_state_si
 from .problems import load_problem
@@ -231,6 +232,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
             degree=args.degree,
             print_level=5 if args.verbose else 0,
             refine=args.refine,
+            jobs=args.jobs,
         )
     print(sol.summary())
     for st in sol.stats.get("stages", []):
@@ -258,7 +260,12 @@ def multistart_line(record: dict) -> str:
     starts = record["starts"]
     found = ", ".join(f"{s['objective']:.6g}" if s["success"] else f"failed ({s['status']})" for s in starts)
     where, kept = record["compared_on_intervals"], record["kept"]
-    return f"  multistart: {len(starts)} starts on {where} intervals (objectives {found}); start {kept} kept"
+    line = f"  multistart: {len(starts)} starts on {where} intervals (objectives {found}); start {kept} kept"
+    if "cpu_s" in record:
+        n = record.get("processes", 1)
+        how = f"{n} processes" if n > 1 else "one process"
+        line += f"; {how}, {record['cpu_s']:.1f} s CPU in all, {record['wall_s']:.1f} s wall"
+    return line
 
 
 #: seconds between IPOPT progress lines when ``--verbose`` is off
@@ -330,6 +337,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("target", help="bundled problem (e.g. kite_surf/optimal_steering) or TOML path")
     p.add_argument("--out", help="output folder (default laksa_output/<problem>_ocp)")
     add_shared_options(p, "--intervals", "--degree", "--refine", "--set")
+    p.add_argument(
+        "--jobs",
+        type=arg_type(checks.integer, 1, MAX_STARTS),
+        help=f"worker processes for the coarse starts of [ocp.multistart], 1..{MAX_STARTS} "
+        "(default: its processes, else one per start up to the usable cores; 1: one after the other)",
+    )
     p.add_argument(
         "--verbose",
         action="store_true",

@@ -30,6 +30,7 @@ from .inputs.problem import read_problem, resolve_problem
 from .laws.base import ControlLaw
 from .laws.open_loop import ConstantControls
 from .model import Model
+from .ocp.multistart import MAX_STARTS
 from .ocp.problem_setup import OcpSetup, solve_problem
 from .options import default_of
 from .parameters import ParameterSet
@@ -183,11 +184,14 @@ class Problem:
         degree: int | None = None,
         print_level: int | None = None,
         refine: int | None = None,
+        jobs: int | None = None,
     ):
         """Solve the problem's ``[ocp]`` optimal-control problem from its cold start.
 
         ``intervals``/``degree`` override the grid, ``refine`` the number of mesh
-        refinement passes (``[ocp.refinement] passes``; 0: none).
+        refinement passes (``[ocp.refinement] passes``; 0: none), ``jobs`` the worker
+        processes of the coarse starts (``[ocp.multistart] processes``; 1: in this
+        process).
 
         Returns an :class:`~laksa_ocp.ocp.OcpSolution` (check ``success``; a failed
         solve keeps its last iterate and names the worst-violated constraints).
@@ -195,7 +199,10 @@ class Problem:
         intervals = optional(integer, "intervals", intervals, 1, MAX_INTERVALS)
         degree = optional(integer, "degree", degree, 1, MAX_DEGREE)
         refine = optional(integer, "refine", refine, 0, MAX_REFINE_PASSES)
-        return solve_problem(self, intervals=intervals, degree=degree, print_level=print_level, refine=refine)
+        jobs = optional(integer, "jobs", jobs, 1, MAX_STARTS)
+        return solve_problem(
+            self, intervals=intervals, degree=degree, print_level=print_level, refine=refine, jobs=jobs
+        )
 
     def power_curve(
         self,

@@ -26,16 +26,24 @@ import casadi as ca
 import numpy as np
 
 _PROGRESS: contextvars.ContextVar[float | None] = contextvars.ContextVar("ipopt_progress", default=None)
+_PREFIX: contextvars.ContextVar[str] = contextvars.ContextVar("ipopt_progress_prefix", default="")
 
 
 @contextlib.contextmanager
-def progress_lines(every: float = 5.0) -> Iterator[None]:
-    """Inside this block, every IPOPT solve prints a progress line every ``every`` s."""
-    token = _PROGRESS.set(every)
+def progress_lines(every: float = 5.0, prefix: str = "") -> Iterator[None]:
+    """Inside this block, every IPOPT solve prints a progress line every ``every`` s
+    (``prefix`` before its label: which of several parallel solves it is)."""
+    token, named = _PROGRESS.set(every), _PREFIX.set(prefix)
     try:
         yield
     finally:
+        _PREFIX.reset(named)
         _PROGRESS.reset(token)
+
+
+def progress_interval() -> float | None:
+    """The interval of the enclosing :func:`progress_lines` (``None`` outside one)."""
+    return _PROGRESS.get()
 
 
 class IterationMonitor(ca.Callback):
@@ -79,7 +87,7 @@ class IterationMonitor(ca.Callback):
 
     def start(self, label: str = "") -> None:
         """Reset for a new solve."""
-        self.iteration, self.label, self._last = 0, label, time.monotonic()
+        self.iteration, self.label, self._last = 0, _PREFIX.get() + label, time.monotonic()
         self.every = _PROGRESS.get()
 
     def eval(self, arg: list[Any]) -> list[int]:

@@ -16,10 +16,15 @@ the period, whose local optima differ most.
 With ``select_on_coarse`` and a coarse grid (``[ocp.homotopy] coarse_intervals``) the
 starts are compared on the coarse grid: each runs the homotopy there, and only the best
 coarse optimum is carried to the declared grid (one fine solve instead of one per start).
+Those coarse homotopies are independent: ``processes`` runs them in parallel worker
+processes (:mod:`laksa_ocp.ocp.start_processes`; by default one per start up to the
+usable cores, ``1`` solves them one after the other in this process), each start with
+the same arithmetic as in this process.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -51,6 +56,9 @@ class Multistart:
     select_on_coarse
         Compare the starts on the coarse grid and continue the best one alone to the
         declared grid (needs ``[ocp.homotopy] coarse_intervals``).
+    processes
+        Worker processes for the coarse homotopies of ``select_on_coarse`` (0: one per
+        start, at most the usable cores; 1: one after the other in this process).
     """
 
     starts: int = option(1, minimum=1, maximum=MAX_STARTS)
@@ -58,6 +66,7 @@ class Multistart:
     seed: int = option(0, minimum=0, maximum=2**31 - 1)
     horizon_factors: tuple[float, ...] = option((1.0,), minimum=0.1, maximum=10.0)
     select_on_coarse: bool = option(False)
+    processes: int = option(0, minimum=0, maximum=MAX_STARTS)
 
     def __post_init__(self) -> None:
         if not 1 <= self.starts <= MAX_STARTS:
@@ -68,6 +77,8 @@ class Multistart:
             raise ValueError(
                 f"horizon_factors must be a non-empty list in [0.1, 10], got {list(self.horizon_factors)}"
             )
+        if not 0 <= self.processes <= MAX_STARTS:
+            raise ValueError(f"processes must lie in [0, {MAX_STARTS}], got {self.processes}")
         if self.starts * len(self.horizon_factors) > MAX_STARTS:
             raise ValueError(f"starts x horizon_factors: at most {MAX_STARTS} solves in all")
         if self.starts > 1 and self.perturbation == 0.0:
@@ -88,6 +99,21 @@ class Multistart:
     def plan(self) -> list[tuple[float, int | None]]:
         """``(horizon factor, seed)`` of every start, in order."""
         return [(f, k) for f in self.horizon_factors for k in self.start_seeds()]
+
+    def worker_count(self, jobs: int | None = None) -> int:
+        """Processes for the coarse starts: ``jobs`` if given (``optimize --jobs``), else
+        ``processes``, else one per start up to :func:`usable_cores`; never more than
+        the starts."""
+        asked = jobs or self.processes or usable_cores()
+        return max(1, min(asked, self.total))
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the platform tells it)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on every platform
+        return max(1, os.cpu_count() or 1)
 
 
 def perturbed_sampler(

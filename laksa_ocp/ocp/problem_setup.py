@@ -8,6 +8,7 @@ The ``[ocp]`` section is read by :mod:`laksa_ocp.inputs.ocp` into an :class:`Ocp
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -165,6 +166,7 @@ def solve_problem(
     perturbation: float = 0.0,
     seed: int | None = None,
     parametric: bool = False,
+    jobs: int | None = None,
 ) -> OcpSolution:
     """Build the problem's optimal-control NLP, cold-start it and solve (then refine
     the grid if the problem asks for it, see :mod:`laksa_ocp.ocp.refine`).
@@ -192,6 +194,9 @@ def solve_problem(
         Build the NLP with the model parameters as NLP parameters (the solution's
         ``transcription`` then re-solves at other parameters without a rebuild, see
         :mod:`laksa_ocp.ocp.power_curve`).
+    jobs
+        Worker processes for the coarse starts of ``[ocp.multistart] select_on_coarse``
+        (overrides its ``processes``; 1: one after the other in this process).
 
     Returns
     -------
@@ -217,7 +222,7 @@ def solve_problem(
         first = replace(setup, horizon_guess_tau=setup.horizon_guess_tau * ms.horizon_factors[0])
         sol = _solve_from_start(problem, first, perturbation, seed, parametric)
     else:
-        sol = _solve_multistart(problem, setup, parametric, roundoff)
+        sol = _solve_multistart(problem, setup, parametric, roundoff, jobs)
     sol.problem = problem.name
     passes = spec.refinement.passes if refine is None else int(refine)
     if passes > 0 and sol.success:
@@ -233,39 +238,101 @@ def _solve_multistart(
     setup: OcpSetup,
     parametric: bool,
     roundoff: tuple[float, int] | None,
+    jobs: int | None = None,
 ) -> OcpSolution:
     """Every start of ``[ocp.multistart]``, the best kept (compared on the coarse grid
-    with ``select_on_coarse``); ``roundoff = (relative, seed)`` perturbs every start
-    further, each with its own stream (another machine's rounding; the first start's is
-    ``seed``'s, as a single start's would be)."""
+    with ``select_on_coarse``, those coarse solves in parallel processes when more than
+    one is asked or usable, see :mod:`laksa_ocp.ocp.start_processes`);
+    ``roundoff = (relative, seed)`` perturbs every start further, each with its own
+    stream (another machine's rounding; the first start's is ``seed``'s, as a single
+    start's would be)."""
     ms = setup.multistart
     plan = ms.plan()
-    starts = []
-    for index, (f, k) in enumerate(plan):
-        start = _start(
-            problem,
+    args = [
+        (
             replace(setup, horizon_guess_tau=setup.horizon_guess_tau * f),
             ms.perturbation,
             k,
             parametric,
             None if roundoff is None else (roundoff[0], roundoff[1] if index == 0 else [roundoff[1], index]),
         )
-        starts.append(start)
-    on_coarse = starts[0].coarse_intervals if ms.select_on_coarse else 0
-    sols = [s.solve_coarse() if on_coarse else s.solve() for s in starts]
-    records = [start_record(f, k, s) for (f, k), s in zip(plan, sols, strict=True)]
+        for index, (f, k) in enumerate(plan)
+    ]
+    on_coarse = coarse_intervals_of(setup.spec) if ms.select_on_coarse else 0
+    workers = ms.worker_count(jobs) if on_coarse else 1
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    outcomes = _coarse_in_processes(problem, args, workers) if workers > 1 else None
+    starts: list[_Start | None]
+    if outcomes is None:
+        workers = 1
+        starts, sols, costs = [], [], []
+        for a in args:
+            w, c = time.perf_counter(), time.process_time()
+            starts.append(_start(problem, *a))
+            sols.append(starts[-1].solve_coarse() if on_coarse else starts[-1].solve())
+            costs.append((time.process_time() - c, time.perf_counter() - w))
+    else:
+        starts = [None] * len(args)
+        sols = [o.solution for o in outcomes]
+        costs = [(o.cpu_s, o.wall_s) for o in outcomes]
+    records = [
+        {**start_record(f, k, s), "cpu_s": c, "wall_s": w}
+        for (f, k), s, (c, w) in zip(plan, sols, costs, strict=True)
+    ]
+    cpu = time.process_time() - cpu0 + (0.0 if outcomes is None else sum(o.cpu_s for o in outcomes))
+    wall = time.perf_counter() - t0
     kept = best_start(sols)
-    sol = starts[kept].continue_to_declared(sols[kept]) if on_coarse else sols[kept]
+    if on_coarse:
+        start = starts[kept] or _start(problem, *args[kept])
+        coarse = sols[kept]
+        if coarse.transcription is None:  # solved in a worker: this process's own NLP
+            coarse = replace(coarse, transcription=start.coarse_transcription())
+        sol = start.continue_to_declared(coarse)
+    else:
+        sol = sols[kept]
     sol.stats["multistart"] = {
         "starts": records,
         "perturbation": ms.perturbation,
         "kept": kept,
         "compared_on_intervals": on_coarse or sol.transcription.N,
+        "processes": workers,
+        "cpu_s": cpu,
+        "wall_s": wall,
         **spread(records),
     }
     if roundoff is not None:
         sol.stats["perturbation"] = {"relative": roundoff[0], "seed": roundoff[1]}
     return sol
+
+
+def _coarse_in_processes(problem: OcpProblem, args: list[tuple], workers: int) -> list | None:
+    """The coarse homotopies of the starts ``args`` (of :func:`_start`) in ``workers``
+    processes; ``None`` when they are to run in this process instead (a problem that
+    does not pickle, a daemonic process, or every worker lost)."""
+    from .monitor import progress_interval
+    from .start_processes import StartTask, can_start_processes, problem_recipe, run_starts
+
+    recipe = problem_recipe(problem) if can_start_processes() else None
+    if recipe is None:
+        return None
+    every = progress_interval()
+    tasks = [StartTask(k, recipe, *a, progress_every=every) for k, a in enumerate(args)]
+    outcomes = run_starts(tasks, workers)
+    if all(not hasattr(o.solution, "nodes") for o in outcomes):
+        log.warning(
+            "every worker process was lost (%s); solving the starts in this process",
+            "; ".join(o.solution.status for o in outcomes),
+        )
+        return None
+    return outcomes
+
+
+def coarse_intervals_of(spec: OcpSpec) -> int:
+    """The coarse grid of the homotopy (``[ocp.homotopy] coarse_intervals``; 0: none, or
+    not a uniform divisor of the declared grid)."""
+    coarse, n = spec.homotopy.coarse_intervals, spec.collocation.intervals
+    uniform = spec.collocation.grid is None
+    return coarse if coarse and coarse < n and n % coarse == 0 and uniform else 0
 
 
 @dataclass
@@ -280,9 +347,7 @@ class _Start:
     @property
     def coarse_intervals(self) -> int:
         """The coarse grid of the homotopy (0: the declared grid directly)."""
-        coarse = self.tr.spec.homotopy.coarse_intervals
-        uniform = self.tr.spec.collocation.grid is None
-        return coarse if coarse and coarse < self.tr.N and self.tr.N % coarse == 0 and uniform else 0
+        return coarse_intervals_of(self.tr.spec)
 
     def solve(self) -> OcpSolution:
         """The homotopy (on the coarse grid first if declared), then the declared grid."""
@@ -290,12 +355,16 @@ class _Start:
             return self.continue_to_declared(self.solve_coarse())
         return solve(self.tr, self.guess)
 
-    def solve_coarse(self) -> OcpSolution:
-        """The homotopy on the coarse grid alone."""
+    def coarse_transcription(self) -> Transcription:
+        """The NLP on the coarse grid (sharing the declared grid's kernels)."""
         degree = self.tr.spec.homotopy.coarse_degree or self.tr.d
-        coarse_tr = self.tr.on_grid(
+        return self.tr.on_grid(
             replace(self.tr.spec.collocation, intervals=self.coarse_intervals, degree=degree)
         )
+
+    def solve_coarse(self) -> OcpSolution:
+        """The homotopy on the coarse grid alone."""
+        coarse_tr = self.coarse_transcription()
         guess = guess_from_samples(coarse_tr, self.setup.horizon_guess_tau, self.sample)
         # a step on the way: checked interval by interval only (the declared grid's
         # solution is flown over the whole horizon)
