@@ -281,7 +281,8 @@ def _solve_multistart(
     ]
     cpu = time.process_time() - cpu0 + (0.0 if outcomes is None else sum(o.cpu_s for o in outcomes))
     wall = time.perf_counter() - t0
-    kept = best_start(sols)
+    solved = [k for k, s in enumerate(sols) if isinstance(s, OcpSolution)]  # not a lost worker
+    kept = solved[best_start([sols[k] for k in solved])]
     if on_coarse:
         start = starts[kept] or _start(problem, *args[kept])
         coarse = sols[kept]
@@ -318,7 +319,7 @@ def _coarse_in_processes(problem: OcpProblem, args: list[tuple], workers: int) -
     every = progress_interval()
     tasks = [StartTask(k, recipe, *a, progress_every=every) for k, a in enumerate(args)]
     outcomes = run_starts(tasks, workers)
-    if all(not hasattr(o.solution, "nodes") for o in outcomes):
+    if not any(isinstance(o.solution, OcpSolution) for o in outcomes):
         log.warning(
             "every worker process was lost (%s); solving the starts in this process",
             "; ".join(o.solution.status for o in outcomes),

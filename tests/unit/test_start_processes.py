@@ -34,7 +34,7 @@ LOOP = (
     'extends = "point_mass/traction_loop"\n'
     "[ocp.collocation]\nintervals = 10\ndegree = 3\n"
     "[ocp.homotopy]\nstages = [0.0, 1.0]\ntracking_weight = 1.0\ncoarse_intervals = 5\n"
-    "[ocp.multistart]\nstarts = 2\nperturbation = 1e-2\nseed = 1\nselect_on_coarse = true\n"
+    "[ocp.multistart]\nstarts = 2\nperturbation = 1e-4\nseed = 1\nselect_on_coarse = true\n"
 )
 
 
@@ -103,7 +103,8 @@ def test_parallel_starts_give_the_serial_numbers_bit_for_bit(tmp_path):
     assert ms_s["processes"] == 1 and ms_p["processes"] == 2
     assert [r["objective"] for r in ms_p["starts"]] == [r["objective"] for r in ms_s["starts"]]
     assert [r["iterations"] for r in ms_p["starts"]] == [r["iterations"] for r in ms_s["starts"]]
-    assert ms_p["kept"] == ms_s["kept"]
+    assert ms_p["kept"] == ms_s["kept"] == 1  # the perturbed start is the better one here
+    assert all(r["success"] for r in ms_p["starts"])
     assert parallel.objective == serial.objective and parallel.period == serial.period
     assert parallel.success and parallel.transcription.N == 10
     # every worker's CPU (its interpreter start, build and solve) is counted
@@ -115,15 +116,17 @@ def test_a_lost_worker_is_reported_and_the_other_start_kept(tmp_path, monkeypatc
     prob = _loop(tmp_path)
     launch = start_processes._launch
 
-    def crash_second(task, result):
-        return launch(replace(task, recipe=_Abort()) if task.index == 1 else task, result)
+    def crash_first(task, result):
+        return launch(replace(task, recipe=_Abort()) if task.index == 0 else task, result)
 
-    monkeypatch.setattr(start_processes, "_launch", crash_second)
+    monkeypatch.setattr(start_processes, "_launch", crash_first)
     sol = solve_problem(prob, refine=0, jobs=2)
     starts = sol.stats["multistart"]["starts"]
-    assert starts[1]["status"] == f"worker process died (signal {int(signal.SIGABRT)})"
-    assert not starts[1]["success"]
-    assert sol.stats["multistart"]["kept"] == 0 and starts[0]["success"] and sol.success
+    assert starts[0]["status"] == f"worker process died (signal {int(signal.SIGABRT)})"
+    assert not starts[0]["success"] and starts[1]["success"]
+    assert sol.stats["multistart"]["kept"] == 1 and sol.success
+    # the start continued is the one that came back
+    assert sol.stats["coarse_start"]["objective"] == starts[1]["objective"]
 
 
 def test_failed_and_dead_workers_have_their_status():
@@ -225,3 +228,37 @@ def test_two_processes_compiling_one_kernel_at_once_share_the_cache(tmp_path):
         assert run.returncode == 0, err
     assert len(list(tmp_path.glob("shared_kernel_*.so"))) == 1
     assert [p.name for p in tmp_path.iterdir() if not p.name.endswith(".so")] == []
+
+
+def test_the_multistart_line_gives_processes_cpu_and_wall():
+    from laksa_ocp.cli import multistart_line
+
+    record = {
+        "starts": [{"success": True, "objective": 4947.97, "status": "Solve_Succeeded"}] * 2,
+        "compared_on_intervals": 15,
+        "kept": 1,
+        "processes": 2,
+        "cpu_s": 117.58,
+        "wall_s": 61.04,
+    }
+    line = multistart_line(record)
+    assert "start 1 kept; 2 processes, 117.6 s CPU in all, 61.0 s wall" in line
+    assert "one process" in multistart_line({**record, "processes": 1})
+
+
+def test_progress_lines_of_a_worker_name_its_start(capsys):
+    import casadi as ca
+    import numpy as np
+
+    from laksa_ocp.ocp.monitor import IterationMonitor, progress_interval, progress_lines, watched
+
+    x = ca.SX.sym("x", 2)
+    monitor = IterationMonitor(2, 1, 0, np.array([1.0]), np.array([1.0]))
+    opts = {"iteration_callback": monitor, "ipopt.print_level": 0, "print_time": False}
+    solver = ca.nlpsol("s", "ipopt", {"x": x, "f": ca.sumsqr(x), "g": x[0] + x[1]}, opts)
+    assert progress_interval() is None
+    with progress_lines(every=0.0, prefix="start 1: "), watched(monitor, "[5 intervals] "):
+        assert progress_interval() == 0.0
+        solver(x0=[3.0, -1.0], lbg=1.0, ubg=1.0)
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if "IPOPT iteration" in ln]
+    assert lines and all(ln.lstrip().startswith("start 1: [5 intervals] IPOPT iteration") for ln in lines)
