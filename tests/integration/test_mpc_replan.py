@@ -13,6 +13,7 @@ import laksa_ocp as lk
 from laksa_ocp.ocp.flight import FlightOptions, plant_model
 from laksa_ocp.ocp.mpc import MpcOptions, TrackingMpc
 from laksa_ocp.ocp.mpc_flight import mpc_run
+from laksa_ocp.ocp.mpc_foresight import fly_with_foresight
 from laksa_ocp.ocp.mpc_model import orbit_output
 from laksa_ocp.ocp.mpc_replan import GUST, SHEAR, peak_ratios, replan_in_shear, wind_along_orbit
 from laksa_ocp.ocp.reference import OptimalOrbit
@@ -112,6 +113,33 @@ def test_replanned_nmpc_holds_the_shear_and_the_lift_error(nominal, replanned):
     lo, hi = ctrl.constraints.decision_lower, ctrl.constraints.decision_upper
     V = np.array([s.decision for s in rep.steps])
     assert np.all(V >= lo - 1e-12) and np.all(V <= hi + 1e-12)
+
+
+@pytest.mark.slow
+def test_the_gust_can_be_flown_at_1_5x_knowing_it(nominal, replanned):
+    """The flight the NMPC does not find exists: with the gust and the lift-slope error
+    known in advance (direct collocation on the plant's own dynamics over two periods
+    from the orbit's start, 16 intervals a period, every declared bound hard, the
+    decisions within 1.5 times their nominal peaks), IPOPT converges; each interval
+    re-integrated from its node with CVODES ends within 5e-2 of the next node
+    (measured 2e-2: the 16-interval grid's own accuracy, as the OCP's) and the
+    decisions stay within the limits, which the flight needs (measured: at a limit
+    on most intervals)."""
+    prob, _, orbit = nominal
+    _, new = replanned
+    r = fly_with_foresight(
+        new,
+        prob.ocp.spec,
+        factor=1.5,
+        peaks_of=orbit,
+        periods=2,
+        parameters={GUST: prob.parameters[GUST]},
+        parameter_factors=LIFT_ERROR,
+    )
+    assert r.success, r.summary()
+    assert r.resimulation_error < 5e-2, r.summary()
+    assert r.peak_used <= 1.5 + 1e-6, r.summary()
+    assert r.at_limit > 0.1, r.summary()
 
 
 @pytest.mark.slow
