@@ -10,11 +10,14 @@ and a 10 % larger lift slope (``aero.Czalpha`` x 1.1), the decisions are limited
    the re-planned orbit over ``--periods`` periods by direct collocation on the plant's
    own dynamics (gust and lift error known), every bound hard, from the orbit's start.
    A converged solve: the limits allow the flight; IPOPT's local infeasibility: not.
-2. With ``--nmpc``: NMPC flights of the re-planned orbit on that plant at the first
-   ``F``, one per lever: horizon ``N``, SQP iterations per sample, the gust previewed
-   in the controller's model (the plant's ``environment.gust_amplitude``: the wind is a
-   known function of time in the model, so the preview is exact), and the disturbance
-   estimate's gain.
+2. With ``--nmpc``: NMPC flights on that plant at the first ``F``, one per lever:
+   horizon ``N``, SQP iterations per sample, the reference (the re-planned orbit; the
+   same with the gust previewed in the controller's model, the plant's
+   ``environment.gust_amplitude``: the wind is a known function of time in the model,
+   so the preview is exact; or the foresight flight itself, solved over one period
+   more than flown, with the gust previewed: a reference within the limits), and the
+   disturbance estimate's gain (the lift-slope error stays unknown to the controller).
+   The RMS deviation is from the reference tracked.
 
 Run: ``python bench/bench_mpc_foresight.py [--folder DIR/nominal --replanned
 DIR/replanned] [--intervals 16] [--factors 1.5,1.2,1] [--periods 2]
@@ -33,14 +36,20 @@ from laksa_ocp.ocp import load_solution
 from laksa_ocp.ocp.flight import FlightOptions, PlantSpec
 from laksa_ocp.ocp.mpc import MpcOptions, TrackingMpc
 from laksa_ocp.ocp.mpc_flight import mpc_run
-from laksa_ocp.ocp.mpc_foresight import fly_with_foresight, peak_limits, with_known_parameters
+from laksa_ocp.ocp.mpc_foresight import (
+    fly_with_foresight,
+    foresight_orbit,
+    peak_limits,
+    with_known_parameters,
+)
 from laksa_ocp.ocp.mpc_replan import GUST, SHEAR, replan_in_shear, shear_problem
 from laksa_ocp.ocp.reference import OptimalOrbit
 
 LIFT_ERROR = {"aero.Czalpha": 1.1}
 PLANT = FlightOptions(rtol=1e-7, atol=1e-9)
-#: horizon : SQP iterations per sample : gust previewed (0/1) : disturbance gain
-VARIANTS = "10:1:0:1,30:1:0:1,10:3:0:1,10:1:1:1,30:3:1:1,30:3:1:0"
+#: horizon : SQP iterations per sample : reference (0 the re-planned orbit, 1 the same
+#: with the gust previewed, 2 the foresight flight with the gust previewed) : disturbance gain
+VARIANTS = "10:1:0:1,30:1:0:1,10:3:0:1,10:1:1:1,30:3:1:1,10:1:2:1,30:3:2:1"
 
 
 def orbits(args, prob) -> tuple[OptimalOrbit, OptimalOrbit]:
@@ -67,22 +76,29 @@ def orbits(args, prob) -> tuple[OptimalOrbit, OptimalOrbit]:
     return OptimalOrbit.from_solution(sol), OptimalOrbit.from_solution(rp.solution)
 
 
-def nmpc_row(replanned, nominal, prob, factor, periods, spec: str) -> str:
+def nmpc_row(replanned, nominal, prob, factor, periods, spec: str, plan=None) -> str:
+    """One NMPC flight on the perturbed plant (``spec``: ``N:iterations:reference:gain``;
+    ``plan()``: the foresight flight over one period more than flown, for reference 2)."""
     n, iters, preview, gain = spec.split(":")
     gust = float(prob.parameters[GUST])
     model_orbit = with_known_parameters(replanned, {GUST: gust}) if int(preview) else replanned
+    fly = periods
+    if int(preview) == 2:
+        model_orbit = foresight_orbit(plan(), model_orbit)
+        fly = periods * replanned.period / model_orbit.period  # in units of the plan's horizon
     T = nominal.period * nominal.time_scale
     options = MpcOptions(
         horizon=int(n), sample_time=T / 64, iterations=int(iters), disturbance_gain=float(gain)
     )
     c0 = time.process_time()
     ctrl = TrackingMpc(model_orbit, options, prob.ocp.spec.bounds, peak_limits(nominal, factor))
-    rep = mpc_run(ctrl, periods, parameters={GUST: gust}, parameter_factors=LIFT_ERROR, options=PLANT)
+    rep = mpc_run(ctrl, fly, parameters={GUST: gust}, parameter_factors=LIFT_ERROR, options=PLANT)
     c = rep.solve_cpu_s
     ts = rep.sample_time
     status = "" if rep.trajectory.completed else f" ({rep.trajectory.status})"
     return (
-        f"{n:>3s} {iters:>5s} {('yes' if int(preview) else 'no'):>7s} {gain:>4s} {rep.periods:7.2f} "
+        f"{n:>3s} {iters:>5s} {('orbit', 'preview', 'plan')[int(preview)]:>7s} {gain:>4s} "
+        f"{rep.periods * model_orbit.period / replanned.period:7.2f} "
         f"{rep.rms_error:8.3g} {len(rep.failed_steps):6d} "
         f"{1e3 * c.mean():6.1f}/{1e3 * c.max():6.1f} ({100 * c.mean() / ts:.1f}/{100 * c.max() / ts:.1f} %) "
         f"{time.process_time() - c0:7.1f}{status}"
@@ -128,9 +144,26 @@ def main() -> None:
     if not args.nmpc:
         return
     print(f"\nNMPC of the re-planned orbit at {factors[0]:g}x, {args.periods:g} periods, ts = T/64")
-    print("  N iter. preview gain periods  RMS dev failed solve ms CPU mean/max (% of ts)  CPU s")
+    print("  N iter.     ref gain periods  RMS dev failed solve ms CPU mean/max (% of ts)  CPU s")
+    plans = []
+
+    def plan():
+        if not plans:
+            plans.append(
+                fly_with_foresight(
+                    replanned,
+                    prob.ocp.spec,
+                    factor=factors[0],
+                    peaks_of=nominal,
+                    periods=args.periods + 1,
+                    plant=plant,
+                )
+            )
+            print(f"  plan: {plans[0].summary()}", flush=True)
+        return plans[0]
+
     for spec in (s for s in args.variants.split(",") if s):
-        print(nmpc_row(replanned, nominal, prob, factors[0], args.periods, spec), flush=True)
+        print(nmpc_row(replanned, nominal, prob, factors[0], args.periods, spec, plan), flush=True)
 
 
 if __name__ == "__main__":

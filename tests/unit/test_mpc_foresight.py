@@ -15,13 +15,25 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from laksa_ocp.ocp.mpc_foresight import fly_with_foresight, foresight_scan, foresight_spec, peak_limits
+from laksa_ocp.ocp.flight import FlightOptions
+from laksa_ocp.ocp.mpc import MpcOptions, TrackingMpc
+from laksa_ocp.ocp.mpc_flight import mpc_run
+from laksa_ocp.ocp.mpc_foresight import (
+    fly_with_foresight,
+    foresight_orbit,
+    foresight_scan,
+    foresight_spec,
+    peak_limits,
+    with_known_parameters,
+)
 from laksa_ocp.ocp.scheme import collocation_scheme
 from laksa_ocp.ocp.spec import Bound, Collocation, Horizon, OcpSpec, Term
+from laksa_ocp.ocp.tvlqr import LqrOptions
 from tests.toy_models import one_dof_model, push_orbit
 
 FORCE = 0.3
 N, D, T = 16, 3, 2 * np.pi
+PLANT = FlightOptions(rtol=1e-9, atol=1e-11)
 
 
 @pytest.fixture(scope="module")
@@ -98,3 +110,33 @@ def test_scan_in_units_of_the_peak(orbit, spec):
     assert (small.factor, large.factor) == (1.0, 5.0)
     assert not small.success and large.success, (small.summary(), large.summary())
     assert large.peak_used <= 5.0 + 1e-6
+
+
+def test_nmpc_tracks_the_foresight_plan_within_the_limits(orbit, spec):
+    """The foresight flight as the NMPC's reference (``foresight_orbit``): a reference
+    that the plant can fly within the limits. Here the controller's model is the plant
+    (the force known), so one orbit period (half the plan) completes with every QP solved, every push within
+    the limit exactly (hard), and the flight stays within 2e-2 of the plan (decisions
+    held over ts = 0.1 against the plan's 16 intervals a period, 0.39 each)."""
+    limits = (np.array([-0.4]), np.array([0.4]))
+    r = fly_with_foresight(orbit, spec, limits=limits, periods=2)
+    plan = foresight_orbit(r, orbit)
+    assert plan.period == pytest.approx(2 * T)
+    nodes = r.transcription.node_times(r.nodes.T)[:, 0]
+    assert np.allclose([plan.x(t) for t in nodes[1:]], r.nodes.X[1:, :, 0], atol=1e-12)
+    weights = LqrOptions(state_scales={"x": 1.0, "x_dot": 1.0}, decision_scales={"push": 1.0})
+    options = MpcOptions(horizon=20, sample_time=0.1, weights=weights, compiled=False, disturbance_gain=0.0)
+    rep = mpc_run(TrackingMpc(plan, options, spec.bounds, limits), 0.5, options=PLANT)
+    assert rep.trajectory.completed, rep.summary()
+    assert not rep.failed_steps, rep.summary()
+    push = np.array([s.decision[0] for s in rep.steps])
+    assert np.all(np.abs(push) <= 0.4 + 1e-12)
+    assert rep.max_error < 2e-2, rep.summary()
+
+
+def test_known_parameters_replace_the_models_values():
+    model = one_dof_model("oscillator", lambda t, y, u: -y[0] + u[0])
+    o = push_orbit(model, np.zeros((2, 2, 4)), np.zeros((2, 1)), 1.0)
+    with pytest.raises(KeyError, match="no parameter 'environment.gust_amplitude'"):
+        with_known_parameters(o, {"environment.gust_amplitude": 0.1})
+    assert with_known_parameters(o, {}).p.shape == (0,)
