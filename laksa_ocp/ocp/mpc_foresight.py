@@ -89,9 +89,13 @@ class ForesightFlight:
     periods
         Periods of the horizon.
     status
-        IPOPT's return status.
+        IPOPT's return status (of the scaled tracking when it converged, else of the
+        node tracking).
     iterations
-        IPOPT iterations.
+        IPOPT iterations (all stages).
+    stages
+        ``(objective, status)`` of each IPOPT run: ``"nodes"`` from the orbit, then
+        ``"scaled"`` from its flight (kept only when it converged).
     cpu_s
         CPU time of the build and the solve [s].
     rms_deviation, max_deviation
@@ -118,6 +122,7 @@ class ForesightFlight:
     periods: float
     status: str
     iterations: int
+    stages: list[tuple[str, str]]
     cpu_s: float
     rms_deviation: float
     max_deviation: float
@@ -141,7 +146,7 @@ class ForesightFlight:
         )
         return (
             f"limits {f'{self.factor:g}x' if np.isfinite(self.factor) else 'given'}, "
-            f"{self.periods:g} periods: {verdict} ({self.status}, "
+            f"{self.periods:g} periods: {verdict} ({', '.join(f'{k} {v}' for k, v in self.stages)}, "
             f"{self.iterations} iterations, {self.cpu_s:.1f} s CPU); RMS deviation {self.rms_deviation:.3g}, "
             f"max {self.max_deviation:.3g}; peak decision {self.peak_used:.2f}x, "
             f"{100 * self.at_limit:.0f} % of intervals at a limit; "
@@ -247,7 +252,8 @@ def fly_with_foresight(
         What is minimised: ``"scaled"`` the time mean of the squared deviation of every
         model state from the orbit relative to its state scale (:func:`scaled_tracking`),
         ``"nodes"`` the homotopy's ``rho |X - X*|^2`` over the dimensionless state
-        nodes (every state alike, its scale ignored).
+        nodes (every state alike, its scale ignored). ``"scaled"`` is solved from the
+        ``"nodes"`` flight; when only that one converges, it is the flight returned.
     tracking_weight
         ``rho`` of ``"nodes"`` (the problem is scaled by it, its solution not).
     """
@@ -270,16 +276,27 @@ def fly_with_foresight(
     guess = guess_from_samples(tr, T, lambda tau: (orbit.x(tau), orbit.v(tau)))
     solver_fn, _ = build_solver(tr, None, structured_derivatives(tr))
     w0 = tr.pack(guess)
-    s = 1.0 if tracking == "scaled" else 0.0  # the declared objective, or the node tracking
-    w, stats = run_stage(tr, solver_fn, w0, tr.parameters(s, tracking_weight, w0))
+    # the node tracking from the orbit first (s = 0), then the scaled tracking from the
+    # flight it found (s = 1): from the orbit itself IPOPT's restoration ended in a
+    # verdict of local infeasibility on KiteSurf where the node tracking flew
+    w, stats = run_stage(tr, solver_fn, w0, tr.parameters(0.0, tracking_weight, w0))
+    stages = [("nodes", str(stats.get("return_status", "unknown")))]
+    iterations = int(stats.get("iter_count", -1))
+    if tracking == "scaled" and stages[0][1] in SOLVED:
+        w1, stats1 = run_stage(tr, solver_fn, w, tr.parameters(1.0, tracking_weight, w0))
+        stages.append(("scaled", str(stats1.get("return_status", "unknown"))))
+        iterations += int(stats1.get("iter_count", -1))
+        if stages[-1][1] in SOLVED:
+            w, stats = w1, stats1
     nodes = tr.unpack(w)
-    status = str(stats.get("return_status", "unknown"))
+    status = stages[0][1] if len(stages) == 1 or stages[-1][1] not in SOLVED else stages[-1][1]
     mismatch = resimulate(tr, nodes, restart=True)[0] if status in SOLVED else float("nan")
     return ForesightFlight(
         factor=float(factor),
         periods=float(periods),
         status=status,
-        iterations=int(stats.get("iter_count", -1)),
+        iterations=iterations,
+        stages=stages,
         cpu_s=time.process_time() - c0,
         **_deviation(orbit, tr, nodes),
         **_decision_use(orbit, peaks_of or orbit, nodes, limits),
