@@ -47,6 +47,7 @@ from laksa_ocp.ocp import load_solution
 from laksa_ocp.ocp.flight import FlightOptions, tracking_run
 from laksa_ocp.ocp.mpc import QP_SOLVERS, MpcOptions, TrackingMpc
 from laksa_ocp.ocp.mpc_flight import flight_violations, mpc_run
+from laksa_ocp.ocp.mpc_foresight import peak_limits
 from laksa_ocp.ocp.mpc_replan import (
     GUST,
     SHEAR,
@@ -62,12 +63,6 @@ from laksa_ocp.ocp.tvlqr import LqrOptions, periodic_lqr
 DISTURBANCE = {"wind": "shear_gust", "parameter_factors": {"aero.Czalpha": 1.1}}
 #: plant tolerances: the tracking figures change by far less than their last digit
 PLANT = FlightOptions(rtol=1e-7, atol=1e-9)
-
-
-def peak_limits(orbit: OptimalOrbit, factor: float) -> tuple[np.ndarray, np.ndarray]:
-    """``factor`` times the peak of every decision on ``orbit`` (the nominal one)."""
-    peak = np.max(np.abs(orbit.nodes.V), axis=0)
-    return -factor * peak, factor * peak
 
 
 def peak_used(orbit, traj) -> str:
