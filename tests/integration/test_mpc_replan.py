@@ -138,7 +138,9 @@ def test_the_gust_can_be_flown_at_1_5x_knowing_it(nominal, replanned):
     )
     assert r.success, r.summary()
     assert r.resimulation_error < 5e-2, r.summary()
-    assert r.peak_used <= 1.5 + 1e-6, r.summary()
+    # IPOPT keeps bounds to 1e-8 absolute on the dimensionless decisions, ~1e-6 of
+    # their peaks here (measured 1.5000011)
+    assert r.peak_used <= 1.5 * (1 + 1e-4), r.summary()
     assert r.at_limit > 0.1, r.summary()
 
 
@@ -173,10 +175,15 @@ def test_nmpc_flies_the_gust_at_1_5x_tracking_the_foresight_plan(nominal, replan
 @pytest.mark.xfail(
     strict=True,
     reason="measured: with LAKSA's 10 % gust (period 10.5 s, 1.87 per cycle) on top, the "
-    "re-planned orbit's NMPC at 1.5x the nominal peaks ends in an integrator failure after "
-    "0.69 periods (QP failures from 0.45 periods on); two periods complete with 5x limits "
-    "(RMS deviation 0.25), not held at 3x (RMS 33, 47 failed QPs); with the disturbance "
-    "estimate off (gain 0) 0.52 periods, at gain 0.3 0.69 periods",
+    "re-planned orbit's NMPC at 1.5x the nominal peaks (N = 10, one SQP iteration, the orbit "
+    "as reference) ends in an integrator failure after 0.69 periods (0.52 at disturbance gain 0, "
+    "0.69 at 0.3; 0.59 with the gust previewed in its model; 0.38 previewed with N = 30 and 3 "
+    "SQP iterations; with 5x limits two periods complete, not at 3x). The flight is "
+    "possible: knowing the gust and the lift error, a flight of "
+    "two periods within 1.5x and every bound exists (foresight collocation, RMS deviation 0.37 "
+    "from the orbit, decisions at a limit on 88 % of the intervals), and the NMPC tracking that "
+    "plan with N = 30 and 3 SQP iterations flies it (the test above): the orbit itself is not a "
+    "reachable reference at 1.5x",
 )
 def test_replanned_nmpc_holds_the_gust(nominal, replanned):
     prob, _, orbit = nominal
