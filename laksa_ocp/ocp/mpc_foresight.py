@@ -4,13 +4,13 @@ A tracking NMPC on a perturbed plant may fail for two different reasons: its own
 (a short horizon, a model that does not know the disturbance, one SQP iteration per
 sample) or the plant's (no decisions within the actuator limits keep the vehicle
 within its bounds). :func:`fly_with_foresight` separates them: it solves the
-optimal-control problem that a controller with perfect knowledge faces,
+optimal-control problem that a controller with perfect knowledge faces::
 
-    min  mean over ``periods`` periods of  sum_i ((x_i - x*_i) / scale_i)^2
+    min  mean over the periods flown of  sum_i ((x_i - x*_i) / scale_i)^2
     s.t. the *plant's* dynamics (its wind law, gust included as the known function of
          time it is in the model, its parameters), from the orbit's initial state,
          every declared bound (states and outputs hard, as in the OCP),
-         the decisions within ``limits`` (e.g. 1.5 times their optimal peak),
+         the decisions within the limits (e.g. 1.5 times their optimal peak),
 
 by direct collocation on the OCP layer (:class:`~laksa_ocp.ocp.collocation.Transcription`,
 the problem's own spec made non-periodic with the initial state fixed, IPOPT), started
