@@ -182,7 +182,8 @@ def test_nmpc_flies_the_gust_at_1_5x_tracking_the_foresight_plan(nominal, replan
     "possible: knowing the gust and the lift error, a flight of "
     "two periods within 1.5x and every bound exists (foresight collocation, RMS deviation 0.37 "
     "from the orbit, decisions at a limit on 88 % of the intervals), and the NMPC tracking that "
-    "plan with N = 30 and 3 SQP iterations flies it (the test above): the orbit itself is not a "
+    "plan with N = 30 flies it (the test above; one SQP iteration per sample suffices, with "
+    "N = 10 it crashes after 1.17-1.28 periods): the orbit itself is not a "
     "reachable reference at 1.5x",
 )
 def test_replanned_nmpc_holds_the_gust(nominal, replanned):
