@@ -13,6 +13,7 @@ import laksa_ocp as lk
 from laksa_ocp.ocp.flight import FlightOptions, plant_model
 from laksa_ocp.ocp.mpc import MpcOptions, TrackingMpc
 from laksa_ocp.ocp.mpc_flight import mpc_run
+from laksa_ocp.ocp.mpc_foresight import fly_with_foresight, foresight_orbit, with_known_parameters
 from laksa_ocp.ocp.mpc_model import orbit_output
 from laksa_ocp.ocp.mpc_replan import GUST, SHEAR, peak_ratios, replan_in_shear, wind_along_orbit
 from laksa_ocp.ocp.reference import OptimalOrbit
@@ -115,13 +116,75 @@ def test_replanned_nmpc_holds_the_shear_and_the_lift_error(nominal, replanned):
 
 
 @pytest.mark.slow
+def test_the_gust_can_be_flown_at_1_5x_knowing_it(nominal, replanned):
+    """The flight the NMPC does not find exists: with the gust and the lift-slope error
+    known in advance (direct collocation on the plant's own dynamics over two periods
+    from the orbit's start, 16 intervals a period, every declared bound hard, the
+    decisions within 1.5 times their nominal peaks), IPOPT converges; each interval
+    re-integrated from its node with CVODES ends within 5e-2 of the next node
+    (measured 2e-2: the 16-interval grid's own accuracy, as the OCP's) and the
+    decisions stay within the limits, which the flight needs (measured: at a limit
+    on most intervals)."""
+    prob, _, orbit = nominal
+    _, new = replanned
+    r = fly_with_foresight(
+        new,
+        prob.ocp.spec,
+        factor=1.5,
+        peaks_of=orbit,
+        periods=2,
+        parameters={GUST: prob.parameters[GUST]},
+        parameter_factors=LIFT_ERROR,
+    )
+    assert r.success, r.summary()
+    assert r.resimulation_error < 5e-2, r.summary()
+    # IPOPT keeps bounds to 1e-8 absolute on the dimensionless decisions, ~1e-6 of
+    # their peaks here (measured 1.5000011)
+    assert r.peak_used <= 1.5 * (1 + 1e-4), r.summary()
+    assert r.at_limit > 0.1, r.summary()
+
+
+@pytest.mark.slow
+def test_nmpc_flies_the_gust_at_1_5x_tracking_the_foresight_plan(nominal, replanned):
+    """With a reachable reference the NMPC flies what it crashes on when tracking the
+    orbit: the foresight flight over three periods as its reference, the gust previewed
+    in its model (the lift-slope error still unknown, the disturbance estimate on),
+    a horizon of 30 samples and 3 SQP iterations per sample: two periods complete on
+    the plant with the gust and the lift error, decisions within 1.5x their nominal
+    peaks (hard), no failed QP (measured: RMS deviation from the plan 0.13)."""
+    prob, _, orbit = nominal
+    _, new = replanned
+    gust = prob.parameters[GUST]
+    plant = {"parameters": {GUST: gust}, "parameter_factors": LIFT_ERROR}
+    flight = fly_with_foresight(new, prob.ocp.spec, factor=1.5, peaks_of=orbit, periods=3, **plant)
+    assert flight.success, flight.summary()
+    plan = foresight_orbit(flight, with_known_parameters(new, {GUST: gust}))
+    peak = np.max(np.abs(orbit.nodes.V), axis=0)
+    T = orbit.period * orbit.time_scale
+    options = MpcOptions(horizon=30, sample_time=T / 64, iterations=3)
+    ctrl = TrackingMpc(plan, options, prob.ocp.spec.bounds, (-1.5 * peak, 1.5 * peak))
+    rep = mpc_run(ctrl, 2 / 3, options=FlightOptions(rtol=1e-7, atol=1e-9), **plant)
+    assert rep.trajectory.completed, rep.summary()
+    assert not rep.failed_steps, rep.summary()
+    lo, hi = ctrl.constraints.decision_lower, ctrl.constraints.decision_upper
+    V = np.array([s.decision for s in rep.steps])
+    assert np.all(V >= lo - 1e-12) and np.all(V <= hi + 1e-12)
+
+
+@pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
     reason="measured: with LAKSA's 10 % gust (period 10.5 s, 1.87 per cycle) on top, the "
-    "re-planned orbit's NMPC at 1.5x the nominal peaks ends in an integrator failure after "
-    "0.69 periods (QP failures from 0.45 periods on); two periods complete with 5x limits "
-    "(RMS deviation 0.25), not held at 3x (RMS 33, 47 failed QPs); with the disturbance "
-    "estimate off (gain 0) 0.52 periods, at gain 0.3 0.69 periods",
+    "re-planned orbit's NMPC at 1.5x the nominal peaks (N = 10, one SQP iteration, the orbit "
+    "as reference) ends in an integrator failure after 0.69 periods (0.52 at disturbance gain 0, "
+    "0.69 at 0.3; 0.59 with the gust previewed in its model; 0.38 previewed with N = 30 and 3 "
+    "SQP iterations; with 5x limits two periods complete, not at 3x). The flight is "
+    "possible: knowing the gust and the lift error, a flight of "
+    "two periods within 1.5x and every bound exists (foresight collocation, RMS deviation 0.37 "
+    "from the orbit, decisions at a limit on 88 % of the intervals), and the NMPC tracking that "
+    "plan with N = 30 flies it (the test above; one SQP iteration per sample suffices, with "
+    "N = 10 it crashes after 1.17-1.28 periods): the orbit itself is not a "
+    "reachable reference at 1.5x",
 )
 def test_replanned_nmpc_holds_the_gust(nominal, replanned):
     prob, _, orbit = nominal
