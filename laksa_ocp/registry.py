@@ -5,7 +5,9 @@
 * :data:`LAWS` - ``[control] law = "<name>"`` -> the reader of that table;
 * :data:`TERMS` - ``[[ocp.objective]] term = "<name>"`` -> the term factory;
 * :data:`POSE_CONVERTERS` - model name -> the converter of a flight path into its states
-  (circular-orbit cold starts of the optimal-control problems).
+  (circular-orbit cold starts of the optimal-control problems);
+* :data:`REDUCED_CONVERTERS` - (reduced model, model) -> the converter of a reduced
+  model's optimum into the model's states (reduced-model cold starts).
 
 The built-in entries are listed below. A user's own package adds to them with the
 ``register_*`` functions, or without being imported by the user: through an entry point
@@ -35,7 +37,7 @@ from .dynamics import point_mass as point_mass_model
 from .dynamics.kite_acrobat import KiteAcrobatOptions, kite_acrobat
 from .dynamics.kite_elastic import KiteElasticOptions
 from .dynamics.kite_flex import KiteFlexOptions, kite_flex
-from .dynamics.kite_flex_pose import states_on_path
+from .dynamics.kite_flex_pose import states_from_point_mass, states_on_path
 from .dynamics.kite_surf import KiteSurfOptions, kite_surf
 from .inputs import kite_elastic as kite_elastic_files
 from .inputs import kite_flex as kite_flex_files
@@ -44,6 +46,7 @@ from .inputs.parameters import load_parameters
 from .model import Model
 from .ocp import terms
 from .ocp.orbit_guess import POSE_CONVERTERS, PoseConverter
+from .ocp.reduced_start import REDUCED_CONVERTERS, ReducedConverter
 from .parameters import ParameterSet, ParameterSpec
 
 log = logging.getLogger(__name__)
@@ -129,6 +132,12 @@ def register_pose_converter(model_name: str, converter: PoseConverter) -> None:
     POSE_CONVERTERS[model_name] = converter
 
 
+def register_reduced_converter(reduced: str, model_name: str, converter: ReducedConverter) -> None:
+    """Let ``[ocp.guess] from = "reduced_model"`` start a ``model_name`` problem from the
+    optimum of a ``reduced`` model's problem (see :mod:`laksa_ocp.ocp.reduced_start`)."""
+    REDUCED_CONVERTERS[(reduced, model_name)] = converter
+
+
 def parameter_format(name: str) -> ParameterFormat:
     """The parameter-file format of model ``name`` (the flat one unless registered)."""
     return PARAMETER_FORMATS.get(name, ParameterFormat())
@@ -195,6 +204,7 @@ register_term("horizon", terms.horizon, terms.NoOptions)
 
 register_pose_converter("kite_flex", states_on_path)
 register_pose_converter("point_mass", point_mass_model.states_on_path)
+register_reduced_converter("point_mass", "kite_flex", states_from_point_mass)
 
 
 def _load_plugins() -> None:

@@ -35,9 +35,11 @@ def states_on_path(
     p: np.ndarray,
     positions: np.ndarray,
     period: float,
-    angle_of_attack: float = 0.0,
+    angle_of_attack: float | np.ndarray = 0.0,
     *,
     rotor_speed: float = 0.0,
+    roll: np.ndarray | None = None,
+    controls: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, int]]:
     """KiteFlex states along a periodic path.
 
@@ -51,11 +53,20 @@ def states_on_path(
     period
         Dimensionless period.
     angle_of_attack
-        Pitch of the nose above the air-relative velocity (rad).
+        Pitch of the nose above the air-relative velocity (rad): one value, or one per
+        sample.
     rotor_speed
         Dimensionless spin rate (``lambda_i_dot``, in units of ``1/sqrt(L0/g)``) given to
         every rotor at every sample; 0 (default): rotors at rest. A build without rotors
         accepts only 0.
+    roll
+        Bank of the wing about the air-relative velocity at each sample (rad, shape
+        ``(M,)``; default none): the lift turned from the anchor direction, as a point
+        mass's roll angle turns it.
+    controls
+        The model's (dimensionless) control vector at each sample, shape
+        ``(M, n_controls)`` (default zeros): a reeling tether's length and speed enter the
+        kite velocity the attitude is aligned with.
 
     Returns
     -------
@@ -91,7 +102,9 @@ def states_on_path(
 
     # provisional states (attitude zero) give the kite velocity and the wind at it
     Y0 = assemble(np.zeros((M, 3)), np.zeros((M, 3)))
-    u0 = np.zeros(model.n_controls)
+    U = np.zeros((M, model.n_controls)) if controls is None else np.asarray(controls, float)
+    aoa = np.broadcast_to(np.asarray(angle_of_attack, float), (M,))
+    bank = np.zeros(M) if roll is None else np.asarray(roll, float)
     names = model.output_names
     out_fn = model.output_function
     iv, iw = names.index("velocity_kite"), names.index("wind_kite")
@@ -99,13 +112,15 @@ def states_on_path(
     dt = period / M
     att = np.zeros((M, 3))
     for k in range(M):
-        outs = out_fn(k * dt, Y0[k], u0, p)
+        outs = out_fn(k * dt, Y0[k], U[k], p)
         v, w = np.asarray(outs[iv]).ravel(), np.asarray(outs[iw]).ravel()
         x = v - w
         x /= np.linalg.norm(x)
         down = e[k] - np.dot(e[k], x) * x
         z = down / np.linalg.norm(down)
-        ca_, sa = np.cos(angle_of_attack), np.sin(angle_of_attack)
+        if bank[k]:  # lift (-z) turned about the air-relative velocity x by the bank
+            z = np.cos(bank[k]) * z - np.sin(bank[k]) * np.cross(x, z)
+        ca_, sa = np.cos(aoa[k]), np.sin(aoa[k])
         x, z = ca_ * x - sa * z, sa * x + ca_ * z  # nose up by the angle of attack
         R_KE = np.vstack([x, np.cross(z, x), z])
         R_rel = R_KE if frames == "earth" else R_KE @ np.asarray(ca.DM(tether_frame(gamma[k], varphi[k]))).T
@@ -122,3 +137,27 @@ def states_on_path(
     Y = assemble(att, att_d)
     Y[:, 2 * nq :] = rotor_speed  # rotor spin rates, relative to the kite
     return Y, windings
+
+
+def states_from_point_mass(
+    model: Model, p: np.ndarray, signals: dict[str, np.ndarray], period: float, start
+) -> tuple[np.ndarray, dict[str, int]]:
+    """KiteFlex states along a point-mass optimum of the same wing and tether (a
+    reduced-model cold start, :mod:`laksa_ocp.ocp.reduced_start`).
+
+    ``signals``: the point mass's SI series at ``k period / M`` (``position``,
+    ``reel_out``, ``reel_out_rate``, ``lift_coefficient``, ``roll_angle``). The rods
+    point at the kite, reeled as the point mass's tether; the wing flies at the angle
+    of attack of its lift coefficient (``start.lift_curve``: ``C_L = a + b alpha``),
+    banked by its roll angle.
+    """
+    length = model.reference_scales(p)[0]
+    U = np.zeros((len(signals["position"]), model.n_controls))
+    for name in ("reel_out", "reel_out_rate"):
+        q = model.controls[model.control_index(name)].quantity
+        U[:, model.control_index(name)] = signals[name] / model.si_factor(q, p)
+    a, b = start.lift_curve
+    alpha = (np.asarray(signals["lift_coefficient"], float) - a) / b
+    return states_on_path(
+        model, p, signals["position"] / length, period, alpha, roll=signals["roll_angle"], controls=U
+    )

@@ -23,6 +23,8 @@ variable's SI unit, or ``deg``/``deg/s`` for angles and angular rates)::
                                 # angle_of_attack, rotor_speed (on-board rotors; "rpm" allowed)
                                 # from = "figure_eight": the same keys with half_width and
                                 # half_height (azimuth and elevation amplitudes) for cone_angle
+                                # from = "reduced_model": problem (a reduced model's problem,
+                                # solved first), lift_curve = [a, b] (C_L = a + b alpha)
     [[ocp.objective]]
     term = "mean_output"; output = "line_pull"; projection = [-1, 0, 0]; sense = "max"
     weight = 1e-3               # every other key is an option of the term (checked)
@@ -47,6 +49,7 @@ registered options class (:data:`laksa_ocp.ocp.terms.TERMS`).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 from ..exceptions import ProblemError
@@ -55,6 +58,7 @@ from ..ocp.chains import ControlChains
 from ..ocp.multistart import Multistart
 from ..ocp.orbit_guess import CircularOrbit, FigureEightOrbit, Orbit
 from ..ocp.problem_setup import GUESS_SOURCES, PATH_SOURCES, GuessSetup, OcpSetup
+from ..ocp.reduced_start import ReducedStart
 from ..ocp.spec import (
     Bound,
     Collocation,
@@ -313,6 +317,7 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
     gr = r.sub("guess", {})
     source = gr.get("from", str, default_of(GuessSetup, "source"), choices=GUESS_SOURCES)
     circle = _read_path(gr, source) if source in PATH_SOURCES else None
+    reduced = _read_reduced(gr) if source == "reduced_model" else None
     start = time_value(gr, "start", time_scale, default_of(GuessSetup, "start_tau"))
     gr.finish()
     horizon, T_guess = _horizon(r, time_scale, circle)
@@ -362,12 +367,34 @@ def read_ocp(r: Reader, model: Model, time_scale: float) -> OcpSetup:
     r.finish()
     return OcpSetup(
         spec=spec,
-        guess=GuessSetup(source=source, start_tau=start, circle=circle),
+        guess=GuessSetup(source=source, start_tau=start, circle=circle, reduced=reduced),
         horizon_guess_tau=T_guess,
         phase_from_guess=phase_from_guess,
         expected=expected,
         multistart=multistart,
     )
+
+
+def _read_reduced(gr: Reader) -> ReducedStart:
+    """The ``[ocp.guess]`` keys of a reduced-model cold start."""
+    from .problem import resolve_problem
+
+    name = gr.get("problem", str)
+    start = ReducedStart(problem=name, file=None if gr.file is None else str(gr.file))
+    path = resolve_problem(start.source())
+    if path is None or not path.exists():
+        raise ProblemError(
+            f"no problem called '{name}' (a bundled name or a TOML path)", file=gr.file, key=gr.key("problem")
+        )
+    curve = gr.get("lift_curve", list, [0.0, 2 * math.pi])
+    if len(curve) != 2 or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in curve):
+        raise ProblemError(
+            "lift_curve = [a, b] (C_L = a + b alpha, alpha in rad)", file=gr.file, key=gr.key("lift_curve")
+        )
+    try:
+        return replace(start, lift_curve=(float(curve[0]), float(curve[1])))
+    except ValueError as exc:
+        raise ProblemError(str(exc), file=gr.file, key=gr.key("lift_curve")) from None
 
 
 def _read_path(gr: Reader, source: str) -> Orbit:

@@ -22,6 +22,7 @@ from .layout import Guess
 from .multistart import Multistart, best_start, perturbed_sampler, spread, start_record
 from .orbit_guess import Orbit, orbit_states, periodic_sampler
 from .protocols import OcpProblem
+from .reduced_start import ReducedStart, reduced_sampler
 from .refine import grid_continuation
 from .refine import refine as refine_solution
 from .solve import OcpSolution, solve
@@ -35,7 +36,7 @@ log = logging.getLogger(__name__)
 #: ``sample(tau) -> (x, v)``: augmented state and decisions of a cold start at ``tau``
 Sampler = Callable[[float], tuple[np.ndarray, np.ndarray]]
 
-GUESS_SOURCES = ("simulation", "equilibrium", "circle", "figure_eight")
+GUESS_SOURCES = ("simulation", "equilibrium", "circle", "figure_eight", "reduced_model")
 #: the sources that prescribe a crosswind path (:mod:`laksa_ocp.ocp.orbit_guess`)
 PATH_SOURCES = ("circle", "figure_eight")
 
@@ -48,12 +49,15 @@ class GuessSetup:
     the window ``[start, start + horizon guess]`` (tau) is sampled; ``"equilibrium"``:
     the equilibrium state at every node; ``"circle"`` or ``"figure_eight"``: the
     kinematic path ``circle`` (a loop or a figure-eight,
-    :mod:`laksa_ocp.ocp.orbit_guess`), whose period is the horizon guess.
+    :mod:`laksa_ocp.ocp.orbit_guess`), whose period is the horizon guess;
+    ``"reduced_model"``: the optimum of the problem ``reduced`` (a reduced model of the
+    same vehicle, :mod:`laksa_ocp.ocp.reduced_start`), solved first.
     """
 
     source: str = "simulation"
     start_tau: float = 0.0
     circle: Orbit | None = None
+    reduced: ReducedStart | None = None
 
 
 @dataclass(frozen=True)
@@ -79,11 +83,15 @@ class OcpSetup:
         return replace(self, spec=replace(self.spec, collocation=col))
 
 
-def sampled_guess(problem: OcpProblem, setup: OcpSetup) -> tuple[Sampler, np.ndarray]:
+def sampled_guess(
+    problem: OcpProblem, setup: OcpSetup, perturbation: float = 0.0, seed: int | None = None
+) -> tuple[Sampler, np.ndarray]:
     """``sample(tau) -> (x, v)`` over the guess window, and the window's start state.
 
     ``x`` is the augmented OCP state (model states, then control-chain states) and ``v``
-    the chain decisions, both from the problem's law.
+    the chain decisions, both from the problem's law. ``perturbation``/``seed`` perturb
+    the cold start of a reduced-model start's own problem (the other sources are
+    perturbed by the caller).
     """
     model, p, system = problem.model, problem.p, problem.system
     chains = ControlChains.of(model, setup.spec.extra_derivatives, free=setup.spec.free_controls)
@@ -124,6 +132,18 @@ def sampled_guess(problem: OcpProblem, setup: OcpSetup) -> tuple[Sampler, np.nda
             return np.concatenate([along(s * scale), z]), v
 
         return sample_circle, sample_circle(0.0)[0]
+    if setup.guess.source == "reduced_model":
+        sample_reduced = reduced_sampler(
+            model,
+            p,
+            setup.guess.reduced,
+            chains,
+            model.control_vector(None, p),
+            T,
+            perturbation=perturbation,
+            seed=seed,
+        )
+        return sample_reduced, sample_reduced(0.0)[0]
     if setup.guess.source == "equilibrium":
         eq = problem.equilibrium()
         u = problem.equilibrium_controls()
@@ -395,7 +415,7 @@ def _start(
     """The cold start perturbed with ``seed`` (``None``: as declared), then by
     ``roundoff``, on the declared grid."""
     spec = setup.spec
-    sample, x_start = sampled_guess(problem, setup)
+    sample, x_start = sampled_guess(problem, setup, perturbation, seed)
     sample = perturbed_sampler(sample, x_start, perturbation, seed)
     if roundoff is not None:
         sample = perturbed_sampler(sample, x_start, *roundoff)
