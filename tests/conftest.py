@@ -11,6 +11,10 @@ import pytest
 
 DATA = Path(__file__).parent / "data"
 
+#: the point-mass crosswind loop from its declared start alone: the light fixture of the
+#: tests that need one of its solutions (the bundled file compares four starts)
+TRACTION_LOOP_ONE_START = str(DATA / "point_mass" / "traction_loop_one_start.toml")
+
 # The suite runs the model functions in CasADi's interpreter unless LAKSA_OCP_COMPILE is
 # set: compiling every model structure the tests build would dominate a run with an
 # empty compile cache. The compiled path has its own tests (tests/unit/test_native.py,

@@ -25,6 +25,7 @@ from laksa_ocp.ocp.montecarlo import (
     run_montecarlo,
 )
 from laksa_ocp.parallel import dask_available
+from tests.conftest import TRACTION_LOOP_ONE_START
 
 #: looser than the problem's 1e-10: these tests compare paths, not accuracy
 FLIGHT = FlightOptions(rtol=1e-8, atol=1e-10)
@@ -32,9 +33,12 @@ FLIGHT = FlightOptions(rtol=1e-8, atol=1e-10)
 
 @pytest.fixture(scope="module")
 def law_folder(tmp_path_factory):
-    prob = lk.load_problem("point_mass/traction_loop")
+    prob = lk.load_problem(TRACTION_LOOP_ONE_START)
     sol = prob.solve()
     assert sol.success, sol.status
+    # recorded as the file it solves: a law folder names its problem, and a test file
+    # resolves by its path (its stem is no bundled name)
+    sol.problem = TRACTION_LOOP_ONE_START
     folder = tmp_path_factory.mktemp("mc") / "law"
     sol.save(folder)
     return folder

@@ -10,7 +10,7 @@ import pytest
 import laksa_ocp as lk
 from laksa_ocp.simulate import SimulationOptions, simulate
 from laksa_ocp.system import System
-from tests.conftest import assert_ocp_bounds_hold
+from tests.conftest import TRACTION_LOOP_ONE_START, assert_ocp_bounds_hold
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +67,7 @@ def test_symmetric_equilibrium_stays_symmetric(problem):
 
 @pytest.fixture(scope="module")
 def loop():
-    prob = lk.load_problem("point_mass/traction_loop")
+    prob = lk.load_problem(TRACTION_LOOP_ONE_START)
     return prob, prob.solve()
 
 

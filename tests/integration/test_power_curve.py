@@ -28,8 +28,9 @@ from laksa_ocp.ocp.problem_setup import sampled_guess, solve_problem
 from laksa_ocp.ocp.reference import OptimalOrbit, saved_orbit
 from laksa_ocp.ocp.solve import build_solver, load_solution, solve, structured_derivatives
 from laksa_ocp.ocp.tvlqr import load_gains
+from tests.conftest import TRACTION_LOOP_ONE_START
 
-PROBLEM = "point_mass/traction_loop"
+PROBLEM = TRACTION_LOOP_ONE_START
 
 
 @pytest.fixture(scope="module")
@@ -174,7 +175,7 @@ def test_cli_power_curve_writes_its_table(tmp_path):
     assert main([*args, "--no-plots", "--no-report"]) == 0
     summary = json.loads((lqr / "summary.json").read_text())
     assert summary["status"] == "completed" and WIND not in summary["plant"]
-    prob, orbit = saved_orbit(folder)
+    prob, orbit = saved_orbit(folder, PROBLEM)  # a test file: its stem is no bundled name
     assert prob.parameters[WIND] == 11.0 and orbit.p[_wind_index(prob)] == 11.0
     assert load_gains(folder, orbit) is not None
     at_file_wind = OptimalOrbit.from_saved(load_solution(folder), lk.load_problem(PROBLEM))

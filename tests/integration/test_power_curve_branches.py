@@ -15,8 +15,9 @@ from laksa_ocp.cli import main
 from laksa_ocp.ocp.power_curve import power_curve, tension_at_bound
 from laksa_ocp.ocp.power_curve_branches import Branch, branched_power_curve, split_branches
 from laksa_ocp.parallel import dask_available
+from tests.conftest import TRACTION_LOOP_ONE_START
 
-PROBLEM = "point_mass/traction_loop"
+PROBLEM = TRACTION_LOOP_ONE_START
 WINDS = [9.0, 10.0, 11.0]
 #: the figures compared between two runs of the same start and steps
 FIGURES = ("wind", "status", "success", "mean_power", "period", "max_tension", "iterations")

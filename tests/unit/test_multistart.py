@@ -11,6 +11,7 @@ import pytest
 import laksa_ocp as lk
 from laksa_ocp.exceptions import ProblemError
 from laksa_ocp.ocp.multistart import MAX_STARTS, Multistart, best_start, perturbed_sampler, spread
+from tests.conftest import TRACTION_LOOP_ONE_START
 
 BASE = 'extends = "kite_flex/ap2_pumping"\n'
 
@@ -153,7 +154,7 @@ def test_a_perturbed_multistart_perturbs_every_start(tmp_path):
     assert "perturbation" not in plain.stats
     # the first start is perturbed as a single start would be: the same solve, on the
     # same machine the same path (the same arithmetic: equal to round-off)
-    single = solve_problem(lk.load_problem("point_mass/traction_loop"), refine=0, perturbation=1e-12, seed=5)
+    single = solve_problem(lk.load_problem(TRACTION_LOOP_ONE_START), refine=0, perturbation=1e-12, seed=5)
     first = rounded.stats["multistart"]["starts"][0]
     assert first["objective"] == pytest.approx(single.objective, rel=1e-9)
     assert first["iterations"] == single.stats["iterations"]
