@@ -1,5 +1,6 @@
 """Every bundled optimal-control problem solved as its file declares, against its own
-``[ocp.expected]`` band (slow: the whole set is about 20 min of CPU).
+``[ocp.expected]`` band (slow: seconds to minutes of CPU per problem, tens of minutes
+for the set).
 
 A regression sweep: each file with an ``[ocp]`` table under ``problems/`` is solved from
 its cold start with its declared grid, multistart and refinement (``Problem.solve()``,

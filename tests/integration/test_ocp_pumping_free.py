@@ -35,7 +35,7 @@ def free_declared():
     return prob, prob.solve()
 
 
-@pytest.mark.slow  # the free-period solve with its refinement: 3-4 min of CPU
+@pytest.mark.slow  # the free-period solve (three starts) with its refinement: several min of CPU
 def test_free_period_optimum_is_interior_and_beats_the_fixed_period(free_declared):
     prob, sol = free_declared
     assert sol.success, sol.summary()
@@ -61,7 +61,7 @@ def test_free_period_optimum_is_interior_and_beats_the_fixed_period(free_declare
     assert np.ptp(sol.trajectory.signals["reel_out"]) == pytest.approx(120.0, rel=1e-6)
 
 
-@pytest.mark.slow  # the free-period solve with its refinement: 3-4 min of CPU
+@pytest.mark.slow  # the free-period solve (three starts) with its refinement: several min of CPU
 def test_free_pumping_refined_grid_resimulates_within_1e4(free_declared):
     prob, sol = free_declared
     # the done-means criterion, interval by interval and over the whole period
