@@ -163,17 +163,24 @@ def _instructions(fn: ca.Function) -> int:
         return 0
 
 
-def instruction_count(fn: ca.Function) -> int | None:
-    """Instructions of ``fn`` as C code: those of the SX function itself, or of its
-    expansion into SX where ``fn`` is an MX function (the generated code holds the SX
-    functions it calls, while the MX graph counts only its few call instructions); ``None``
-    when the MX function cannot be expanded (it calls an integrator, an external...)."""
+def as_sx(fn: ca.Function) -> ca.Function | None:
+    """``fn`` as an SX function, whose instructions are those of its C code: ``fn``
+    itself, or its expansion where ``fn`` is an MX function (the generated code holds the
+    SX functions it calls, while the MX graph counts only its few call instructions);
+    ``None`` when the MX function cannot be expanded (it calls an integrator, an
+    external...)."""
     if fn.is_a("SXFunction"):
-        return int(fn.n_instructions())
+        return fn
     try:
-        return int(fn.expand().n_instructions())
+        return fn.expand()
     except RuntimeError:
         return None
+
+
+def instruction_count(fn: ca.Function) -> int | None:
+    """Instructions of ``fn`` as C code (of :func:`as_sx`; ``None`` where it has none)."""
+    sx = as_sx(fn)
+    return None if sx is None else int(sx.n_instructions())
 
 
 _BATCH_TEMPLATE = """

@@ -53,10 +53,10 @@ def kernel_flags(fn: ca.Function) -> tuple[str, ...]:
     evaluates a large kernel often enough to repay a longer build passes ``flags``
     to :func:`compile_function`.
     """
-    size = _native.instruction_count(fn)
-    if size is None or size <= _native.LARGE_INSTRUCTIONS:
+    sx = _native.as_sx(fn)
+    if sx is None or sx.n_instructions() <= _native.LARGE_INSTRUCTIONS:
         return KERNEL_FLAGS
-    return _native.flags_for([fn if fn.is_a("SXFunction") else fn.expand()])
+    return _native.flags_for([sx])
 
 
 def compile_function(fn: ca.Function, flags: Sequence[str] | None = None) -> ca.Function:
